@@ -6,7 +6,7 @@ from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
 from cams.behavior import Status, StepResult
-from cams.mission import TaskSpec
+from cams.config.mission import TaskSpec
 
 
 class Excavate(PathPlanner):
@@ -50,5 +50,4 @@ class Excavate(PathPlanner):
         self.robot.drive(0.0, 0.0)
         work = self.task.work
         self.progress = 1.0 if work <= 0 else min(1.0, self.progress + dt * self.dig_rate() / work)
-        return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING,
-                          self.progress)
+        return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING, self.progress)

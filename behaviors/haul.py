@@ -6,7 +6,7 @@ from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
 from cams.behavior import Status, StepResult
-from cams.mission import TaskSpec
+from cams.config.mission import TaskSpec
 
 _EPS = 1e-9
 

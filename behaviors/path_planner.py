@@ -2,7 +2,7 @@
 
 The mining behaviours are built on it: each is a sequence of PP legs (goals)
 with work between them. Planning, trajectory generation and tracking live in
-the robot's navigator (``cams.navigation.Navigator``); this class only decides
+the robot's navigator (``cams.motion.navigation.Navigator``); this class only decides
 where to go next and turns arrival into task progress.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 from cams.behavior import Behavior, Status, StepResult
-from cams.mission import TaskSpec
+from cams.config.mission import TaskSpec
 
 
 class PathPlanner(Behavior):

@@ -7,7 +7,7 @@ Run: ``python benchmarks/bus.py`` (all three) or ``--only fanin|codec|mission``.
    (send wall time in the payload → receive, same machine clock) and the loss.
 2. codec: round trips between two processes on one zenoh session each, in
    alternating blocks: raw zenoh put/subscribe of the encoded bytes (callback
-   enqueues, a thread echoes) against cams.bus (encode, put, enqueue, decode and
+   enqueues, a thread echoes) against cams.net.bus (encode, put, enqueue, decode and
    validate on the node thread, the same at the echo); ratio of the medians of
    one-way latency (target ≤ 1.5).
 3. mission: ``cams run missions/quickstart.toml --speed max``; simulated seconds
@@ -27,10 +27,10 @@ import threading
 import time
 from pathlib import Path
 
-from cams import messages
-from cams.bus import PUBLISH_QOS, Bus, BusConfig, Keys, free_endpoint
-from cams.messages import Activity, State
-from cams.record import read_recording
+from cams.net import messages
+from cams.net.bus import PUBLISH_QOS, Bus, BusConfig, Keys, free_endpoint
+from cams.net.messages import Activity, State
+from cams.net.record import read_recording
 
 KEYS = Keys("bench")
 RAW_PING, RAW_PONG = "bench/raw/ping", "bench/raw/pong"
@@ -38,15 +38,36 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def state(robot: str, t: float) -> State:
-    return State(robot=robot, tick=1, t=t, pose=[1.0, 2.0, 0.3], v=0.5, omega=0.1,
-                 wheels=[3.9, 4.1],
-                 distance=12.3, energy=456.7, clearance=2.5, task="dig-pit", replans=1,
-                 takeovers=0, team_sent=50, sent=100, received=200, dropped=0)
+    return State(
+        robot=robot,
+        tick=1,
+        t=t,
+        pose=[1.0, 2.0, 0.3],
+        v=0.5,
+        omega=0.1,
+        wheels=[3.9, 4.1],
+        distance=12.3,
+        energy=456.7,
+        clearance=2.5,
+        task="dig-pit",
+        replans=1,
+        takeovers=0,
+        team_sent=50,
+        sent=100,
+        received=200,
+        dropped=0,
+    )
 
 
 def activity(robot: str, t: float) -> Activity:
-    return Activity(robot=robot, t=t, task="dig-pit", behavior="excavate", progress=0.4,
-                    motivation={"survey-plot": 0.0, "dig-pit": 12.5, "go-home": 0.0})
+    return Activity(
+        robot=robot,
+        t=t,
+        task="dig-pit",
+        behavior="excavate",
+        progress=0.4,
+        motivation={"survey-plot": 0.0, "dig-pit": 12.5, "go-home": 0.0},
+    )
 
 
 # ---------------------------------------------------------------- children
@@ -133,10 +154,15 @@ def fanin(robots: int, rate: float, seconds: float) -> dict[str, float]:
     finally:
         stop_all(procs)
     latencies.sort()
-    return {"robots": robots, "rate_hz": rate, "expected": expected, "received": len(latencies),
-            "lost": expected - len(latencies),
-            "p50_ms": 1e3 * latencies[len(latencies) // 2],
-            "p99_ms": 1e3 * latencies[int(0.99 * (len(latencies) - 1))]}
+    return {
+        "robots": robots,
+        "rate_hz": rate,
+        "expected": expected,
+        "received": len(latencies),
+        "lost": expected - len(latencies),
+        "p50_ms": 1e3 * latencies[len(latencies) // 2],
+        "p99_ms": 1e3 * latencies[int(0.99 * (len(latencies) - 1))],
+    }
 
 
 def codec(rounds: int, block: int = 25) -> dict[str, float]:
@@ -154,21 +180,22 @@ def codec(rounds: int, block: int = 25) -> dict[str, float]:
     try:
         with Bus(KEYS, BusConfig(mode="router", listen=(ep,))) as bus:
             q: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-            sub = bus.session.declare_subscriber(RAW_PONG,
-                                                 lambda s: q.put(s.payload.to_bytes()))
+            sub = bus.session.declare_subscriber(RAW_PONG, lambda s: q.put(s.payload.to_bytes()))
             pub = bus.session.declare_publisher(RAW_PING, **PUBLISH_QOS)
             bus.subscribe(KEYS.state("pong"))
             bus.watch_liveliness(KEYS.alive("echo"))
             while (got := bus.poll(60)) is None or got.kind != "alive":
                 pass
             ping = KEYS.state("ping")
-            ways = {"raw": (lambda: pub.put(payload), lambda: q.get(timeout=10)),
-                    "cams": (lambda: bus.put(ping, msg), lambda: bus.poll(10))}
+            ways = {
+                "raw": (lambda: pub.put(payload), lambda: q.get(timeout=10)),
+                "cams": (lambda: bus.put(ping, msg), lambda: bus.poll(10)),
+            }
             for send, receive in ways.values():
                 _warm(send, receive)
             for i in range(max(1, rounds // block)):
                 medians = {}
-                for kind in (("raw", "cams") if i % 2 else ("cams", "raw")):
+                for kind in ("raw", "cams") if i % 2 else ("cams", "raw"):
                     send, receive = ways[kind]
                     times = []
                     for _ in range(block):
@@ -211,16 +238,28 @@ def _warm(send, receive) -> None:
 def mission(path: Path) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         t = time.monotonic()
-        code = subprocess.call([sys.executable, "-m", "cams.cli", "run", str(path), "--speed",
-                                "max", "--out", tmp], cwd=ROOT, stdout=subprocess.DEVNULL)
+        code = subprocess.call(
+            [sys.executable, "-m", "cams.cli", "run", str(path), "--speed", "max", "--out", tmp],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+        )
         wall = time.monotonic() - t
         summary = json.loads((Path(tmp) / "summary.json").read_text())
-        stamps = {r.key.rsplit("/", 1)[-1]: r.received for r in read_recording(Path(tmp))
-                  if "/control/" in r.key}
+        stamps = {
+            r.key.rsplit("/", 1)[-1]: r.received
+            for r in read_recording(Path(tmp))
+            if "/control/" in r.key
+        }
     loop = stamps["end"] - stamps["start"]  # the clock running, without process start-up
-    return {"exit": code, "result": summary["result"], "sim_time": summary["sim_time"],
-            "wall_s": wall, "speed": summary["sim_time"] / wall, "loop_s": loop,
-            "loop_speed": summary["sim_time"] / loop}
+    return {
+        "exit": code,
+        "result": summary["result"],
+        "sim_time": summary["sim_time"],
+        "wall_s": wall,
+        "speed": summary["sim_time"] / wall,
+        "loop_s": loop,
+        "loop_speed": summary["sim_time"] / loop,
+    }
 
 
 def main() -> None:
@@ -239,23 +278,29 @@ def main() -> None:
     args = ap.parse_args()
     if args.only in (None, "fanin"):
         r = fanin(args.robots, 20.0, args.seconds)
-        print(f"fan-in: {r['robots']} robot processes x (state + activity) at "
-              f"{r['rate_hz']:g} Hz for {args.seconds:g} s: {r['received']}/{r['expected']} "
-              f"received, lost {r['lost']}; latency p50 {r['p50_ms']:.2f} ms, "
-              f"p99 {r['p99_ms']:.2f} ms")
+        print(
+            f"fan-in: {r['robots']} robot processes x (state + activity) at "
+            f"{r['rate_hz']:g} Hz for {args.seconds:g} s: {r['received']}/{r['expected']} "
+            f"received, lost {r['lost']}; latency p50 {r['p50_ms']:.2f} ms, "
+            f"p99 {r['p99_ms']:.2f} ms"
+        )
     if args.only in (None, "codec"):
         r = codec(args.rounds)
-        print(f"codec+bus vs raw zenoh ({r['bytes']:.0f}-byte state, one way = RTT/2, "
-              f"{args.rounds} rounds): raw p50 {r['raw_p50_us']:.0f} us p99 "
-              f"{r['raw_p99_us']:.0f} us; cams p50 {r['cams_p50_us']:.0f} us p99 "
-              f"{r['cams_p99_us']:.0f} us; ratio of medians, per neighbouring blocks, "
-              f"median {r['ratio_p50']:.2f} (target <= 1.5)")
+        print(
+            f"codec+bus vs raw zenoh ({r['bytes']:.0f}-byte state, one way = RTT/2, "
+            f"{args.rounds} rounds): raw p50 {r['raw_p50_us']:.0f} us p99 "
+            f"{r['raw_p99_us']:.0f} us; cams p50 {r['cams_p50_us']:.0f} us p99 "
+            f"{r['cams_p99_us']:.0f} us; ratio of medians, per neighbouring blocks, "
+            f"median {r['ratio_p50']:.2f} (target <= 1.5)"
+        )
     if args.only in (None, "mission"):
         r = mission(args.mission)
-        print(f"mission {args.mission.name}: {r['result']} (exit {r['exit']}), "
-              f"{r['sim_time']:.1f} s simulated; clock loop {r['loop_s']:.1f} s wall = "
-              f"{r['loop_speed']:.0f}x real time (target >= 50); whole run with process "
-              f"start-up {r['wall_s']:.1f} s = {r['speed']:.0f}x")
+        print(
+            f"mission {args.mission.name}: {r['result']} (exit {r['exit']}), "
+            f"{r['sim_time']:.1f} s simulated; clock loop {r['loop_s']:.1f} s wall = "
+            f"{r['loop_speed']:.0f}x real time (target >= 50); whole run with process "
+            f"start-up {r['wall_s']:.1f} s = {r['speed']:.0f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -52,8 +52,17 @@ def run_once(mission: Path, mode: str) -> tuple[float, float, float]:
     """(wall seconds, CPU seconds, simulated seconds) of one ``cams run`` in ``mode``."""
     cpu0 = _cpu()
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "cams.cli", "run", str(mission), "--speed", "max",
-               "--out", tmp] + (["--quiet"] if mode == "quiet" else [])
+        cmd = [
+            sys.executable,
+            "-m",
+            "cams.cli",
+            "run",
+            str(mission),
+            "--speed",
+            "max",
+            "--out",
+            tmp,
+        ] + (["--quiet"] if mode == "quiet" else [])
         t0 = time.monotonic()
         if mode == "tty":
             master, slave = pty.openpty()
@@ -65,8 +74,9 @@ def run_once(mission: Path, mode: str) -> tuple[float, float, float]:
             reader.join(10)
             os.close(master)
         else:
-            proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  check=False)
+            proc = subprocess.run(
+                cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, check=False
+            )
         wall = time.monotonic() - t0
         summary = json.loads((Path(tmp) / "summary.json").read_text())
     return wall, _cpu() - cpu0, float(summary["sim_time"])
@@ -80,21 +90,26 @@ def main() -> None:
     speed: dict[str, list[float]] = {m: [] for m in MODES}
     cpu: dict[str, list[float]] = {m: [] for m in MODES}
     for i in range(args.repeats):
-        order = MODES[i % 3:] + MODES[:i % 3]
+        order = MODES[i % 3 :] + MODES[: i % 3]
         for mode in order:
             wall, used, sim = run_once(args.mission, mode)
             speed[mode].append(sim / wall)
             cpu[mode].append(used)
-            print(f"round {i + 1} {mode:<5} {sim:7.1f} s simulated in {wall:6.2f} s wall "
-                  f"({sim / wall:6.1f}x), {used:6.2f} s CPU", flush=True)
+            print(
+                f"round {i + 1} {mode:<5} {sim:7.1f} s simulated in {wall:6.2f} s wall "
+                f"({sim / wall:6.1f}x), {used:6.2f} s CPU",
+                flush=True,
+            )
     for mode in ("log", "tty"):
         best = max(speed[mode]) / max(speed["quiet"])
         steady = statistics.median(cpu["quiet"]) / statistics.median(cpu[mode])
         fast, peer = max(speed[mode]), max(speed["quiet"])
         used, base = statistics.median(cpu[mode]), statistics.median(cpu["quiet"])
-        print(f"live view ({mode}) vs --quiet: speed ratio {best:.3f} (best {fast:.1f}x vs "
-              f"{peer:.1f}x), CPU ratio {steady:.3f} (median {used:.2f} s vs {base:.2f} s); "
-              f"target >= 0.95")
+        print(
+            f"live view ({mode}) vs --quiet: speed ratio {best:.3f} (best {fast:.1f}x vs "
+            f"{peer:.1f}x), CPU ratio {steady:.3f} (median {used:.2f} s vs {base:.2f} s); "
+            f"target >= 0.95"
+        )
 
 
 if __name__ == "__main__":

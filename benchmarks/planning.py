@@ -25,10 +25,11 @@ from pathlib import Path
 import numpy as np
 from skimage.graph import MCP_Geometric
 
-from cams.mission import MarsParams, PlannerSpec, Zone
+from cams.config.mission import MarsParams, PlannerSpec, Zone
+from cams.config.robot_model import load_robot_model
 from cams.planning import DStarLite, astar, edge_costs_from_nodes, edge_costs_from_terrain, forbid
-from cams.robot_model import load_robot_model
-from cams.terrain import fractal_relief, generate_mars, make_site_maps
+from cams.world.site import make_site_maps
+from cams.world.terrain import fractal_relief, generate_mars
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -64,9 +65,11 @@ def fresh_plan(n: int, repeat: int) -> list[tuple[str, str, str]]:
     t_build, edges = clock(lambda: edge_costs_from_nodes(node), repeat)
     t_astar, path = clock(lambda: astar(edges, (0, 0), goal), repeat)
     same = abs(path.cost - c_mcp) <= 1e-9 * c_mcp
-    print(f"{n}²: MCP_Geometric {t_mcp:.3f} s, edge costs {t_build:.3f} s, astar {t_astar:.3f} s "
-          f"({path.expanded / n / n:.0%} of cells expanded), cost {path.cost:.6f} vs "
-          f"{c_mcp:.6f} ({'equal' if same else 'DIFFERENT'})")
+    print(
+        f"{n}²: MCP_Geometric {t_mcp:.3f} s, edge costs {t_build:.3f} s, astar {t_astar:.3f} s "
+        f"({path.expanded / n / n:.0%} of cells expanded), cost {path.cost:.6f} vs "
+        f"{c_mcp:.6f} ({'equal' if same else 'DIFFERENT'})"
+    )
     return [
         (f"fresh A* {n}² / MCP_Geometric", f"{t_astar / t_mcp:.2f}", "<= 0.25"),
         (f"edge costs + A* {n}² / MCP_Geometric", f"{(t_build + t_astar) / t_mcp:.2f}", "-"),
@@ -80,7 +83,7 @@ def _replan_once(edges: np.ndarray, start, goal):
     t_first, path = clock(planner.plan)
     r, c = path.cells[min(60, len(path.cells) - 1)]
     block = np.zeros(edges.shape[1:], bool)
-    block[max(r - 10, 0):r + 10, max(c - 10, 0):c + 10] = True
+    block[max(r - 10, 0) : r + 10, max(c - 10, 0) : c + 10] = True
     blocked = edges.copy()
     changed = forbid(blocked, block)
     t_replan, new = clock(lambda: (planner.update(blocked, changed), planner.plan())[1])
@@ -99,45 +102,62 @@ def replan(n: int, repeat: int) -> list[tuple[str, str, str]]:
         times.append((t_first, t_replan, t_fresh))
         ratios.append(t_replan / t_fresh)
     t_first, t_replan, t_fresh = times[int(np.argmin(ratios))]
-    print(f"{n}² D* Lite: first plan {t_first:.3f} s, replan after a 20x20 block "
-          f"{t_replan * 1e3:.2f} ms ({new.expanded} expanded) vs fresh A* {t_fresh:.3f} s "
-          f"({fresh.expanded} expanded); cost {new.cost:.6f} vs {fresh.cost:.6f}")
-    return [(f"D* Lite replan / fresh A* {n}², 20x20 block", f"{min(ratios):.4f}", "<= 0.05"),
-            ("D* Lite cost = fresh A* cost (rel 1e-9)", "yes" if equal else "NO", "yes")]
+    print(
+        f"{n}² D* Lite: first plan {t_first:.3f} s, replan after a 20x20 block "
+        f"{t_replan * 1e3:.2f} ms ({new.expanded} expanded) vs fresh A* {t_fresh:.3f} s "
+        f"({fresh.expanded} expanded); cost {new.cost:.6f} vs {fresh.cost:.6f}"
+    )
+    return [
+        (f"D* Lite replan / fresh A* {n}², 20x20 block", f"{min(ratios):.4f}", "<= 0.05"),
+        ("D* Lite cost = fresh A* cost (rel 1e-9)", "yes" if equal else "NO", "yes"),
+    ]
 
 
 def peak_memory(n: int) -> list[tuple[str, str, str]]:
     """Peak resident memory of a fresh process that builds the costs and plans once."""
-    code = (f"import resource, sys; sys.path.insert(0, {str(REPO)!r}); "
-            "import benchmarks.planning as b; "
-            "from cams.planning import astar, edge_costs_from_nodes; "
-            f"e = edge_costs_from_nodes(b.smooth_costs({n}, 1)); "
-            f"astar(e, (0, 0), ({n - 1}, {n - 1})); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+    code = (
+        f"import resource, sys; sys.path.insert(0, {str(REPO)!r}); "
+        "import benchmarks.planning as b; "
+        "from cams.planning import astar, edge_costs_from_nodes; "
+        f"e = edge_costs_from_nodes(b.smooth_costs({n}, 1)); "
+        f"astar(e, (0, 0), ({n - 1}, {n - 1})); "
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    gb = int(out.stdout.split()[-1]) / 1024 ** 2
+    gb = int(out.stdout.split()[-1]) / 1024**2
     print(f"{n}² plan: peak RSS {gb:.2f} GB (Python, numpy, numba and the (8, H, W) costs)")
     return [(f"peak memory of a {n}² plan", f"{gb:.2f} GB", "<= 1.5 GB")]
 
 
 def terrain_cost(n: int, repeat: int) -> list[tuple[str, str, str]]:
     robot = load_robot_model(REPO / "robots" / "atrv-mini.toml")
-    terrain = generate_mars((n, n), 0.5, MarsParams(relief=8.0, craters=40,
-                                                     crater_radius=(4.0, 30.0), boulders=2000),
-                            seed=1)
+    terrain = generate_mars(
+        (n, n),
+        0.5,
+        MarsParams(relief=8.0, craters=40, crater_radius=(4.0, 30.0), boulders=2000),
+        seed=1,
+    )
     weights = PlannerSpec(alpha1=0.005, epsilon=2.0, tau=0.5, delta=4.0)
-    zones = [Zone(id="mines", shape="circle", center=(300.0, 200.0), radius=25.0),
-             Zone(id="sand", shape="polygon",
-                  points=[(100.0, 600.0), (180.0, 600.0), (200.0, 700.0), (120.0, 720.0)])]
+    zones = [
+        Zone(id="mines", shape="circle", center=(300.0, 200.0), radius=25.0),
+        Zone(
+            id="sand",
+            shape="polygon",
+            points=[(100.0, 600.0), (180.0, 600.0), (200.0, 700.0), (120.0, 720.0)],
+        ),
+    ]
 
     def build():
         site = make_site_maps(terrain, robot, weights, zones, include_hidden=False)
-        return edge_costs_from_terrain(terrain, robot, weights, roughness=site.roughness,
-                                       forbidden=site.forbidden)
+        return edge_costs_from_terrain(
+            terrain, robot, weights, roughness=site.roughness, forbidden=site.forbidden
+        )
 
     t, edges = clock(build, repeat)
-    print(f"{n}² terrain cost (roughness, slope, masks, edge costs): {t:.2f} s, "
-          f"{np.isinf(edges).mean():.1%} of edges forbidden")
+    print(
+        f"{n}² terrain cost (roughness, slope, masks, edge costs): {t:.2f} s, "
+        f"{np.isinf(edges).mean():.1%} of edges forbidden"
+    )
     return [(f"whole terrain cost {n}²", f"{t:.2f} s", "<= 5 s")]
 
 
@@ -164,8 +184,10 @@ def main() -> None:
     print("\n| figure | measured | target |\n| --- | --- | --- |")
     for name, value, target in rows:
         print(f"| {name} | {value} | {target} |")
-    print(f"\n(peak RSS of this process: "
-          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2:.2f} GB)")
+    print(
+        f"\n(peak RSS of this process: "
+        f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2:.2f} GB)"
+    )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

@@ -22,11 +22,12 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from cams.mission import MarsParams, PlannerSpec, Zone
-from cams.navigation import Navigator
+from cams.config.mission import MarsParams, PlannerSpec, Zone
+from cams.config.robot_model import load_robot_model
+from cams.motion.navigation import Navigator
 from cams.planning import astar, plan_on_site, site_edge_costs
-from cams.robot_model import load_robot_model
-from cams.terrain import generate_flat, generate_mars, make_site_maps, zone_mask
+from cams.world.site import make_site_maps, zone_mask
+from cams.world.terrain import generate_flat, generate_mars
 
 REPO = Path(__file__).resolve().parents[1]
 RES = 0.5
@@ -66,30 +67,34 @@ def case(name: str, terrain, repeat: int) -> list[tuple[str, str]]:
         t = 0.3 * traj.duration
         ref = traj.samples(np.arange(t, traj.t_end, 0.05))
         ahead = ref[np.argmax(np.hypot(ref[:, 0] - ref[0, 0], ref[:, 1] - ref[0, 1]) > 6.0)]
-        rock = Zone(id="rock", kind="boulder", shape="circle", center=(ahead[0], ahead[1]),
-                    radius=2.0)
+        rock = Zone(
+            id="rock", kind="boulder", shape="circle", center=(ahead[0], ahead[1]), radius=2.0
+        )
         hidden = zone_mask(terrain, [rock], weights.epsilon)
         site = replace(prior, forbidden=prior.forbidden | hidden)
         result = nav.update_map(site, t)
         assert result.stopped and result.cost_after is not None, result
         rest_xy = terrain.cell_to_world(*result.start_cell)
         t_fresh, fresh = best_of(
-            lambda site=site, xy=rest_xy: plan_on_site(site, model, weights, xy, goal), 1)
+            lambda site=site, xy=rest_xy: plan_on_site(site, model, weights, xy, goal), 1
+        )
         cost = site_edge_costs(site, model, weights)
-        t_astar, _ = best_of(
-            lambda cost=cost, r=result: astar(cost, r.start_cell, r.goal_cell), 1)
+        t_astar, _ = best_of(lambda cost=cost, r=result: astar(cost, r.start_cell, r.goal_cell), 1)
         equal &= abs(result.cost_after - fresh.cost) <= 1e-9 * fresh.cost
         ratios.append(result.seconds / t_fresh)
         fresh_only.append(result.seconds / t_astar)
         seconds, expanded = result.seconds, result.expanded
     n = terrain.shape[0]
-    print(f"{name} {n}²: D* Lite replan {seconds * 1e3:.2f} ms ({expanded} expanded) vs "
-          f"fresh plan_on_site {t_fresh * 1e3:.1f} ms, A* alone {t_astar * 1e3:.1f} ms "
-          f"({fresh.expanded} expanded); cost {result.cost_after:.6f} vs {fresh.cost:.6f}")
-    return [(f"D* Lite replan / fresh cost build + A*, {name} {n}²", f"{min(ratios):.4f}"),
-            (f"D* Lite replan / fresh A* alone, {name} {n}²", f"{min(fresh_only):.4f}"),
-            (f"replanned cost = fresh A* cost, {name} {n}² (rel 1e-9)",
-             "yes" if equal else "NO")]
+    print(
+        f"{name} {n}²: D* Lite replan {seconds * 1e3:.2f} ms ({expanded} expanded) vs "
+        f"fresh plan_on_site {t_fresh * 1e3:.1f} ms, A* alone {t_astar * 1e3:.1f} ms "
+        f"({fresh.expanded} expanded); cost {result.cost_after:.6f} vs {fresh.cost:.6f}"
+    )
+    return [
+        (f"D* Lite replan / fresh cost build + A*, {name} {n}²", f"{min(ratios):.4f}"),
+        (f"D* Lite replan / fresh A* alone, {name} {n}²", f"{min(fresh_only):.4f}"),
+        (f"replanned cost = fresh A* cost, {name} {n}² (rel 1e-9)", "yes" if equal else "NO"),
+    ]
 
 
 def main() -> None:

@@ -20,13 +20,17 @@ import timeit
 
 import numpy as np
 
-from cams.control import TrackingController, saturate, wheel_speeds
-from cams.mission import MarsParams, PlannerSpec, Zone
+from cams.config.mission import MarsParams, PlannerSpec, Zone
+from cams.config.robot_model import RobotModel, load_robot_model
+from cams.motion.control import TrackingController, saturate
+from cams.motion.geometry import grid_lookup
+from cams.motion.segments import _clothoid_end
+from cams.motion.trajectory import Trajectory, trajectory_from_path
 from cams.planning import plan_on_site
-from cams.robot_model import RobotModel, load_robot_model
-from cams.sim import Body
-from cams.terrain import generate_mars, make_site_maps
-from cams.trajectory import Trajectory, _clothoid_end, grid_lookup, trajectory_from_path
+from cams.world.kinematics import wheel_speeds
+from cams.world.sim import Body
+from cams.world.site import make_site_maps
+from cams.world.terrain import generate_mars
 
 
 class RegulatedPurePursuit:
@@ -40,10 +44,18 @@ class RegulatedPurePursuit:
     ω = v κ, through the same saturation of (3).
     """
 
-    def __init__(self, model: RobotModel, traj: Trajectory, *, lookahead_time: float = 1.5,
-                 min_lookahead: float = 0.3, max_lookahead: float = 0.9,
-                 regulated_min_radius: float = 0.9, approach_dist: float = 0.6,
-                 min_approach_v: float = 0.05):
+    def __init__(
+        self,
+        model: RobotModel,
+        traj: Trajectory,
+        *,
+        lookahead_time: float = 1.5,
+        min_lookahead: float = 0.3,
+        max_lookahead: float = 0.9,
+        regulated_min_radius: float = 0.9,
+        approach_dist: float = 0.6,
+        min_approach_v: float = 0.05,
+    ):
         self.model, self.limits = model, model.limits
         t = np.arange(traj.t_start, traj.t_end + 0.02, 0.02)
         ref = traj.samples(t)
@@ -96,8 +108,7 @@ def cross_track(path: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 def run(model, traj, site, tracker: str, seed: int, radius_error) -> np.ndarray:
     """Closed loop until the reference has rested 3 s; returns the true positions."""
-    body = Body(model, traj.sample(traj.t_start)[:3], seed=seed,
-                wheel_radius_error=radius_error)
+    body = Body(model, traj.sample(traj.t_start)[:3], seed=seed, wheel_radius_error=radius_error)
     dt = 1.0 / model.tracking.control_rate
     law, rpp = TrackingController(model), RegulatedPurePursuit(model, traj)
     xy = []
@@ -112,11 +123,17 @@ def run(model, traj, site, tracker: str, seed: int, radius_error) -> np.ndarray:
 
 
 def site(size: int, resolution: float, seed: int, model: RobotModel):
-    terrain = generate_mars((size, size), resolution, MarsParams(relief=1.0, craters=size // 40,
-                            crater_radius=(2.0, 6.0), boulders=size // 4), seed)
+    terrain = generate_mars(
+        (size, size),
+        resolution,
+        MarsParams(relief=1.0, craters=size // 40, crater_radius=(2.0, 6.0), boulders=size // 4),
+        seed,
+    )
     extent = (size - 1) * resolution
-    zones = [Zone(id=f"z{i}", shape="circle", center=tuple(c), radius=extent / 20)
-             for i, c in enumerate(np.random.default_rng(seed).uniform(0.3, 0.7, (3, 2)) * extent)]
+    zones = [
+        Zone(id=f"z{i}", shape="circle", center=tuple(c), radius=extent / 20)
+        for i, c in enumerate(np.random.default_rng(seed).uniform(0.3, 0.7, (3, 2)) * extent)
+    ]
     planner = PlannerSpec(alpha1=0.01, delta=1.0)
     return make_site_maps(terrain, model, planner, zones, include_hidden=False), planner
 
@@ -137,7 +154,8 @@ def trajectory_on(site_maps, model, planner, start, goal):
         slow_zone_fn=grid_lookup(site_maps.slow_zone, t.resolution, t.origin),
         rough_fn=grid_lookup(site_maps.rough_patch, t.resolution, t.origin),
         forbidden_fn=grid_lookup(site_maps.forbidden, t.resolution, t.origin, outside=True),
-        tolerance=0.5 * t.resolution)
+        tolerance=0.5 * t.resolution,
+    )
 
 
 DISTURBANCES = {
@@ -157,8 +175,11 @@ def tracking_ratio(quick: bool) -> list[tuple[str, str, str]]:
             start, goal = free_point(sm, rng, 3.0), free_point(sm, rng, 3.0)
             pts, options = trajectory_on(sm, model, planner, start, goal)
             ahead = pts[min(3, len(pts) - 1)] - pts[0]
-            trajectories.append(trajectory_from_path(
-                pts, model, start_theta=math.atan2(ahead[1], ahead[0]), **options))
+            trajectories.append(
+                trajectory_from_path(
+                    pts, model, start_theta=math.atan2(ahead[1], ahead[0]), **options
+                )
+            )
         for label, radius_errors in DISTURBANCES.items():
             law_sq = rpp_sq = 0.0
             n = 0
@@ -168,17 +189,23 @@ def tracking_ratio(quick: bool) -> list[tuple[str, str, str]]:
                     seed = 10 * trial + j
                     e_law = cross_track(ref, run(model, traj, sm, "law", seed, radius_error))
                     e_rpp = cross_track(ref, run(model, traj, sm, "rpp", seed, radius_error))
-                    law_sq += float(np.sum(e_law ** 2))
-                    rpp_sq += float(np.sum(e_rpp ** 2))
+                    law_sq += float(np.sum(e_law**2))
+                    rpp_sq += float(np.sum(e_rpp**2))
                     n += len(e_law)
             law_rms, rpp_rms = math.sqrt(law_sq / n), math.sqrt(rpp_sq / n)
             ratio = law_rms / rpp_rms
-            print(f"{name}, {label}: RMS cross-track error, law (7) {law_rms * 100:.2f} cm, "
-                  f"regulated pure pursuit {rpp_rms * 100:.2f} cm: ratio {ratio:.3f} "
-                  f"(target <= 0.5)")
-            rows.append((f"RMS lateral error vs regulated pure pursuit, {name}, {label}",
-                         f"{law_rms * 100:.2f} cm vs {rpp_rms * 100:.2f} cm",
-                         f"{ratio:.3f} (≤ 0.5) {'met' if ratio <= 0.5 else 'MISSED'}"))
+            print(
+                f"{name}, {label}: RMS cross-track error, law (7) {law_rms * 100:.2f} cm, "
+                f"regulated pure pursuit {rpp_rms * 100:.2f} cm: ratio {ratio:.3f} "
+                f"(target <= 0.5)"
+            )
+            rows.append(
+                (
+                    f"RMS lateral error vs regulated pure pursuit, {name}, {label}",
+                    f"{law_rms * 100:.2f} cm vs {rpp_rms * 100:.2f} cm",
+                    f"{ratio:.3f} (≤ 0.5) {'met' if ratio <= 0.5 else 'MISSED'}",
+                )
+            )
     return rows
 
 
@@ -193,10 +220,17 @@ def control_step() -> list[tuple[str, str, str]]:
 
     n = 20000
     best = min(timeit.repeat(step, number=n, repeat=5)) / n
-    print(f"one control step (error posture, law, saturation, wheel speeds): {best * 1e6:.2f} µs "
-          f"= {best / 50e-6:.3f} x the 50 µs target")
-    return [("one control step (posture, law, saturation, wheels)", f"{best * 1e6:.2f} µs",
-             f"{best / 50e-6:.3f} × 50 µs {'met' if best <= 50e-6 else 'MISSED'}")]
+    print(
+        f"one control step (error posture, law, saturation, wheel speeds): {best * 1e6:.2f} µs "
+        f"= {best / 50e-6:.3f} x the 50 µs target"
+    )
+    return [
+        (
+            "one control step (posture, law, saturation, wheels)",
+            f"{best * 1e6:.2f} µs",
+            f"{best / 50e-6:.3f} × 50 µs {'met' if best <= 50e-6 else 'MISSED'}",
+        )
+    ]
 
 
 def kilometre(quick: bool) -> list[tuple[str, str, str]]:
@@ -220,11 +254,18 @@ def kilometre(quick: bool) -> list[tuple[str, str, str]]:
         traj = trajectory_from_path(pts, model, start_theta=0.0, **options)
         best = min(best, time.perf_counter() - t)
         cpu = min(cpu, time.process_time() - c)
-    print(f"{length:.0f} m planned path ({len(pts)} cells) -> trajectory ({len(traj.table) - 1} "
-          f"segments, {traj.length:.0f} m, {traj.duration:.0f} s): {best * 1e3:.1f} ms wall "
-          f"({cpu * 1e3:.1f} ms CPU) = {best / 0.05:.3f} x the 50 ms target")
-    return [(f"{length:.0f} m path → trajectory", f"{best * 1e3:.1f} ms ({cpu * 1e3:.1f} ms CPU)",
-             f"{best / 0.05:.3f} × 50 ms {'met' if best <= 0.05 else 'MISSED'}")]
+    print(
+        f"{length:.0f} m planned path ({len(pts)} cells) -> trajectory ({len(traj.table) - 1} "
+        f"segments, {traj.length:.0f} m, {traj.duration:.0f} s): {best * 1e3:.1f} ms wall "
+        f"({cpu * 1e3:.1f} ms CPU) = {best / 0.05:.3f} x the 50 ms target"
+    )
+    return [
+        (
+            f"{length:.0f} m path → trajectory",
+            f"{best * 1e3:.1f} ms ({cpu * 1e3:.1f} ms CPU)",
+            f"{best / 0.05:.3f} × 50 ms {'met' if best <= 0.05 else 'MISSED'}",
+        )
+    ]
 
 
 def main() -> None:

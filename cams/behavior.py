@@ -1,198 +1,27 @@
-"""Behaviour plug-ins: the base class, the robot handle they use, and the registry.
+"""The plug-in API, at the import path third-party behaviours use.
 
-A behaviour is what one ALLIANCE behaviour set runs on a robot. A behaviour set
-is one task of the mission that the robot may do, so the robot node makes one
-behaviour instance per such task (``cls()`` then ``setup(robot)``); several
-instances of one class may exist, each for its own task, and at most one is
-active at a time. Its lifecycle, in the order a robot node calls it:
-
-``setup(robot)``
-    Once, when the robot node starts: keep the :class:`RobotHandle`, load what
-    you need. No motion yet.
-``applicable(task)``
-    Every ALLIANCE tick, for the engine's sensory feedback: True while the task
-    still needs doing and its preconditions hold (dependencies done, material
-    available). Must be cheap and must not move the robot.
-``start(task, progress)``
-    When ALLIANCE activates the set. ``progress`` (0..1) is what the team has
-    already done (heard with the activity broadcasts), so a takeover resumes
-    instead of restarting.
-``step(dt)``
-    Every control step while active: read ``robot.time`` and ``robot.pose``,
-    command the wheels with ``robot.drive`` for the next ``dt`` seconds, and
-    return a :class:`StepResult` (status and the task's progress 0..1).
-    ``SUCCESS`` means the task is done (progress 1); ``FAILURE`` means this
-    robot cannot go on with it (for instance no path) — the behaviour then
-    reports ``applicable() == False`` so ALLIANCE lets a teammate have it.
-``stop()``
-    When ALLIANCE deactivates the set (acquiescence, give-up, another set won,
-    feedback gone) or after ``SUCCESS``/``FAILURE``. Leave the robot standing
-    (``robot.drive(0, 0)``); ``step`` is not called again until a new ``start``.
-
-Behaviours are found through the entry-point group ``cams.behaviors``; a mission
-names them by entry-point name, so a third-party package adds one with no
-change to CAMS.
+``from cams.behavior import Behavior, RobotHandle, Status, StepResult`` is the
+stable way in; the code lives in :mod:`cams.team.behavior` (the base class and
+the handle) and :mod:`cams.config.registry` (the entry-point registry).
 """
 
-from __future__ import annotations
+from cams.config.registry import (
+    ENTRY_POINT_GROUP,
+    UnknownBehavior,
+    installed_behaviors,
+    load_behavior,
+)
+from cams.team.behavior import Behavior, Navigation, Pose, RobotHandle, Status, StepResult
 
-import enum
-from dataclasses import dataclass
-from importlib import metadata
-from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
-
-if TYPE_CHECKING:
-    from cams.mission import Mission, TaskSpec
-    from cams.robot_model import RobotModel
-
-ENTRY_POINT_GROUP = "cams.behaviors"
-
-Pose = tuple[float, float, float]  # x, y (m, world frame), theta (rad from +x)
-
-
-class Status(enum.Enum):
-    """What a behaviour's step reports."""
-
-    RUNNING = "running"
-    SUCCESS = "success"
-    FAILURE = "failure"
-
-
-@dataclass(frozen=True)
-class StepResult:
-    """Status and progress (0..1 of the task's work) after one step."""
-
-    status: Status
-    progress: float
-
-
-@runtime_checkable
-class Navigation(Protocol):
-    """The part of ``cams.navigation.Navigator`` (PP) that behaviours use.
-
-    PP for one robot on its prior map: plan, generate a trajectory, track it.
-    """
-
-    def go_to(self, pose: Pose, goal: tuple[float, ...], t: float) -> Any:
-        """Plan from ``pose`` to ``goal`` ((x, y) or (x, y, theta)) starting at time ``t``.
-
-        Returns the Trajectory (it has ``.duration`` in seconds); raises
-        ``cams.planning.NoPath`` (a ValueError) when no path reaches the goal.
-        """
-
-    def step(self, t: float, measured_pose: Pose, dt: float) -> tuple[float, float]:
-        """Wheel speeds (left, right, rad/s) to hold for the next ``dt`` seconds."""
-
-    def arrived(self, t: float, pose: Pose) -> bool:
-        """Whether the robot has reached the goal of the last ``go_to``."""
-
-    def stop(self, t: float) -> None:
-        """Insert a stop segment at time ``t`` (ramp down within a_max)."""
-
-
-@runtime_checkable
-class RobotHandle(Protocol):
-    """Everything a behaviour may use of its robot; the robot node implements it.
-
-    The robot node (``cams.robot``, issue 6) is the production implementation;
-    tests may use an in-process one. Per control step the node sets ``time``
-    and ``pose``, calls the active behaviour's ``step(dt)``, then advances the
-    body by ``dt`` with the last ``drive`` command. While no behaviour is
-    active the node drives (0, 0).
-    """
-
-    @property
-    def id(self) -> str:
-        """Robot id from the mission (``[[robots]] id``)."""
-
-    @property
-    def model(self) -> RobotModel:
-        """The robot description (limits, geometry, ...)."""
-
-    @property
-    def mission(self) -> Mission:
-        """The validated mission (tasks, robots, planner weights)."""
-
-    @property
-    def time(self) -> float:
-        """Simulated seconds since mission start, at the start of this control step."""
-
-    @property
-    def pose(self) -> Pose:
-        """Measured (noisy) pose (x, y, theta); behaviours never see the true pose."""
-
-    @property
-    def navigator(self) -> Navigation:
-        """This robot's PP (a ``cams.navigation.Navigator`` on its prior site maps)."""
-
-    def drive(self, wheel_left: float, wheel_right: float) -> None:
-        """Command wheel angular speeds (rad/s), held until the next call."""
-
-    def task_progress(self, task_id: str) -> float:
-        """Best-known progress 0..1 of any mission task: own work and teammates' broadcasts."""
-
-    def roughness_at(self, x: float, y: float) -> float:
-        """Terrain roughness (m) of the prior map at the nearest grid sample to (x, y)."""
-
-    def emit(self, kind: str, **fields: Any) -> None:
-        """Publish an event on ``robot/<id>/event``: a kind and msgpack-able fields."""
-
-
-class Behavior:
-    """Base class of every behaviour plug-in; override the lifecycle methods."""
-
-    #: The entry-point name missions use; set by subclasses for messages.
-    name: ClassVar[str] = ""
-    #: TaskSpec fields a task of this behaviour must give ("goal", "site", ...);
-    #: mission validation reports the missing ones.
-    requires: ClassVar[tuple[str, ...]] = ()
-
-    robot: RobotHandle
-
-    def setup(self, robot: RobotHandle) -> None:
-        """Keep the robot handle; called once before any other method."""
-        self.robot = robot
-
-    def applicable(self, task: TaskSpec) -> bool:
-        """Sensory feedback: the task is not done and every task it depends on is."""
-        progress = self.robot.task_progress
-        return progress(task.id) < 1.0 and all(progress(dep) >= 1.0 for dep in task.depends_on)
-
-    def start(self, task: TaskSpec, progress: float) -> None:
-        """Begin (or resume, at ``progress``) work on ``task``."""
-        self.task = task
-        self.progress = progress
-
-    def step(self, dt: float) -> StepResult:
-        """Advance by ``dt`` seconds of simulated time."""
-        raise NotImplementedError(f"behaviour {self.name or type(self).__name__} has no step()")
-
-    def stop(self) -> None:
-        """Stop working on the task; the robot must be left standing."""
-        self.robot.drive(0.0, 0.0)
-
-
-class UnknownBehavior(LookupError):
-    """A behaviour name that no installed package registers."""
-
-    def __init__(self, name: str, installed: list[str]):
-        self.behavior = name
-        self.installed = installed
-        listing = ", ".join(installed) if installed else "none"
-        super().__init__(f"unknown behaviour {name!r} (installed: {listing})")
-
-
-def installed_behaviors() -> dict[str, metadata.EntryPoint]:
-    """Entry-point name → entry point, for every registered behaviour."""
-    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
-
-
-def load_behavior(name: str) -> type[Behavior]:
-    """Import and return the behaviour class registered as ``name``."""
-    installed = installed_behaviors()
-    if name not in installed:
-        raise UnknownBehavior(name, sorted(installed))
-    cls = installed[name].load()
-    if not (isinstance(cls, type) and issubclass(cls, Behavior)):
-        raise TypeError(f"entry point {name!r} does not name a cams.behavior.Behavior subclass")
-    return cls
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "Behavior",
+    "Navigation",
+    "Pose",
+    "RobotHandle",
+    "Status",
+    "StepResult",
+    "UnknownBehavior",
+    "installed_behaviors",
+    "load_behavior",
+]

@@ -58,13 +58,23 @@ def child_env(plugin_path):
     return {"PYTHONPATH": os.pathsep.join([str(plugin_path), os.environ.get("PYTHONPATH", "")])}
 
 
-def dwell_mission(directory: Path, *, robots=("r1", "r2"), work=(3.0,), time_limit=60.0,
-                  speed=1000.0, mission_id="dwell", extra="", robot_extra=None) -> Path:
+def dwell_mission(
+    directory: Path,
+    *,
+    robots=("r1", "r2"),
+    work=(3.0,),
+    time_limit=60.0,
+    speed=1000.0,
+    mission_id="dwell",
+    extra="",
+    robot_extra=None,
+) -> Path:
     """A small flat-terrain mission whose tasks are ``dwell`` tasks, one per entry of work.
 
     ``robot_extra`` maps a robot id to TOML lines added to its ``[[robots]]`` entry.
     """
-    lines = [f'''
+    lines = [
+        f'''
 [mission]
 id = "{mission_id}"
 seed = 3
@@ -87,20 +97,24 @@ phi = 100.0
 psi = 100.0
 lambda = 100.0
 {extra}
-''']
+'''
+    ]
     for i, r in enumerate(robots):
-        lines.append(f'[[robots]]\nid = "{r}"\nmodel = "atrv-mini"\n'
-                     f'start = [{1.0 + i}, 1.0, 0.0]\nbehaviors = ["dwell"]\n'
-                     + (robot_extra or {}).get(r, ""))
+        lines.append(
+            f'[[robots]]\nid = "{r}"\nmodel = "atrv-mini"\n'
+            f'start = [{1.0 + i}, 1.0, 0.0]\nbehaviors = ["dwell"]\n'
+            + (robot_extra or {}).get(r, "")
+        )
     for i, w in enumerate(work):
-        lines.append(f'[[tasks]]\nid = "job{i}"\nbehavior = "dwell"\nsite = [2.0, 2.0]\n'
-                     f'work = {w}\n')
+        lines.append(
+            f'[[tasks]]\nid = "job{i}"\nbehavior = "dwell"\nsite = [2.0, 2.0]\nwork = {w}\n'
+        )
     path = directory / f"{mission_id}.toml"
     path.write_text("\n".join(lines))
     return path
 
 
-SHORT_MISSION = '''
+SHORT_MISSION = """
 # Two robots, three trips, a minefield and a hidden rock; r2 is killed midway.
 [mission]
 id = "short"
@@ -176,7 +190,7 @@ goal = [17.0, 4.0, 0.0]
 id = "corner"
 behavior = "path_planner"
 goal = [17.0, 17.0, 0.0]
-'''
+"""
 
 
 @pytest.fixture(scope="session")
@@ -191,9 +205,24 @@ def recorded_run(tmp_path_factory):
     mission.write_text(SHORT_MISSION)
     out = root / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cams.cli", "run", str(mission), "--out", str(out), "--speed",
-         "max", "--kill", "r2@12", "--report"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        [
+            sys.executable,
+            "-m",
+            "cams.cli",
+            "run",
+            str(mission),
+            "--out",
+            str(out),
+            "--speed",
+            "max",
+            "--kill",
+            "r2@12",
+            "--report",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         printed, _ = proc.communicate(timeout=300)
     finally:
@@ -230,9 +259,14 @@ class Launch:
 
     def __init__(self, mission, out, *args, env=None):
         self.marker = str(mission)
-        self.proc = subprocess.Popen([*CAMS, "run", str(mission), "--out", str(out), *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     env={**os.environ, **(env or {})}, cwd=ROOT, text=True)
+        self.proc = subprocess.Popen(
+            [*CAMS, "run", str(mission), "--out", str(out), *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **(env or {})},
+            cwd=ROOT,
+            text=True,
+        )
         first = self.proc.stdout.readline()
         assert "recording to" in first, first
         self.endpoint = first.split(" on ")[1].split(";")[0]

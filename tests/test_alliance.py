@@ -7,23 +7,24 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cams.alliance import (
-    GIVE_UP,
-    RELEASED,
-    TAKEOVER,
-    YIELD,
-    Alliance,
-    TeammateActivity,
-)
-from cams.mission import AllianceParams, load_mission
-from cams.teamsim import SimTask, TeamSim
+from cams.config.mission import AllianceParams, load_mission
+from cams.team.alliance import GIVE_UP, RELEASED, TAKEOVER, YIELD, Alliance, TeammateActivity
+from cams.team.teamsim import SimTask, TeamSim
 
 TICK = 0.1
 
 
 def params(**kw):
-    base = dict(theta=10.0, delta_slow=0.1, delta_fast=2.0, phi=60.0, psi=30.0,
-                lambda_=300.0, rho=2.0, tau=3.0)
+    base = dict(
+        theta=10.0,
+        delta_slow=0.1,
+        delta_fast=2.0,
+        phi=60.0,
+        psi=30.0,
+        lambda_=300.0,
+        rho=2.0,
+        tau=3.0,
+    )
     base.update(kw)
     return AllianceParams(**base)
 
@@ -35,7 +36,7 @@ def run(engine, t0, t1, feedback=None, hear=()):
     out = []
     for n in range(n0, n1 + 1):
         now = n * TICK
-        for msg in (hear(now) if callable(hear) else ()):
+        for msg in hear(now) if callable(hear) else ():
             engine.hear(msg)
         out.append((now, engine.update(now, fb), engine.motivation))
     return out
@@ -46,6 +47,7 @@ def claim(robot, now, task="t", progress=0.0):
 
 
 # --- each factor alone -------------------------------------------------------------------
+
 
 def test_threshold_and_fast_impatience_alone():
     e = Alliance("r", {"t": params()})
@@ -186,6 +188,7 @@ def test_bad_input_is_a_clear_error():
 
 # --- teams -----------------------------------------------------------------------------
 
+
 def test_two_robots_one_task_first_to_theta_wins_other_resets_and_stands_by():
     sets = {"a": {"t": params(delta_fast=2.5)}, "b": {"t": params(delta_fast=2.0)}}
     out = TeamSim(sets, [SimTask("t", 20.0)], tick=TICK).run(40.0)
@@ -207,8 +210,9 @@ def test_silent_robot_is_taken_over_after_tau_plus_theta_over_delta_fast(livelin
     p = params(delta_slow=0.1, delta_fast=2.0, tau=3.0, rho=2.0, phi=1000.0)
     sets = {"a": {"t": params(delta_fast=5.0)}, "b": {"t": p}}
     t_fail = 30.0
-    out = TeamSim(sets, [SimTask("t", 100.0)], tick=TICK, fail_at={"a": t_fail},
-                  liveliness=liveliness).run(60.0)
+    out = TeamSim(
+        sets, [SimTask("t", 100.0)], tick=TICK, fail_at={"a": t_fail}, liveliness=liveliness
+    ).run(60.0)
     t_a = out.first_active("a", "t")
     t_b = out.first_active("b", "t")
     assert t_a == pytest.approx(2.0, abs=TICK + 1e-9) and t_b is not None
@@ -238,10 +242,10 @@ def test_no_progress_gives_up_after_lambda_and_a_teammate_takes_over():
 
 
 def test_after_takeover_progress_resumes_rather_than_restarting():
-    sets = {"a": {"t": params(delta_fast=5.0)},
-            "b": {"t": params(delta_slow=0.1, phi=1000.0)}}
-    out = TeamSim(sets, [SimTask("t", 50.0)], tick=TICK, fail_at={"a": 22.0},
-                  liveliness=True).run(100.0)
+    sets = {"a": {"t": params(delta_fast=5.0)}, "b": {"t": params(delta_slow=0.1, phi=1000.0)}}
+    out = TeamSim(sets, [SimTask("t", 50.0)], tick=TICK, fail_at={"a": 22.0}, liveliness=True).run(
+        100.0
+    )
     last_a = max((m for m in out.broadcasts if m.robot == "a"), key=lambda m: m.time)
     assert last_a.progress == pytest.approx(0.4, abs=0.02)
     t_b = out.first_active("b", "t")
@@ -257,8 +261,11 @@ def test_mixed_team_only_capable_robots_work_and_haul_follows_digging():
         "scout": {"survey": params(), "dig": params()},
         "hauler": {"haul": params()},
     }
-    tasks = [SimTask("survey", 10.0), SimTask("dig", 30.0, depends_on=("survey",)),
-             SimTask("haul", 20.0, source="dig")]
+    tasks = [
+        SimTask("survey", 10.0),
+        SimTask("dig", 30.0, depends_on=("survey",)),
+        SimTask("haul", 20.0, source="dig"),
+    ]
     out = TeamSim(sets, tasks, tick=TICK).run(200.0)
     for robot, robot_sets in sets.items():
         assert {j for _, j in out.active(robot)} - {None} <= set(robot_sets)
@@ -281,10 +288,15 @@ def test_mixed_team_only_capable_robots_work_and_haul_follows_digging():
 
 OPS = st.lists(
     st.one_of(
-        st.tuples(st.just("tick"), st.floats(0.0, 5.0), st.lists(st.booleans(), min_size=3,
-                                                                   max_size=3)),
-        st.tuples(st.just("hear"), st.sampled_from(["k1", "k2"]),
-                  st.sampled_from([None, "a", "b", "c"]), st.floats(0.0, 1.0)),
+        st.tuples(
+            st.just("tick"), st.floats(0.0, 5.0), st.lists(st.booleans(), min_size=3, max_size=3)
+        ),
+        st.tuples(
+            st.just("hear"),
+            st.sampled_from(["k1", "k2"]),
+            st.sampled_from([None, "a", "b", "c"]),
+            st.floats(0.0, 1.0),
+        ),
         st.tuples(st.just("lost"), st.sampled_from(["k1", "k2"])),
     ),
     max_size=60,
@@ -292,12 +304,18 @@ OPS = st.lists(
 
 
 @settings(max_examples=150, deadline=None)
-@given(ops=OPS, thetas=st.lists(st.floats(0.5, 20.0), min_size=3, max_size=3),
-       rates=st.lists(st.floats(0.0, 5.0), min_size=3, max_size=3),
-       psi=st.floats(0.5, 20.0), lam=st.floats(0.5, 40.0))
+@given(
+    ops=OPS,
+    thetas=st.lists(st.floats(0.5, 20.0), min_size=3, max_size=3),
+    rates=st.lists(st.floats(0.0, 5.0), min_size=3, max_size=3),
+    psi=st.floats(0.5, 20.0),
+    lam=st.floats(0.5, 40.0),
+)
 def test_property_at_most_one_active_set_and_it_is_over_threshold(ops, thetas, rates, psi, lam):
-    sets = {j: params(theta=th, delta_slow=r / 4, delta_fast=max(r, 0.1), psi=psi, lambda_=lam)
-            for j, th, r in zip("abc", thetas, rates, strict=True)}
+    sets = {
+        j: params(theta=th, delta_slow=r / 4, delta_fast=max(r, 0.1), psi=psi, lambda_=lam)
+        for j, th, r in zip("abc", thetas, rates, strict=True)
+    }
     e = Alliance("r", sets)
     now = 0.0
     for op in ops:
@@ -322,13 +340,15 @@ def test_property_at_most_one_active_set_and_it_is_over_threshold(ops, thetas, r
 
 
 @settings(max_examples=25, deadline=None)
-@given(deltas=st.lists(st.floats(0.5, 5.0), min_size=3, max_size=3),
-       fail=st.floats(1.0, 30.0))
+@given(deltas=st.lists(st.floats(0.5, 5.0), min_size=3, max_size=3), fail=st.floats(1.0, 30.0))
 def test_property_team_every_robot_one_set_at_a_time(deltas, fail):
-    sets = {f"r{i}": {"x": params(delta_fast=d), "y": params(delta_fast=d / 2)}
-            for i, d in enumerate(deltas)}
-    out = TeamSim(sets, [SimTask("x", 8.0), SimTask("y", 8.0)], tick=0.5,
-                  fail_at={"r0": fail}).run(300.0)
+    sets = {
+        f"r{i}": {"x": params(delta_fast=d), "y": params(delta_fast=d / 2)}
+        for i, d in enumerate(deltas)
+    }
+    out = TeamSim(sets, [SimTask("x", 8.0), SimTask("y", 8.0)], tick=0.5, fail_at={"r0": fail}).run(
+        300.0
+    )
     for m in out.trace:
         over = [j for j, v in m.motivations.items() if v > 0.0 and j != m.task]
         assert m.task is None or not over
@@ -377,5 +397,8 @@ def test_shipped_missions_engines_alone_finish_every_task_with_capable_robots(na
         assert {behavior[j] for j in worked} <= set(robot.behaviors)
         sets = Alliance.from_mission(mission, robot.id).sets
         assert set(sets) == {t.id for t in mission.tasks if t.behavior in robot.behaviors}
-        assert all(sets[t.id] == mission.alliance[robot.id][t.behavior] for t in mission.tasks
-                   if t.id in sets)
+        assert all(
+            sets[t.id] == mission.alliance[robot.id][t.behavior]
+            for t in mission.tasks
+            if t.id in sets
+        )

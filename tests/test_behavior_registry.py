@@ -12,8 +12,8 @@ import pytest
 
 from cams import cli
 from cams.behavior import Behavior, Status, UnknownBehavior, installed_behaviors, load_behavior
-from cams.mission import load_mission
-from cams.schema import ValidationError
+from cams.config.mission import load_mission
+from cams.config.schema import ValidationError
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = Path(__file__).resolve().parent / "plugin"
@@ -50,8 +50,9 @@ def _builds_offline():
 
 
 def _pip(*args):
-    return subprocess.run([sys.executable, "-m", "pip", *args], capture_output=True, text=True,
-                          check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "pip", *args], capture_output=True, text=True, check=False
+    )
 
 
 @pytest.fixture

@@ -12,10 +12,11 @@ from behaviors.path_planner import PathPlanner
 from behaviors.return_to_base import ReturnToBase
 from behaviors.survey import Survey
 from cams.behavior import Navigation, RobotHandle, Status, installed_behaviors, load_behavior
-from cams.mission import TaskSpec, load_mission
-from cams.navigation import Navigator
-from cams.sim import Body
-from cams.terrain import site_maps, terrain_from_mission
+from cams.config.mission import TaskSpec, load_mission
+from cams.motion.navigation import Navigator
+from cams.world.sim import Body
+from cams.world.site import site_maps
+from cams.world.terrain import terrain_from_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.05
@@ -29,7 +30,7 @@ class LineNavigator:
         self.robot, self.blocked, self.goal = robot, list(blocked), None
 
     def go_to(self, pose, goal, t):
-        for (bx, by, br) in self.blocked:
+        for bx, by, br in self.blocked:
             if math.dist(goal[:2], (bx, by)) < br:
                 raise ValueError(f"no path from {pose[:2]} to {goal[:2]}: goal is blocked")
         self.goal = tuple(goal)
@@ -98,7 +99,7 @@ class LineRobot(Robot):
 
 
 class BodyRobot(Robot):
-    """The real PP (cams.navigation.Navigator) on the prior map and the simulated body."""
+    """The real PP (cams.motion.navigation.Navigator) on the prior map and the simulated body."""
 
     def __init__(self, mission, robot_id, site):
         super().__init__(mission, robot_id)
@@ -145,8 +146,13 @@ def make(cls, mission, robot_id="scout1", **kw):
 
 
 def test_stock_behaviours_are_registered_and_the_handle_fits_the_protocol(mission):
-    names = {"path_planner": PathPlanner, "survey": Survey, "excavate": Excavate,
-             "haul": Haul, "return_to_base": ReturnToBase}
+    names = {
+        "path_planner": PathPlanner,
+        "survey": Survey,
+        "excavate": Excavate,
+        "haul": Haul,
+        "return_to_base": ReturnToBase,
+    }
     assert names.keys() <= installed_behaviors().keys()
     for name, cls in names.items():
         assert load_behavior(name) is cls and cls.name == name
@@ -192,8 +198,10 @@ def test_survey_visits_every_point_in_order_and_a_takeover_skips_visited_ones(mi
     b, robot = make(Survey, mission)
     results = run(b, robot, task)
     assert results[-1][1].status is Status.SUCCESS
-    visits = [min(range(len(robot.trail)), key=lambda i, p=p: math.dist(robot.trail[i][:2], p))
-              for p in points]
+    visits = [
+        min(range(len(robot.trail)), key=lambda i, p=p: math.dist(robot.trail[i][:2], p))
+        for p in points
+    ]
     assert visits == sorted(visits)
     assert all(math.dist(robot.trail[i][:2], p) < 0.1 for i, p in zip(visits, points, strict=True))
     # a teammate reported 2 of 3 points: go straight to the last one
@@ -255,12 +263,14 @@ def test_return_to_base_goes_to_the_start_pose_without_a_goal(mission):
 
 # --- on the real navigator and body ---------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def quickstart():
     mission = load_mission(ROOT / "missions" / "quickstart.toml")
     model = mission.model_of("scout1")
-    return mission, site_maps(mission, model, include_hidden=False,
-                              terrain=terrain_from_mission(mission))
+    return mission, site_maps(
+        mission, model, include_hidden=False, terrain=terrain_from_mission(mission)
+    )
 
 
 def _robot(quickstart, cls):

@@ -4,9 +4,9 @@ import time
 import msgpack
 import pytest
 
-from cams import messages
-from cams.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.messages import Clock, MalformedMessage, Progress
+from cams.net import messages
+from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.messages import Clock, MalformedMessage, Progress
 
 KEYS = Keys("t1")
 
@@ -75,8 +75,7 @@ def test_publish_subscribe_and_malformed_drop(pair, caplog):
     assert wait_for(hub, "progress").message == p1
     for garbage in (b"\xc1", msgpack.packb([1, 2]), msgpack.packb({"schema": 1, "robot": 3})):
         node.put_raw(KEYS.progress("dig"), garbage)
-    node.put(KEYS.progress("dig"), Progress(task="dig", t=0.2, robot="r1", progress=1.0,
-                                            done=True))
+    node.put(KEYS.progress("dig"), Progress(task="dig", t=0.2, robot="r1", progress=1.0, done=True))
     with caplog.at_level("WARNING", logger="cams.bus"):
         assert wait_for(hub, "progress").message.done
     assert hub.counters.dropped_malformed == 3
@@ -130,9 +129,17 @@ def test_readme_documents_every_key_and_payload_field():
         for f in fields(cls):
             assert f"`{f.name}`" in row, f"README row {cls.__name__} lacks field {f.name}"
     k = Keys("M")
-    for key in (k.state("<id>"), k.activity("<id>"), k.plan("<id>"), k.event("<id>"),
-                k.progress("<task-id>"), k.obstacles(), k.clock(),
-                k.control("<cmd>"), k.alive("<id>")):
+    for key in (
+        k.state("<id>"),
+        k.activity("<id>"),
+        k.plan("<id>"),
+        k.event("<id>"),
+        k.progress("<task-id>"),
+        k.obstacles(),
+        k.clock(),
+        k.control("<cmd>"),
+        k.alive("<id>"),
+    ):
         assert f"| `{key.removeprefix('cams/M/')}` |" in text
 
 
@@ -144,15 +151,24 @@ def test_codec_requires_the_version_and_writes_the_documented_map():
     documented = {"schema": messages.SCHEMA_VERSION, **asdict(p)}
     assert messages.encode(p) == msgpack.packb(documented, use_bin_type=True)
     fields_only = {k: v for k, v in documented.items() if k != "schema"}
-    for data, why in [(fields_only, "missing required field `schema`"),
-                      ({**documented, "schema": 0}, "expected schema version 1, found 0"),
-                      ({**documented, "schema": True}, "schema"),
-                      ({**documented, "t": float("-inf")}, "finite"),
-                      ({**documented, 7: 1}, "progress")]:
+    for data, why in [
+        (fields_only, "missing required field `schema`"),
+        ({**documented, "schema": 0}, "expected schema version 1, found 0"),
+        ({**documented, "schema": True}, "schema"),
+        ({**documented, "t": float("-inf")}, "finite"),
+        ({**documented, 7: 1}, "progress"),
+    ]:
         with pytest.raises(MalformedMessage, match=why):
             messages.decode("progress", msgpack.packb(data))
     # numpy's float64 is a float, as msgpack had it; other numpy scalars are refused
-    assert messages.decode("progress", messages.encode(
-        Progress(task="dig", t=np.float64(3.5), robot="r1", progress=0.25, done=False))) == p
+    assert (
+        messages.decode(
+            "progress",
+            messages.encode(
+                Progress(task="dig", t=np.float64(3.5), robot="r1", progress=0.25, done=False)
+            ),
+        )
+        == p
+    )
     with pytest.raises(TypeError, match="int64"):
         messages.encode(Progress(task="dig", t=np.int64(3), robot="r1", progress=0.0, done=False))

@@ -11,8 +11,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def cams_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cams.cli", *args],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "cams.cli", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_help_lists_commands_and_exit_codes():

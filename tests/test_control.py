@@ -5,24 +5,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cams.control import (
-    TrackingController,
-    body_velocity,
-    error_posture,
-    saturate,
-    sinc,
-    wheel_speeds,
-)
-from cams.robot_model import load_robot_model
-from cams.sim import Body
-from cams.trajectory import ARC, LINE, Segment, Trajectory, trajectory_from_path
+from cams.config.robot_model import load_robot_model
+from cams.motion.control import TrackingController, error_posture, saturate, sinc
+from cams.motion.segments import ARC, LINE, Segment
+from cams.motion.trajectory import Trajectory, trajectory_from_path
+from cams.world.kinematics import body_velocity, wheel_speeds
+from cams.world.sim import Body
 
 MODELS = {name: load_robot_model(f"robots/{name}.toml") for name in ("atrv-mini", "hauler")}
 ATRV = MODELS["atrv-mini"]
 SETTLED = (0.02, 0.02, math.radians(1.0))  # |x_e|, |y_e| < 2 cm, |theta_e| < 1 degree
 CORNERS = [(sx, sy, st * math.radians(60)) for sx in (1, -1) for sy in (1, -1) for st in (1, -1)]
-PERFECT = dict(wheel_radius_error=0.0, track_width_error=0.0, wheel_speed_noise=0.0,
-               pose_noise=0.0, slip=0.0)
+PERFECT = dict(
+    wheel_radius_error=0.0, track_width_error=0.0, wheel_speed_noise=0.0, pose_noise=0.0, slip=0.0
+)
 
 angles = st.floats(-10, 10)
 coords = st.floats(-100, 100)
@@ -45,16 +41,24 @@ def test_sinc_is_smooth_through_zero():
 
 
 @settings(max_examples=300)
-@given(v=st.floats(-50, 50), w=st.floats(-50, 50), pv=st.floats(-1, 1), pw=st.floats(-2, 2),
-       dt=st.floats(1e-4, 0.5))
+@given(
+    v=st.floats(-50, 50),
+    w=st.floats(-50, 50),
+    pv=st.floats(-1, 1),
+    pw=st.floats(-2, 2),
+    dt=st.floats(1e-4, 0.5),
+)
 def test_saturation_enforces_all_four_limits(v, w, pv, pw, dt):
     lim = ATRV.limits
     sv, sw = saturate(v, w, pv, pw, dt, lim)
     assert abs(sv) <= lim.v_max and abs(sw) <= lim.omega_max
     assert abs(sv - pv) <= lim.a_max * dt + 1e-12 and abs(sw - pw) <= lim.gamma_max * dt + 1e-12
-    feasible = (abs(v) <= lim.v_max and abs(w) <= lim.omega_max
-                and abs(v - pv) <= lim.a_max * dt - 1e-9
-                and abs(w - pw) <= lim.gamma_max * dt - 1e-9)
+    feasible = (
+        abs(v) <= lim.v_max
+        and abs(w) <= lim.omega_max
+        and abs(v - pv) <= lim.a_max * dt - 1e-9
+        and abs(w - pw) <= lim.gamma_max * dt - 1e-9
+    )
     if feasible:
         assert (sv, sw) == (v, w)  # a feasible command passes unchanged
     # the result lies on the step from the previous command toward the magnitude-scaled one,
@@ -105,9 +109,20 @@ def arc_trajectory(radius, sweep, v, a):
         t += 2 * length / (rows[-1].v + v1)
         s += length
         phi = s / radius
-        rows.append(Segment(len(rows), ARC, "path", (0.0, radius, radius, length / radius),
-                            radius * math.sin(phi), radius - radius * math.cos(phi), phi, v1,
-                            v1 / radius, t))
+        rows.append(
+            Segment(
+                len(rows),
+                ARC,
+                "path",
+                (0.0, radius, radius, length / radius),
+                radius * math.sin(phi),
+                radius - radius * math.cos(phi),
+                phi,
+                v1,
+                v1 / radius,
+                t,
+            )
+        )
     return Trajectory(rows)
 
 
@@ -117,8 +132,9 @@ def test_converges_from_large_initial_errors(name, shape):
     model = MODELS[name]
     vmax = model.limits.v_max
     if shape == "line":
-        tr = trajectory_from_path(np.array([[0.0, 0.0], [60.0 * vmax, 0.0]]), model,
-                                  start_theta=0.0)
+        tr = trajectory_from_path(
+            np.array([[0.0, 0.0], [60.0 * vmax, 0.0]]), model, start_theta=0.0
+        )
     else:
         tr = arc_trajectory(8.0, 1.5 * math.pi, 0.7 * vmax, 0.8 * model.limits.a_max)
     for offset in CORNERS:
@@ -136,8 +152,17 @@ def test_rms_lateral_error_bounded_under_model_errors_and_noise(name):
     tr = trajectory_from_path(pts, model, start_theta=0.0)
     c2, d = model.tracking.c2, model.geometry.track_width
     for left, right in [(0.05, -0.05), (-0.05, 0.05), (0.05, 0.05), (-0.05, -0.05)]:
-        err = track(model, tr, (0.0, 0.0, 0.0), seed=3, wheel_radius_error=(left, right),
-                    track_width_error=0.03, wheel_speed_noise=0.05, pose_noise=0.005, slip=0.0)
+        err = track(
+            model,
+            tr,
+            (0.0, 0.0, 0.0),
+            seed=3,
+            wheel_radius_error=(left, right),
+            track_width_error=0.03,
+            wheel_speed_noise=0.05,
+            pose_noise=0.005,
+            slip=0.0,
+        )
         # Unequal wheels turn at (e_R - e_L) v / d_w while commanded straight; the law has
         # no integral term, so it settles where c2 v y_e cancels that:
         # y_ss = |e_R - e_L| / (c2 d_w).

@@ -5,15 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cams.planning import (
-    DStarLite,
-    NoPath,
-    astar,
-    changed_cells,
-    edge_costs_from_nodes,
-    forbid,
-)
-from cams.terrain import fractal_relief
+from cams.planning import DStarLite, NoPath, astar, changed_cells, edge_costs_from_nodes, forbid
+from cams.world.terrain import fractal_relief
 
 
 def _change(rng: np.random.Generator, node: np.ndarray, base: np.ndarray) -> np.ndarray:
@@ -136,7 +129,7 @@ def test_replans_on_even_ground_with_tied_keys_equal_fresh_astar(seed):
     for _ in range(25):
         rock = np.zeros(shape, bool)
         r, c = int(rng.integers(4, 28)), int(rng.integers(30, 40))
-        rock[r - 1:r + 2, c - 1:c + 2] = True
+        rock[r - 1 : r + 2, c - 1 : c + 2] = True
         rock[planner.start] = rock[goal] = False
         edges = edges.copy()
         planner.update(edges, forbid(edges, rock))

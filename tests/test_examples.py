@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from cams.mission import load_mission
+from cams.config.mission import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = sorted((ROOT / "missions").glob("*.toml"))

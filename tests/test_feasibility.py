@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cams.feasibility import check_feasible
-from cams.mission import load_mission
-from cams.schema import ValidationError
+from cams.config.mission import load_mission
+from cams.config.schema import ValidationError
+from cams.world.feasibility import check_feasible
 
 REPO = Path(__file__).resolve().parents[1]
 QUICKSTART = (REPO / "missions" / "quickstart.toml").read_text()
@@ -55,15 +55,21 @@ def test_challenging_terrain_is_named(tmp_path):
     text = text.replace("site = [26.0, 4.0]", "site = [20.0, 4.0]", 1)
     with pytest.raises(ValidationError) as err:
         check_feasible(load_mission(mission_with(tmp_path, text)))
-    assert any(": tasks[1].site: " in p and "challenging terrain" in p
-               for p in err.value.problems), err.value.problems
+    assert any(
+        ": tasks[1].site: " in p and "challenging terrain" in p for p in err.value.problems
+    ), err.value.problems
 
 
 def test_cams_validate_exits_2_on_infeasible_mission(tmp_path):
-    path = mission_with(tmp_path, QUICKSTART.replace("start = [3.0, 6.0, 0.0]",
-                                                     "start = [16.0, 16.0, 0.0]"))
-    out = subprocess.run([sys.executable, "-m", "cams.cli", "validate", str(path)],
-                         capture_output=True, text=True, timeout=300)
+    path = mission_with(
+        tmp_path, QUICKSTART.replace("start = [3.0, 6.0, 0.0]", "start = [16.0, 16.0, 0.0]")
+    )
+    out = subprocess.run(
+        [sys.executable, "-m", "cams.cli", "validate", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 2
     assert "robots[1].start: lies in forbidden space" in out.stderr
     assert "Traceback" not in out.stderr
@@ -84,10 +90,13 @@ def test_task_nobody_can_reach_is_named(tmp_path):
     with pytest.raises(ValidationError) as err:
         check_feasible(load_mission(mission_with(tmp_path, text)))
     problems = err.value.problems
-    assert any(": tasks[1].site: " in p and "no robot that can do the task can reach it" in p
-               for p in problems), problems
-    assert any(": robots[0].start: " in p and "walled off" in p and "dig-pit (site)" in p
-               for p in problems), problems
+    assert any(
+        ": tasks[1].site: " in p and "no robot that can do the task can reach it" in p
+        for p in problems
+    ), problems
+    assert any(
+        ": robots[0].start: " in p and "walled off" in p and "dig-pit (site)" in p for p in problems
+    ), problems
 
 
 def test_robot_walled_off_from_its_tasks_is_named(tmp_path):
@@ -99,7 +108,8 @@ def test_robot_walled_off_from_its_tasks_is_named(tmp_path):
         check_feasible(load_mission(mission_with(tmp_path, text)))
     problems = err.value.problems
     assert [p for p in problems if ": robots[1].start: " in p and "walled off" in p] and all(
-        ": robots[1].start: " in p for p in problems), problems
+        ": robots[1].start: " in p for p in problems
+    ), problems
 
 
 def test_everything_on_the_robots_side_of_the_wall_is_feasible(tmp_path):

@@ -6,21 +6,43 @@ import time
 import pytest
 from conftest import dwell_mission
 
-from cams.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
-from cams.live import LiveView
-from cams.messages import Control, Progress, State
-from cams.mission import load_mission
+from cams.config.mission import load_mission
+from cams.net.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
+from cams.net.messages import Control, Progress, State
+from cams.runtime.live import LiveView
 
 
 def state(robot, t, v=0.5, task="job0"):
-    return State(robot=robot, tick=round(t * 10), t=t, pose=[1.0, 1.0, 0.0], v=v, omega=0.0,
-                 wheels=[4.0, 4.0], distance=t * v, energy=10.0 * t, clearance=1.0, task=task,
-                 replans=0, takeovers=0, team_sent=0, sent=0, received=0, dropped=0)
+    return State(
+        robot=robot,
+        tick=round(t * 10),
+        t=t,
+        pose=[1.0, 1.0, 0.0],
+        v=v,
+        omega=0.0,
+        wheels=[4.0, 4.0],
+        distance=t * v,
+        energy=10.0 * t,
+        clearance=1.0,
+        task=task,
+        replans=0,
+        takeovers=0,
+        team_sent=0,
+        sent=0,
+        received=0,
+        dropped=0,
+    )
 
 
 def inbound(kind, message=None, ident=None, alive=None):
-    return Inbound(key=f"cams/dwell/{kind}", kind=kind, ident=ident, message=message,
-                   received=time.time(), alive=alive)
+    return Inbound(
+        key=f"cams/dwell/{kind}",
+        kind=kind,
+        ident=ident,
+        message=message,
+        received=time.time(),
+        alive=alive,
+    )
 
 
 class FakeClock:
@@ -58,8 +80,9 @@ def test_terminal_view_redraws_in_place_and_is_throttled(tmp_path, plugin_path):
     assert view.period == 0.25
     view.feed(inbound("alive", ident="r1", alive=True))
     view.feed(inbound("state", state("r1", 2.0, v=0.42)))
-    view.feed(inbound("progress", Progress(task="job0", t=2.0, robot="r1", progress=0.4,
-                                           done=False)))
+    view.feed(
+        inbound("progress", Progress(task="job0", t=2.0, robot="r1", progress=0.4, done=False))
+    )
     assert view.refresh()
     first = out.getvalue()
     height = 1 + len(mission.robots) + len(mission.tasks)
@@ -72,7 +95,7 @@ def test_terminal_view_redraws_in_place_and_is_throttled(tmp_path, plugin_path):
     assert not view.refresh()  # within the period: nothing drawn
     clock.now += 0.2
     assert view.refresh()
-    second = out.getvalue()[len(first):]
+    second = out.getvalue()[len(first) :]
     assert second.startswith(f"\x1b[{height}F")  # back to the top of the block
     assert "t =      7.0 s" in second and "50.0x real time" in second  # 5 s in 0.1 s
     before = len(out.getvalue())
@@ -92,8 +115,9 @@ def test_death_and_the_end_of_the_mission(tmp_path, plugin_path):
     view.feed(inbound("state", state("r2", 3.0)))
     view.feed(inbound("alive", ident="r2", alive=False))  # killed mid-mission
     view.feed(inbound("state", state("r1", 9.0)))
-    view.feed(inbound("control", Control(sender="control", t=9.0, reason="succeeded: done"),
-                      ident="end"))
+    view.feed(
+        inbound("control", Control(sender="control", t=9.0, reason="succeeded: done"), ident="end")
+    )
     view.feed(inbound("alive", ident="r1", alive=False))  # left after control/end
     view.close()
     lines = out.getvalue().splitlines()

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cams.mission import load_mission
-from cams.schema import ValidationError
+from cams.config.mission import load_mission
+from cams.config.schema import ValidationError
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -97,13 +97,14 @@ def test_base_mission_is_valid(tmp_path):
 
 
 def test_message_names_file_and_key_path(tmp_path):
-    problems = problems_of(tmp_path, BASE.replace('seed = 3', 'seed = "three"'))
-    assert problems == [f"{tmp_path / 'm.toml'}: mission.seed: expected an integer, "
-                        "found a string 'three'"]
+    problems = problems_of(tmp_path, BASE.replace("seed = 3", 'seed = "three"'))
+    assert problems == [
+        f"{tmp_path / 'm.toml'}: mission.seed: expected an integer, found a string 'three'"
+    ]
 
 
 def test_every_problem_is_reported_at_once(tmp_path):
-    text = BASE.replace('seed = 3', 'seed = -1').replace('alpha1 = 1.0', 'alpha1 = -2.0')
+    text = BASE.replace("seed = 3", "seed = -1").replace("alpha1 = 1.0", "alpha1 = -2.0")
     text = text.replace('model = "hauler"', 'model = "tractor"')
     problems = problems_of(tmp_path, text)
     assert_problem(problems, "mission.seed", ">= 0")
@@ -112,7 +113,7 @@ def test_every_problem_is_reported_at_once(tmp_path):
 
 
 def test_unknown_key(tmp_path):
-    problems = problems_of(tmp_path, BASE.replace('[planner]', '[planner]\nbeta = 3'))
+    problems = problems_of(tmp_path, BASE.replace("[planner]", "[planner]\nbeta = 3"))
     assert_problem(problems, "planner.beta", "unknown key", "alpha1")
 
 
@@ -122,12 +123,12 @@ def test_unknown_table(tmp_path):
 
 
 def test_unknown_key_in_nested_entry(tmp_path):
-    text = BASE.replace('radius = 2.0', 'radius = 2.0\nradious = 2.0')
+    text = BASE.replace("radius = 2.0", "radius = 2.0\nradious = 2.0")
     assert_problem(problems_of(tmp_path, text), "prohibited[0].radious", "unknown key")
 
 
 def test_wrong_types(tmp_path):
-    text = BASE.replace('start = [1.0, 1.0, 0.0]', 'start = "home"')
+    text = BASE.replace("start = [1.0, 1.0, 0.0]", 'start = "home"')
     text = text.replace('behaviors = ["haul"]', 'behaviors = "haul"')
     problems = problems_of(tmp_path, text)
     assert_problem(problems, "robots[0].start", "expected an array", "string")
@@ -135,12 +136,12 @@ def test_wrong_types(tmp_path):
 
 
 def test_wrong_length(tmp_path):
-    text = BASE.replace('start = [1.0, 1.0, 0.0]', 'start = [1.0, 1.0]')
+    text = BASE.replace("start = [1.0, 1.0, 0.0]", "start = [1.0, 1.0]")
     assert_problem(problems_of(tmp_path, text), "robots[0].start", "3 values", "found 2")
 
 
 def test_boolean_is_not_a_number(tmp_path):
-    text = BASE.replace('alpha1 = 1.0', 'alpha1 = true')
+    text = BASE.replace("alpha1 = 1.0", "alpha1 = true")
     assert_problem(problems_of(tmp_path, text), "planner.alpha1", "number", "boolean")
 
 
@@ -202,8 +203,10 @@ def test_task_behaviour_no_robot_offers(tmp_path):
 
 
 def test_dependency_cycle(tmp_path):
-    text = BASE.replace('points = [[5.0, 5.0], [20.0, 15.0]]',
-                        'points = [[5.0, 5.0], [20.0, 15.0]]\ndepends_on = ["carry"]')
+    text = BASE.replace(
+        "points = [[5.0, 5.0], [20.0, 15.0]]",
+        'points = [[5.0, 5.0], [20.0, 15.0]]\ndepends_on = ["carry"]',
+    )
     text = text.replace('source = "dig"', 'source = "dig"\ndepends_on = ["dig"]')
     problems = problems_of(tmp_path, text)
     assert_problem(problems, "tasks[0].depends_on", "cycle", "look -> carry -> dig -> look")
@@ -217,7 +220,7 @@ def test_self_dependency_and_unknown_dependency(tmp_path):
 
 
 def test_start_pose_outside_terrain(tmp_path):
-    text = BASE.replace('start = [2.0, 1.0, 0.0]', 'start = [200.0, 1.0, 0.0]')
+    text = BASE.replace("start = [2.0, 1.0, 0.0]", "start = [200.0, 1.0, 0.0]")
     assert_problem(problems_of(tmp_path, text), "robots[1].start", "on the terrain", "29.5")
 
 
@@ -235,7 +238,7 @@ def test_task_sites_outside_terrain(tmp_path, old, new, key_path):
 
 
 def test_zone_shape_rules(tmp_path):
-    text = BASE.replace('center = [10.0, 10.0]\nradius = 2.0', 'points = [[1.0, 1.0]]')
+    text = BASE.replace("center = [10.0, 10.0]\nradius = 2.0", "points = [[1.0, 1.0]]")
     problems = problems_of(tmp_path, text)
     assert_problem(problems, "prohibited[0]", "circle needs")
     text = BASE.replace('shape = "circle"', 'shape = "polygon"')
@@ -243,17 +246,20 @@ def test_zone_shape_rules(tmp_path):
 
 
 def test_alliance_override_validated(tmp_path):
-    text = BASE.replace('behaviors = ["haul"]',
-                        'behaviors = ["haul"]\n[robots.alliance.haul]\ntheta = -1.0\n'
-                        '[robots.alliance.survey]\ntheta = 3.0')
+    text = BASE.replace(
+        'behaviors = ["haul"]',
+        'behaviors = ["haul"]\n[robots.alliance.haul]\ntheta = -1.0\n'
+        "[robots.alliance.survey]\ntheta = 3.0",
+    )
     problems = problems_of(tmp_path, text)
     assert_problem(problems, "robots[1].alliance.haul.theta", "> 0")
     assert_problem(problems, "robots[1].alliance.survey", "does not list")
 
 
 def test_alliance_override_merges_with_defaults(tmp_path):
-    text = BASE.replace('behaviors = ["haul"]',
-                        'behaviors = ["haul"]\n[robots.alliance.haul]\nphi = 9.0')
+    text = BASE.replace(
+        'behaviors = ["haul"]', 'behaviors = ["haul"]\n[robots.alliance.haul]\nphi = 9.0'
+    )
     mission = load_mission(write(tmp_path, text))
     assert mission.alliance["r2"]["haul"].phi == 9.0
     assert mission.alliance["r2"]["haul"].theta == 5.0
@@ -277,8 +283,9 @@ def test_terrain_file_checks(tmp_path):
 
 def test_npz_resolution_comes_from_file(tmp_path):
     np.savez(tmp_path / "ground.npz", elevation=np.zeros((21, 11)), resolution=2.0)
-    text = BASE.replace('generator = "flat"\nsize = [40, 60]\nresolution = 0.5',
-                        'file = "ground.npz"').replace("[25.0, 15.0]", "[15.0, 15.0]")
+    text = BASE.replace(
+        'generator = "flat"\nsize = [40, 60]\nresolution = 0.5', 'file = "ground.npz"'
+    ).replace("[25.0, 15.0]", "[15.0, 15.0]")
     assert load_mission(write(tmp_path, text)).extent == (0.0, 0.0, 20.0, 40.0)
     np.savez(tmp_path / "ground.npz", elevation=np.zeros((21, 11)), resolution=-1.0)
     assert_problem(problems_of(tmp_path, text), "terrain.file", "resolution > 0")

@@ -5,23 +5,46 @@ import time
 import pytest
 from conftest import dwell_mission
 
-from cams.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.messages import Clock, Control, Progress, State
-from cams.mission import load_mission
-from cams.mission_control import MissionControl
-from cams.record import read_recording
+from cams.config.mission import load_mission
+from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.messages import Clock, Control, Progress, State
+from cams.net.record import read_recording
+from cams.runtime.mission_control import MissionControl
 
 SUMMARY_KEYS = {"mission", "result", "sim_time", "tasks", "robots", "messages"}
 TASK_KEYS = {"id", "behavior", "done", "progress", "done_by", "started", "finished", "holders"}
-ROBOT_KEYS = {"id", "alive", "distance", "energy", "replans", "takeovers", "final_pose",
-              "min_clearance"}
+ROBOT_KEYS = {
+    "id",
+    "alive",
+    "distance",
+    "energy",
+    "replans",
+    "takeovers",
+    "final_pose",
+    "min_clearance",
+}
 
 
 def state(robot, t, tick):
-    return State(robot=robot, tick=tick, t=t, pose=[1.0, 2.0, 0.0], v=0.0, omega=0.0,
-                 wheels=[0.0, 0.0],
-                 distance=t, energy=10 * t, clearance=5.0 - t, task=None, replans=0,
-                 takeovers=0, team_sent=0, sent=1, received=2, dropped=0)
+    return State(
+        robot=robot,
+        tick=tick,
+        t=t,
+        pose=[1.0, 2.0, 0.0],
+        v=0.0,
+        omega=0.0,
+        wheels=[0.0, 0.0],
+        distance=t,
+        energy=10 * t,
+        clearance=5.0 - t,
+        task=None,
+        replans=0,
+        takeovers=0,
+        team_sent=0,
+        sent=1,
+        received=2,
+        dropped=0,
+    )
 
 
 @pytest.fixture
@@ -86,8 +109,10 @@ def test_lockstep_ledger_and_summary(tmp_path, control_run):
         seen[r].append(clock.tick)
         if r == "r1":
             p = min(1.0, clock.tick / 10)
-            bus.put(keys.progress("job0"), Progress(task="job0", t=clock.t, robot=r,
-                                                    progress=p, done=p >= 1.0))
+            bus.put(
+                keys.progress("job0"),
+                Progress(task="job0", t=clock.t, robot=r, progress=p, done=p >= 1.0),
+            )
 
     serve(buses, keys, behave, until=lambda: not thread.is_alive())
     thread.join(30)

@@ -11,11 +11,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 from test_control import CORNERS, PERFECT, settle_index, track  # noqa: E402
 
 from cams.cli import EXIT_INVALID, EXIT_OK, EXIT_UNREACHABLE, main  # noqa: E402
-from cams.mission import load_mission  # noqa: E402
-from cams.navigation import Navigator, NoPath  # noqa: E402
-from cams.sim import Body  # noqa: E402
-from cams.terrain import site_maps, terrain_from_mission  # noqa: E402
-from cams.trajectory import Trajectory  # noqa: E402
+from cams.config.mission import load_mission  # noqa: E402
+from cams.motion.navigation import Navigator, NoPath  # noqa: E402
+from cams.motion.trajectory import Trajectory  # noqa: E402
+from cams.world.sim import Body  # noqa: E402
+from cams.world.site import site_maps  # noqa: E402
+from cams.world.terrain import terrain_from_mission  # noqa: E402
 
 MISSION = """
 [mission]
@@ -155,8 +156,20 @@ def read_csv(path):
 
 def test_cams_plan_writes_consistent_files(mission, tmp_path, capsys):
     out = tmp_path / "out"
-    code = main(["plan", str(mission), "--robot", "scout", "--to", "27,15,1.5",
-                 "--initial-error", "0.3,-0.2,0.2", "--out", str(out)])
+    code = main(
+        [
+            "plan",
+            str(mission),
+            "--robot",
+            "scout",
+            "--to",
+            "27,15,1.5",
+            "--initial-error",
+            "0.3,-0.2,0.2",
+            "--out",
+            str(out),
+        ]
+    )
     printed = capsys.readouterr().out
     assert code == EXIT_OK
     for word in ("m in", "energy", "final error", "RMS lateral error"):
@@ -175,8 +188,19 @@ def test_cams_plan_writes_consistent_files(mission, tmp_path, capsys):
     assert samples[-1, 0] == pytest.approx(traj.t_end, abs=0.01)
     assert np.array_equal(samples[:, 1:], traj.samples(samples[:, 0]))
     header, run = read_csv(out / "tracking.csv")
-    assert header == ["t", "x", "y", "theta", "v", "omega", "wheel_left", "wheel_right",
-                      "x_e", "y_e", "theta_e"]
+    assert header == [
+        "t",
+        "x",
+        "y",
+        "theta",
+        "v",
+        "omega",
+        "wheel_left",
+        "wheel_right",
+        "x_e",
+        "y_e",
+        "theta_e",
+    ]
     assert np.allclose(np.diff(run[:, 0]), 1.0 / 50.0)
     assert np.allclose(run[0, 1:4], (3.3, 14.8, 0.2), atol=0.05)
     assert np.hypot(*run[-1, 8:10]) < 0.05 and abs(run[-1, 10]) < math.radians(3)
@@ -185,8 +209,10 @@ def test_cams_plan_writes_consistent_files(mission, tmp_path, capsys):
 
 def test_convergence_on_a_planned_path(mission, tmp_path):
     out = tmp_path / "out"
-    assert main(["plan", str(mission), "--robot", "scout", "--to", "27,22", "--out",
-                 str(out)]) == EXIT_OK
+    assert (
+        main(["plan", str(mission), "--robot", "scout", "--to", "27,22", "--out", str(out)])
+        == EXIT_OK
+    )
     traj = Trajectory.from_csv((out / "trajectory.csv").read_text())
     model = load_mission(mission).model_of("scout")
     for offset in CORNERS:
@@ -196,13 +222,14 @@ def test_convergence_on_a_planned_path(mission, tmp_path):
 
 
 def test_cams_plan_unreachable_and_bad_input(mission, tmp_path, capsys):
-    code = main(["plan", str(mission), "--robot", "scout", "--to", "15,15", "--out",
-                 str(tmp_path)])
+    code = main(["plan", str(mission), "--robot", "scout", "--to", "15,15", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == EXIT_UNREACHABLE and "unreachable" in err and "(15, 15)" in err
     assert "forbidden" in err and "Traceback" not in err
-    assert main(["plan", str(mission), "--robot", "scout", "--to", "99,1", "--out",
-                 str(tmp_path)]) == EXIT_INVALID
+    assert (
+        main(["plan", str(mission), "--robot", "scout", "--to", "99,1", "--out", str(tmp_path)])
+        == EXIT_INVALID
+    )
     assert "off the terrain" in capsys.readouterr().err
     assert main(["plan", str(mission), "--robot", "ghost", "--to", "9,1"]) == EXIT_INVALID
     assert "no robot 'ghost'" in capsys.readouterr().err

@@ -44,8 +44,9 @@ def namespaces():
         for step in steps:
             done = ip(*step)
             if done.returncode != 0:
-                pytest.skip(f"cannot wire the namespaces (ip {' '.join(step)}): "
-                            f"{done.stderr.strip()}")
+                pytest.skip(
+                    f"cannot wire the namespaces (ip {' '.join(step)}): {done.stderr.strip()}"
+                )
         yield a, b, f"{net}.1"
     finally:
         ip("netns", "del", a)  # deleting a namespace removes its end of the veth pair
@@ -61,15 +62,53 @@ def test_control_and_robots_in_separate_namespaces(tmp_path, namespaces, child_e
     cams = [sys.executable, "-m", "cams.cli"]
     procs = []
     try:
-        procs.append(subprocess.Popen(
-            ["ip", "netns", "exec", ns_control, *cams, "control", "--mission", str(mission),
-             "--listen", endpoint, "--out", str(out), "--speed", "max"], env=env,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+        procs.append(
+            subprocess.Popen(
+                [
+                    "ip",
+                    "netns",
+                    "exec",
+                    ns_control,
+                    *cams,
+                    "control",
+                    "--mission",
+                    str(mission),
+                    "--listen",
+                    endpoint,
+                    "--out",
+                    str(out),
+                    "--speed",
+                    "max",
+                ],
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+        )
         for r in ("r1", "r2"):
-            procs.append(subprocess.Popen(
-                ["ip", "netns", "exec", ns_robots, *cams, "robot", "--mission", str(mission),
-                 "--id", r, "--connect", endpoint], env=env,
-                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        "ip",
+                        "netns",
+                        "exec",
+                        ns_robots,
+                        *cams,
+                        "robot",
+                        "--mission",
+                        str(mission),
+                        "--id",
+                        r,
+                        "--connect",
+                        endpoint,
+                    ],
+                    env=env,
+                    stdout=subprocess.PIPE,
+                    stderr=subprocess.STDOUT,
+                    text=True,
+                )
+            )
         control_out, _ = procs[0].communicate(timeout=180)
         assert procs[0].returncode == 0, control_out
         for p in procs[1:]:

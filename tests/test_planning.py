@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from skimage.graph import MCP_Geometric
 
-from cams import search_kernels
-from cams.mission import MarsParams, PlannerSpec, Zone
+from cams.config.mission import MarsParams, PlannerSpec, Zone
+from cams.config.robot_model import load_robot_model
 from cams.planning import (
     BUCKET_SLACK,
     DIRECTIONS,
@@ -23,11 +23,12 @@ from cams.planning import (
     plan_on_site,
     site_edge_costs,
 )
-from cams.robot_model import load_robot_model
-from cams.terrain import Terrain, fractal_relief, generate_mars, make_site_maps
+from cams.planning import kernels as search_kernels
+from cams.world.site import make_site_maps
+from cams.world.terrain import Terrain, fractal_relief, generate_mars
 
 REPO = Path(__file__).resolve().parents[1]
-MOVINGAI = REPO.parent / "shared" / "benchmarks" / "movingai"
+MOVINGAI = Path(__file__).resolve().parent / "data" / "movingai"  # MIT, see its LICENSE-hog2.txt
 ROBOT = load_robot_model(REPO / "robots" / "atrv-mini.toml")
 
 
@@ -52,7 +53,8 @@ def assert_valid_path(edge_cost, path, start, goal):
 def test_directions_are_the_8_moves_with_reverse_at_7_minus_d():
     assert DIRECTIONS.shape == (8, 2)
     assert {tuple(d) for d in DIRECTIONS} == {(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)} - {
-        (0, 0)}
+        (0, 0)
+    }
     assert np.array_equal(DIRECTIONS[::-1], -DIRECTIONS)
     assert np.allclose(STEP_LENGTHS, np.hypot(*DIRECTIONS.T))
 
@@ -65,8 +67,9 @@ def test_mcp_geometric_convention_matches_a_hand_computation():
     square = np.array([[1.0, 9.0], [9.0, 3.0]])
     hand = np.sqrt(2.0) * (1.0 + 3.0) / 2
     assert mcp_cost(square, (0, 0), (1, 1)) == pytest.approx(hand, rel=1e-15)
-    assert astar(edge_costs_from_nodes(square), (0, 0), (1, 1)).cost == pytest.approx(hand,
-                                                                                      rel=1e-15)
+    assert astar(edge_costs_from_nodes(square), (0, 0), (1, 1)).cost == pytest.approx(
+        hand, rel=1e-15
+    )
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -99,7 +102,8 @@ def test_the_binary_heap_takes_over_where_buckets_cannot(case):
         assert scale == 0.0
     else:
         _, total, _ = search_kernels.astar_buckets(
-            edges, 0, 39 * 50 + 49, scale * (1 - BUCKET_SLACK), scale * BUCKET_SLACK)
+            edges, 0, 39 * 50 + 49, scale * (1 - BUCKET_SLACK), scale * BUCKET_SLACK
+        )
         assert total == search_kernels.OVERFLOW
     for goal in [(39, 49), (0, 49), (20, 0)]:
         path = astar(edges, (0, 0), goal)
@@ -126,7 +130,7 @@ def test_corner_cutting_rule():
 def _movingai(name: str):
     lines = (MOVINGAI / name).read_text().splitlines()
     height = int(lines[1].split()[1])
-    grid = np.array([list(row) for row in lines[4:4 + height]])
+    grid = np.array([list(row) for row in lines[4 : 4 + height]])
     node = np.where(np.isin(grid, [".", "G", "S"]), 1.0, np.inf)
     scenarios = []
     for line in (MOVINGAI / f"{name}.scen").read_text().splitlines()[1:]:
@@ -137,8 +141,6 @@ def _movingai(name: str):
     return node, scenarios
 
 
-@pytest.mark.skipif(not MOVINGAI.is_dir(), reason=f"Moving AI benchmarks not found at {MOVINGAI} "
-                    "(expected a copy of shared/ beside the repository)")
 @pytest.mark.parametrize("name", ["arena.map", "Berlin_0_256.map"])
 def test_every_movingai_scenario_matches_its_optimum(name):
     node, scenarios = _movingai(name)
@@ -194,8 +196,12 @@ def test_forbid_matches_rebuilding_from_blocked_nodes():
         changed = forbid(edges, mask, corner_cutting)
         expected = edge_costs_from_nodes(np.where(mask, np.inf, node), corner_cutting)
         assert np.array_equal(edges, expected)
-        differs = {tuple(c) for c in np.argwhere(
-            np.any(edge_costs_from_nodes(node, corner_cutting) != expected, axis=0))}
+        differs = {
+            tuple(c)
+            for c in np.argwhere(
+                np.any(edge_costs_from_nodes(node, corner_cutting) != expected, axis=0)
+            )
+        }
         assert differs <= {tuple(c) for c in changed}
 
 
@@ -218,8 +224,11 @@ def test_terrain_cost_is_alpha2_distance_on_flat_ground_and_uphill_costs_more():
     assert edges[west, 3, 4] == pytest.approx(np.hypot(0.5, 0.1), rel=1e-12)
     # A pluggable energy model: one joule per metre of climb, nothing downhill.
     climb = edge_costs_from_terrain(
-        tilted, ROBOT, PlannerSpec(alpha1=1.0, alpha2=0.0, tau=0.0),
-        energy=lambda phi, k, length: np.maximum(k, 0) * length / np.sqrt(1 + k * k))
+        tilted,
+        ROBOT,
+        PlannerSpec(alpha1=1.0, alpha2=0.0, tau=0.0),
+        energy=lambda phi, k, length: np.maximum(k, 0) * length / np.sqrt(1 + k * k),
+    )
     assert climb[east, 3, 3] == pytest.approx(0.1) and climb[west, 3, 4] == 0.0
 
 
@@ -240,14 +249,16 @@ def test_plan_on_site_stays_in_free_space_and_names_points_in_metres():
     site = make_site_maps(terrain, ROBOT, weights, [mines], include_hidden=False)
     path = plan_on_site(site, ROBOT, weights, (3.0, 3.0), (26.0, 26.0))
     assert not site.forbidden[path.cells[:, 0], path.cells[:, 1]].any()
-    edges = edge_costs_from_terrain(site.terrain, ROBOT, weights, roughness=site.roughness,
-                                    forbidden=site.forbidden)
+    edges = edge_costs_from_terrain(
+        site.terrain, ROBOT, weights, roughness=site.roughness, forbidden=site.forbidden
+    )
     shared = site_edge_costs(site, ROBOT, weights)
     assert np.array_equal(shared, edges) and site_edge_costs(site, ROBOT, weights) is shared
     with pytest.raises(ValueError, match="read-only"):
         forbid(shared, site.forbidden)
-    assert_valid_path(edges, path, site.terrain.world_to_cell(3.0, 3.0),
-                      site.terrain.world_to_cell(26.0, 26.0))
+    assert_valid_path(
+        edges, path, site.terrain.world_to_cell(3.0, 3.0), site.terrain.world_to_cell(26.0, 26.0)
+    )
     with pytest.raises(NoPath, match=r"from \(3, 3\) m, cell \(6, 6\) to \(16, 16\) m"):
         plan_on_site(site, ROBOT, weights, (3.0, 3.0), (16.0, 16.0))  # inside the minefield
 

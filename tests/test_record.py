@@ -2,11 +2,11 @@ import time
 
 import msgpack
 
-from cams import messages
-from cams.bus import Bus, BusConfig, Keys, free_endpoint
 from cams.cli import main
-from cams.messages import Progress
-from cams.record import Recorder, read_meta, read_recording, republish
+from cams.net import messages
+from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.messages import Progress
+from cams.net.record import Recorder, read_meta, read_recording, republish
 
 KEYS = Keys("rec")
 
@@ -32,7 +32,8 @@ def test_recording_is_lossless_and_survives_a_torn_tail(tmp_path):
     records = list(read_recording(tmp_path))
     assert len(records) == 12
     assert [messages.decode("progress", r.payload) for r in records[:10]] == [
-        progress(i) for i in range(1, 11)]
+        progress(i) for i in range(1, 11)
+    ]
     assert (records[10].payload, records[10].alive) == (None, False)
     assert records[11].payload == b"\xc1garbage"  # malformed payloads are kept too
     rec.write_meta(result="succeeded", reason="done")
@@ -54,8 +55,10 @@ def test_replay_prints_every_record(tmp_path, capsys):
 def test_republish_puts_the_payloads_back_on_the_bus(tmp_path):
     make_recording(tmp_path).close()
     ep = free_endpoint()
-    with Bus(KEYS, BusConfig(mode="router", listen=(ep,))) as hub, \
-            Bus(KEYS, BusConfig(mode="client", connect=(ep,))) as player:
+    with (
+        Bus(KEYS, BusConfig(mode="router", listen=(ep,))) as hub,
+        Bus(KEYS, BusConfig(mode="client", connect=(ep,))) as player,
+    ):
         hub.subscribe(KEYS.progress())
         deadline = time.monotonic() + 10
         while hub.poll(0.05) is None and time.monotonic() < deadline:  # until routes exist
@@ -66,7 +69,8 @@ def test_republish_puts_the_payloads_back_on_the_bus(tmp_path):
         got = []
         deadline = time.monotonic() + 10
         while (len(got) < 10 or hub.counters.dropped_malformed < 1) and (
-                time.monotonic() < deadline):
+            time.monotonic() < deadline
+        ):
             if (m := hub.poll(0.1)) is not None:
                 got.append(m.message)
         assert got == [progress(i) for i in range(1, 11)]  # the garbage one is dropped

@@ -17,17 +17,19 @@ import numpy as np
 import pytest
 from conftest import our_processes, summary
 
-from cams import messages
-from cams.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.mission import Zone, load_mission
-from cams.navigation import Navigator
+from cams.config.mission import Zone, load_mission
+from cams.motion.navigation import Navigator
+from cams.motion.segments import COLUMNS
+from cams.motion.trajectory import Trajectory
+from cams.net import messages
+from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.record import read_recording
 from cams.planning import astar, site_edge_costs
-from cams.record import read_recording
-from cams.robot_node import RobotNode
-from cams.sensing import RangeSensor
-from cams.sim import Body
-from cams.terrain import make_site_maps, site_maps, terrain_from_mission, zone_mask
-from cams.trajectory import COLUMNS, Trajectory
+from cams.runtime.robot_node import RobotNode
+from cams.world.sensing import RangeSensor
+from cams.world.sim import Body
+from cams.world.site import make_site_maps, site_maps, zone_mask
+from cams.world.terrain import terrain_from_mission
 
 MISSION = Path(__file__).parent / "missions" / "boulder-field.toml"
 TICK = 0.1
@@ -103,8 +105,9 @@ def boulders(mission):
 def min_gap(poses, mission):
     """Smallest distance from a true pose to a boulder's edge (metres)."""
     p = np.asarray(poses)[:, :2]
-    return min(float((np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]) - r).min())
-               for c, r in boulders(mission))
+    return min(
+        float((np.hypot(p[:, 0] - c[0], p[:, 1] - c[1]) - r).min()) for c, r in boulders(mission)
+    )
 
 
 def assert_fresh_astar(rover):
@@ -172,11 +175,13 @@ def test_an_obstacle_inside_the_stopping_distance_stops_at_a_max_and_is_never_cr
     reach = v * v / (2 * a)
     eps = rover.weights.epsilon
     # a rock whose grown margin starts 0.2 m ahead: well inside the stopping distance
-    rock = Zone(id="rock", kind="boulder", shape="circle", center=(x + 0.2 + eps + 0.5, y),
-                radius=0.5)
+    rock = Zone(
+        id="rock", kind="boulder", shape="circle", center=(x + 0.2 + eps + 0.5, y), radius=0.5
+    )
     assert 0.2 < reach
-    sudden = make_site_maps(rover.prior.terrain, rover.model, rover.weights, hidden=[rock],
-                            include_hidden=True)
+    sudden = make_site_maps(
+        rover.prior.terrain, rover.model, rover.weights, hidden=[rock], include_hidden=True
+    )
     r = rover.nav.update_map(sudden, t)
     assert r.stopped and r.stopped_short
     assert r.rest_t - r.stop_t == pytest.approx(v / a)  # as fast as a_max allows
@@ -184,8 +189,11 @@ def test_an_obstacle_inside_the_stopping_distance_stops_at_a_max_and_is_never_cr
     stop_event = dict(r.events())["stop_inserted"]
     assert stop_event["stopped_short"] is True
     assert not sudden.forbidden[r.start_cell]
-    fresh = astar(site_edge_costs(sudden, rover.model, rover.weights), r.start_cell,
-                  sudden.terrain.world_to_cell(*goal[:2]))
+    fresh = astar(
+        site_edge_costs(sudden, rover.model, rover.weights),
+        r.start_cell,
+        sudden.terrain.world_to_cell(*goal[:2]),
+    )
     assert r.cost_after == pytest.approx(fresh.cost, rel=1e-9)
     end = rover.nav.trajectory.t_end + 2.0
     rover.steps(t, round((end - t) * 50), 1 / 50)
@@ -193,7 +201,8 @@ def test_an_obstacle_inside_the_stopping_distance_stops_at_a_max_and_is_never_cr
     assert np.hypot(p[:, 0] - rock.center[0], p[:, 1] - rock.center[1]).min() > rock.radius
     after = rover.nav.trajectory.samples(np.arange(r.rest_t, end, 0.01))
     assert not zone_mask(sudden.terrain, [rock])[
-        sudden.terrain.world_to_cell(after[:, 0], after[:, 1])].any()
+        sudden.terrain.world_to_cell(after[:, 0], after[:, 1])
+    ].any()
     assert_continuous(rover.nav.trajectory, rover.model, end)
     assert rover.nav.arrived(end, rover.body.pose)
 
@@ -307,8 +316,11 @@ def test_end_to_end_the_team_replans_round_the_field_over_zenoh(tmp_path, launch
                     break
             else:
                 pytest.fail(f"{rid}: no recorded map has the {d['known']} cells of {d}")
-            fresh = astar(site_edge_costs(belief, model, mission.file.planner),
-                          tuple(d["from_cell"]), tuple(d["to_cell"]))
+            fresh = astar(
+                site_edge_costs(belief, model, mission.file.planner),
+                tuple(d["from_cell"]),
+                tuple(d["to_cell"]),
+            )
             assert d["cost_after"] == pytest.approx(fresh.cost, rel=1e-9)
             assert d["seconds"] > 0.0
     # the scout's first stop comes before the field: it rests outside the true obstacles
@@ -328,10 +340,15 @@ def test_a_field_that_closes_every_route_stops_the_robot_and_says_why(mission):
     goal = (29.0, 7.0, 0.0)
     traj = rover.nav.go_to(rover.start, goal, 0.0)
     x0, y0, x1, y1 = rover.prior.terrain.extent
-    wall = Zone(id="wall", kind="boulder", shape="polygon",
-                points=[(20.0, y0 - 1), (21.0, y0 - 1), (21.0, y1 + 1), (20.0, y1 + 1)])
-    closed = make_site_maps(rover.prior.terrain, rover.model, rover.weights, hidden=[wall],
-                            include_hidden=True)
+    wall = Zone(
+        id="wall",
+        kind="boulder",
+        shape="polygon",
+        points=[(20.0, y0 - 1), (21.0, y0 - 1), (21.0, y1 + 1), (20.0, y1 + 1)],
+    )
+    closed = make_site_maps(
+        rover.prior.terrain, rover.model, rover.weights, hidden=[wall], include_hidden=True
+    )
     t = 4.0
     r = rover.nav.update_map(closed, t)
     assert r.stopped and r.cost_after is None
@@ -389,8 +406,12 @@ def test_robot_node_gives_the_task_up_at_rest_when_a_replan_finds_no_way(tmp_pat
     assert "cross" in robot.failed and "cross" not in robot.done
     evs = [m for m in sent if isinstance(m, messages.Event)]
     kinds = [e.event for e in evs]
-    assert kinds.index("obstacle_seen") < kinds.index("stop_inserted") < kinds.index(
-        "unreachable") < kinds.index("fault")
+    assert (
+        kinds.index("obstacle_seen")
+        < kinds.index("stop_inserted")
+        < kinds.index("unreachable")
+        < kinds.index("fault")
+    )
     fault = evs[kinds.index("fault")]
     assert fault.t >= evs[kinds.index("stop_inserted")].detail["t_rest"] - 1e-9  # at rest first
     states = [m for m in sent if isinstance(m, messages.State)]

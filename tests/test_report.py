@@ -14,25 +14,28 @@ import pytest
 from conftest import SHORT_MISSION, our_processes
 from matplotlib.image import imread
 
-from cams import report
 from cams.cli import main
-from cams.mission import load_mission
-from cams.record import LOG, META, SUMMARY, Recorder
+from cams.config.mission import load_mission
+from cams.net.record import LOG, META, SUMMARY, Recorder
+from cams.tools import figures, report
+from cams.tools import run as recorded
 
 pytestmark = pytest.mark.slow
 
 
 def figure_sizes(mission):
     """PNG name → (height, width) in pixels, from the report's declared figure sizes."""
-    d = report.DPI
+    d = figures.DPI
     sizes = {
-        "terrain.png": (report.TERRAIN_SIZE[1] * d, report.TERRAIN_SIZE[0] * d),
-        "motivation.png": (report.MOTIVATION_PANEL * len(mission.robots) * d,
-                           report.MOTIVATION_WIDTH * d),
-        "timeline.png": (report.timeline_height(mission) * d, report.TIMELINE_WIDTH * d),
+        "terrain.png": (figures.TERRAIN_SIZE[1] * d, figures.TERRAIN_SIZE[0] * d),
+        "motivation.png": (
+            figures.MOTIVATION_PANEL * len(mission.robots) * d,
+            figures.MOTIVATION_WIDTH * d,
+        ),
+        "timeline.png": (figures.timeline_height(mission) * d, figures.TIMELINE_WIDTH * d),
     }
     for r in mission.robots:
-        sizes[f"tracking-{r.id}.png"] = (report.TRACKING_SIZE[1] * d, report.TRACKING_SIZE[0] * d)
+        sizes[f"tracking-{r.id}.png"] = (figures.TRACKING_SIZE[1] * d, figures.TRACKING_SIZE[0] * d)
     return {k: (round(h), round(w)) for k, (h, w) in sizes.items()}
 
 
@@ -93,7 +96,7 @@ def test_summary_rebuilt_from_recording_equals_mission_controls(recorded_run):
     """The crash path's numbers: the ledger replayed over the log gives summary.json."""
     run_dir, _ = recorded_run
     summary = json.loads((run_dir / SUMMARY).read_text())
-    rebuilt = report.rebuilt_summary(report.load_run(run_dir))
+    rebuilt = recorded.rebuilt_summary(recorded.load_run(run_dir))
     assert rebuilt["tasks"] == summary["tasks"]
     for mine, theirs in zip(rebuilt["robots"], summary["robots"], strict=True):
         assert mine == theirs, {k: (mine[k], theirs[k]) for k in mine if mine[k] != theirs[k]}
@@ -102,18 +105,29 @@ def test_summary_rebuilt_from_recording_equals_mission_controls(recorded_run):
 
 def test_trajectory_table_is_the_longest_plan(recorded_run):
     run_dir, _ = recorded_run
-    run = report.load_run(run_dir)
+    run = recorded.load_run(run_dir)
     caption, header, rows = report.trajectory_table(run)
 
     def length(plan):  # from the segment parameters: line (dx, dy), arc (.., r, sweep), clothoid
-        return sum(math.hypot(r["p0"], r["p1"]) if r["type"] == 0 else
-                   r["p2"] * abs(r["p3"]) if r["type"] == 1 else r["p2"] for r in plan.table[1:])
+        return sum(
+            math.hypot(r["p0"], r["p1"])
+            if r["type"] == 0
+            else r["p2"] * abs(r["p3"])
+            if r["type"] == 1
+            else r["p2"]
+            for r in plan.table[1:]
+        )
 
     longest = max((p for plans in run.plans.values() for p in plans), key=length)
     assert f"{length(longest):.2f} m, {longest.duration:.1f} s" in caption
     assert len(rows) == len(longest.table)
-    assert header[:5] == ["segment", "type", "parameters", "ending waypoint (x, y, θ)",
-                          "velocity (v, ω)"]
+    assert header[:5] == [
+        "segment",
+        "type",
+        "parameters",
+        "ending waypoint (x, y, θ)",
+        "velocity (v, ω)",
+    ]
     assert [int(r[0]) for r in rows] == list(range(len(rows)))
     assert {r[1][0] for r in rows} <= {"0", "1", "2"}
     assert "<caption>Trajectory of" in (run_dir / report.REPORT / "index.html").read_text()
@@ -121,10 +135,10 @@ def test_trajectory_table_is_the_longest_plan(recorded_run):
 
 def test_tracking_error_is_the_error_posture_of_the_true_pose(recorded_run):
     run_dir, _ = recorded_run
-    run = report.load_run(run_dir)
+    run = recorded.load_run(run_dir)
     states = run.states["r1"]
-    trajectories = [report.plan_trajectory(p) for p in run.plans["r1"]]
-    series = report.tracking_series(states, trajectories)
+    trajectories = [recorded.plan_trajectory(p) for p in run.plans["r1"]]
+    series = figures.tracking_series(states, trajectories)
     tracked = ~np.isnan(series[:, 1])
     assert tracked.sum() > 100  # r1 drove for most of the mission
     for s, row in zip(states, series, strict=True):
@@ -136,7 +150,8 @@ def test_tracking_error_is_the_error_posture_of_the_true_pose(recorded_run):
         x, y, th, v, _ = ref.sample(s.t)
         # a rotation keeps distances: |(x_e, y_e)| is the distance from pose to reference
         assert math.hypot(row[1], row[2]) == pytest.approx(
-            math.hypot(x - s.pose[0], y - s.pose[1]), abs=1e-9)
+            math.hypot(x - s.pose[0], y - s.pose[1]), abs=1e-9
+        )
         assert -math.pi < row[3] <= math.pi
         assert row[5] == v
     assert np.sqrt(np.nanmean(series[tracked, 2] ** 2)) < 0.2  # the law keeps y_e small
@@ -159,7 +174,7 @@ def test_truncated_log_without_summary_still_reports(recorded_run, tmp_path):
     assert "the run did not finish" in text
     assert "| result | incomplete |" in text
     assert_figures(crashed / report.REPORT, load_mission(run_dir.parent / "short.toml"))
-    run = report.load_run(crashed)
+    run = recorded.load_run(crashed)
     assert 0 < run.summary["sim_time"] < json.loads((run_dir / SUMMARY).read_text())["sim_time"]
 
 
@@ -168,9 +183,23 @@ def test_mission_control_killed_midway_still_reports(tmp_path):
     mission = tmp_path / "short.toml"
     mission.write_text(SHORT_MISSION)
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "cams.cli", "run", str(mission), "--out",
-                             str(out), "--speed", "20", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cams.cli",
+            "run",
+            str(mission),
+            "--out",
+            str(out),
+            "--speed",
+            "20",
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
@@ -178,8 +207,11 @@ def test_mission_control_killed_midway_still_reports(tmp_path):
             if log.is_file() and log.stat().st_size > 20_000:
                 break
             time.sleep(0.1)  # polling a file's growth: there is no event to wait on
-        controls = [pid for pid in our_processes(str(mission))
-                    if b"\0control\0" in open(f"/proc/{pid}/cmdline", "rb").read()]
+        controls = [
+            pid
+            for pid in our_processes(str(mission))
+            if b"\0control\0" in open(f"/proc/{pid}/cmdline", "rb").read()
+        ]
         assert len(controls) == 1
         os.kill(controls[0], signal.SIGKILL)
         printed, _ = proc.communicate(timeout=120)

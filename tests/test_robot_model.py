@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from cams.robot_model import available_models, load_robot_model
-from cams.schema import ValidationError
+from cams.config.robot_model import available_models, load_robot_model
+from cams.config.schema import ValidationError
 
 REPO = Path(__file__).resolve().parents[1]
 ATRV = (REPO / "robots" / "atrv-mini.toml").read_text()

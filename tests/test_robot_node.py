@@ -4,10 +4,10 @@ import math
 
 import pytest
 
-from cams.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.messages import Clock, Event, Obstacles, Plan, State
-from cams.mission import load_mission
-from cams.robot_node import RobotNode
+from cams.config.mission import load_mission
+from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.messages import Clock, Event, Obstacles, Plan, State
+from cams.runtime.robot_node import RobotNode
 
 MISSION = """
 [mission]

@@ -11,9 +11,9 @@ import msgpack
 import pytest
 from conftest import dwell_mission, our_processes, summary
 
-from cams import messages
-from cams.bus import Bus, BusConfig, Keys
-from cams.record import read_recording
+from cams.net import messages
+from cams.net.bus import Bus, BusConfig, Keys
+from cams.net.record import read_recording
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,7 +36,11 @@ def test_quickstart_twice_same_seed_same_result(tmp_path, launch):
         assert code == 0, run.output
         assert our_processes(str(mission)) == []  # clean shutdown: nothing left behind
         assert {p.name for p in (out / "logs").iterdir()} == {
-            "control.log", "scout1.log", "scout2.log", "hauler1.log"}
+            "control.log",
+            "scout1.log",
+            "scout2.log",
+            "hauler1.log",
+        }
         runs.append(summary(out))
     a, b = runs
     assert a["result"] == "succeeded" and all(t["done"] for t in a["tasks"])
@@ -44,7 +48,10 @@ def test_quickstart_twice_same_seed_same_result(tmp_path, launch):
     assert a["sim_time"] == b["sim_time"]
     for ta, tb in zip(a["tasks"], b["tasks"], strict=True):
         assert (ta["done_by"], ta["holders"], ta["finished"]) == (
-            tb["done_by"], tb["holders"], tb["finished"])
+            tb["done_by"],
+            tb["holders"],
+            tb["finished"],
+        )
     for ra, rb in zip(a["robots"], b["robots"], strict=True):
         for key in ("distance", "energy", "min_clearance"):
             assert ra[key] == pytest.approx(rb[key], rel=1e-9)
@@ -60,14 +67,27 @@ def test_garbage_on_every_key_is_dropped_and_counted(tmp_path, launch, child_env
     run = launch(mission, out, env=child_env)
     keys = Keys("garbage")
     targets = [keys.state(r) for r in ("r1", "r2")] + [keys.activity(r) for r in ("r1", "r2")]
-    targets += [keys.plan("r1"), keys.event("r2"),
-                keys.progress("job0"), keys.progress("job1"), keys.obstacles(), keys.clock(),
-                keys.control("abort"), keys.control("end"), keys.control("pause")]
+    targets += [
+        keys.plan("r1"),
+        keys.event("r2"),
+        keys.progress("job0"),
+        keys.progress("job1"),
+        keys.obstacles(),
+        keys.clock(),
+        keys.control("abort"),
+        keys.control("end"),
+        keys.control("pause"),
+    ]
     rng = random.Random(1)
-    garbage = [b"", b"\xc1", msgpack.packb([1, 2, 3]), msgpack.packb({"schema": 99}),
-               msgpack.packb({"schema": 1, "robot": 5}),
-               bytes(rng.randrange(256) for _ in range(64)),
-               messages.encode(messages.Clock(tick=1, t=0.1, dt=0.1, sent={"r1": 2}))[:-1]]
+    garbage = [
+        b"",
+        b"\xc1",
+        msgpack.packb([1, 2, 3]),
+        msgpack.packb({"schema": 99}),
+        msgpack.packb({"schema": 1, "robot": 5}),
+        bytes(rng.randrange(256) for _ in range(64)),
+        messages.encode(messages.Clock(tick=1, t=0.1, dt=0.1, sent={"r1": 2}))[:-1],
+    ]
     sent = 0
     with Bus(keys, BusConfig(mode="client", connect=(run.endpoint,))) as bus:
         while run.proc.poll() is None and sent < 20000:
@@ -85,8 +105,13 @@ def test_garbage_on_every_key_is_dropped_and_counted(tmp_path, launch, child_env
 
 def test_sigkill_mid_task_teammate_resumes(tmp_path, launch, child_env):
     # r2 is less impatient, so r1 takes the task first and r2 waits while r1 works
-    mission = dwell_mission(tmp_path, work=(6.0,), speed=20.0, mission_id="takeover",
-                            robot_extra={"r2": "[robots.alliance.dwell]\ndelta_fast = 1.0\n"})
+    mission = dwell_mission(
+        tmp_path,
+        work=(6.0,),
+        speed=20.0,
+        mission_id="takeover",
+        robot_extra={"r2": "[robots.alliance.dwell]\ndelta_fast = 1.0\n"},
+    )
     out = tmp_path / "run"
     run = launch(mission, out, "--kill", "r1@3", env=child_env)
     assert run.wait() == 0, run.output
@@ -99,13 +124,19 @@ def test_sigkill_mid_task_teammate_resumes(tmp_path, launch, child_env):
     assert not robots["r1"]["alive"] and robots["r2"]["alive"]
     assert robots["r2"]["takeovers"] >= 1
     keys = Keys("takeover")
-    progress = [messages.decode("progress", r.payload) for r in read_recording(out)
-                if r.key == keys.progress("job0") and r.payload]
+    progress = [
+        messages.decode("progress", r.payload)
+        for r in read_recording(out)
+        if r.key == keys.progress("job0") and r.payload
+    ]
     last_r1 = max(p.progress for p in progress if p.robot == "r1")
     first_r2 = next(p for p in progress if p.robot == "r2")
     assert last_r1 > 0.3  # r1 got well into the work before it died
-    starts = [messages.decode("event", r.payload) for r in read_recording(out)
-              if r.key == keys.event("r2") and r.payload]
+    starts = [
+        messages.decode("event", r.payload)
+        for r in read_recording(out)
+        if r.key == keys.event("r2") and r.payload
+    ]
     resumed = next(e for e in starts if e.event == "dwell_start")
     assert resumed.detail["progress"] == pytest.approx(last_r1, abs=1e-9)  # resumed, not restarted
     assert first_r2.progress >= last_r1
@@ -114,8 +145,9 @@ def test_sigkill_mid_task_teammate_resumes(tmp_path, launch, child_env):
 
 
 def test_ctrl_c_shuts_down_cleanly(tmp_path, launch, child_env):
-    mission = dwell_mission(tmp_path, work=(1000.0,), time_limit=5000.0, speed=1.0,
-                            mission_id="ctrlc")
+    mission = dwell_mission(
+        tmp_path, work=(1000.0,), time_limit=5000.0, speed=1.0, mission_id="ctrlc"
+    )
     out = tmp_path / "run"
     run = launch(mission, out, env=child_env)
     deadline = time.monotonic() + 120
@@ -139,8 +171,7 @@ def _records(out):
 
 
 def test_timeout_exits_nonzero_with_the_reason(tmp_path, launch, child_env):
-    mission = dwell_mission(tmp_path, work=(50.0,), time_limit=3.0, speed=1000.0,
-                            mission_id="late")
+    mission = dwell_mission(tmp_path, work=(50.0,), time_limit=3.0, speed=1000.0, mission_id="late")
     out = tmp_path / "run"
     run = launch(mission, out, "--speed", "max", env=child_env)
     assert run.wait() == 1

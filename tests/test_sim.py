@@ -3,13 +3,14 @@ import math
 import numpy as np
 import pytest
 
-from cams.control import wheel_speeds
-from cams.robot_model import load_robot_model
-from cams.sim import Body
+from cams.config.robot_model import load_robot_model
+from cams.world.kinematics import wheel_speeds
+from cams.world.sim import Body
 
 MODEL = load_robot_model("robots/atrv-mini.toml")
-PERFECT = dict(wheel_radius_error=0.0, track_width_error=0.0, wheel_speed_noise=0.0,
-               pose_noise=0.0, slip=0.0)
+PERFECT = dict(
+    wheel_radius_error=0.0, track_width_error=0.0, wheel_speed_noise=0.0, pose_noise=0.0, slip=0.0
+)
 DT = 0.02
 
 

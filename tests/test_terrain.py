@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cams.mission import (
+from cams.config.mission import (
     MarsParams,
     Mission,
     MissionFile,
@@ -16,20 +16,22 @@ from cams.mission import (
     TerrainSpec,
     Zone,
 )
-from cams.robot_model import load_robot_model
-from cams.terrain import (
-    Terrain,
-    TerrainError,
+from cams.config.robot_model import load_robot_model
+from cams.world.site import (
     disc_offsets,
-    generate_mars,
     gradient,
-    load_terrain,
     make_site_maps,
     roughness,
     slope,
-    terrain_from_mission,
     within,
     zone_mask,
+)
+from cams.world.terrain import (
+    Terrain,
+    TerrainError,
+    generate_mars,
+    load_terrain,
+    terrain_from_mission,
 )
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,13 +54,16 @@ def test_world_and_cell_conversions():
     assert t.world_to_cell(13.0, -9.0, clip=True) == (0, 5)
 
 
-@pytest.mark.parametrize(("z", "res", "message"), [
-    (np.zeros(5), 1.0, "expected a 2-D elevation grid, found shape (5,)"),
-    (np.zeros((1, 5)), 1.0, "at least 2 x 2"),
-    (np.array([[0.0, np.nan], [0.0, 0.0]]), 1.0, "1 NaN or infinite value(s), first at row 0"),
-    (np.zeros((3, 3)), 0.0, "resolution: expected metres per cell > 0, found 0.0"),
-    (np.zeros((3, 3)), -1.0, "found -1.0"),
-])
+@pytest.mark.parametrize(
+    ("z", "res", "message"),
+    [
+        (np.zeros(5), 1.0, "expected a 2-D elevation grid, found shape (5,)"),
+        (np.zeros((1, 5)), 1.0, "at least 2 x 2"),
+        (np.array([[0.0, np.nan], [0.0, 0.0]]), 1.0, "1 NaN or infinite value(s), first at row 0"),
+        (np.zeros((3, 3)), 0.0, "resolution: expected metres per cell > 0, found 0.0"),
+        (np.zeros((3, 3)), -1.0, "found -1.0"),
+    ],
+)
 def test_bad_grids_are_rejected_clearly(z, res, message):
     with pytest.raises(TerrainError, match=message.replace("(", r"\(").replace(")", r"\)")):
         Terrain(z, res)
@@ -99,13 +104,25 @@ def test_loading_npy_and_npz(tmp_path):
 def _mission(terrain: TerrainSpec, seed: int = 0, tmp_path: Path | None = None) -> Mission:
     info = MissionInfo(id="t", seed=seed)
     file = MissionFile(mission=info, terrain=terrain, robots=[], tasks=[])
-    return Mission(path=(tmp_path or REPO) / "m.toml", file=file, models={}, alliance={},
-                   extent=(0.0, 0.0, 1.0, 1.0))
+    return Mission(
+        path=(tmp_path or REPO) / "m.toml",
+        file=file,
+        models={},
+        alliance={},
+        extent=(0.0, 0.0, 1.0, 1.0),
+    )
 
 
 def test_mars_generator_is_seeded_and_has_craters_and_boulders():
-    params = MarsParams(relief=1.0, craters=3, crater_radius=(3.0, 5.0), crater_depth=0.3,
-                        boulders=20, boulder_radius=(0.3, 0.6), boulder_height=0.5)
+    params = MarsParams(
+        relief=1.0,
+        craters=3,
+        crater_radius=(3.0, 5.0),
+        crater_depth=0.3,
+        boulders=20,
+        boulder_radius=(0.3, 0.6),
+        boulder_height=0.5,
+    )
     a = generate_mars((80, 96), 0.5, params, seed=11)
     b = generate_mars((80, 96), 0.5, params, seed=11)
     c = generate_mars((80, 96), 0.5, params, seed=12)
@@ -117,8 +134,9 @@ def test_mars_generator_is_seeded_and_has_craters_and_boulders():
     assert features.min() < -0.5 and features.max() > 0.2
     spec = TerrainSpec(generator="mars", size=(80, 96), resolution=0.5, mars=params)
     assert np.array_equal(terrain_from_mission(_mission(spec, seed=11)).elevation, a.elevation)
-    flat = terrain_from_mission(_mission(TerrainSpec(generator="flat", size=(5, 7),
-                                                     resolution=2.0, origin=(1.0, 2.0))))
+    flat = terrain_from_mission(
+        _mission(TerrainSpec(generator="flat", size=(5, 7), resolution=2.0, origin=(1.0, 2.0)))
+    )
     assert flat.shape == (5, 7) and not flat.elevation.any() and flat.origin == (1.0, 2.0)
 
 
@@ -143,7 +161,7 @@ def _brute_roughness(z: np.ndarray, radius_cells: float, method: str) -> np.ndar
             else:
                 a = np.column_stack([np.ones(ok.sum()), dx[ok], dy[ok]])
                 resid = vals - a @ np.linalg.lstsq(a, vals, rcond=None)[0]
-                out[r, c] = np.sqrt(np.mean(resid ** 2))
+                out[r, c] = np.sqrt(np.mean(resid**2))
     return out
 
 
@@ -176,7 +194,7 @@ def test_bowl_slopes_point_outwards():
     res = 0.5
     rows, cols = np.mgrid[0:41, 0:41]
     x, y = (cols - 20) * res, (rows - 20) * res
-    t = Terrain(0.1 * (x ** 2 + y ** 2), res)
+    t = Terrain(0.1 * (x**2 + y**2), res)
     dz_dx, dz_dy = gradient(t)
     inner = (slice(1, -1), slice(1, -1))
     assert np.array_equal(np.sign(dz_dx[inner]), np.sign(x[inner]))
@@ -205,9 +223,11 @@ def test_circle_and_polygon_grow_by_epsilon():
     assert np.array_equal(zone_mask(t, [circle]), d <= 2.0 + 1e-9)
     assert np.array_equal(zone_mask(t, [circle], grow=0.6), d <= 2.6 + 1e-9)
     # An L-shaped (concave) polygon, grown by 0.5 m.
-    ell = Zone(id="l", shape="polygon",
-               points=[(10.0, 10.0), (18.0, 10.0), (18.0, 12.0), (12.0, 12.0), (12.0, 18.0),
-                       (10.0, 18.0)])
+    ell = Zone(
+        id="l",
+        shape="polygon",
+        points=[(10.0, 10.0), (18.0, 10.0), (18.0, 12.0), (12.0, 12.0), (12.0, 18.0), (10.0, 18.0)],
+    )
     plain, grown = zone_mask(t, [ell]), zone_mask(t, [ell], grow=0.5)
     at = t.world_to_cell
     assert plain[at(11.0, 17.0)] and plain[at(17.0, 11.0)] and not plain[at(15.0, 15.0)]

@@ -6,18 +6,10 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from cams.robot_model import load_robot_model
-from cams.trajectory import (
-    ARC,
-    CLOTHOID,
-    LINE,
-    Segment,
-    Trajectory,
-    TrajectoryError,
-    grid_lookup,
-    trajectory_from_path,
-    waypoints,
-)
+from cams.config.robot_model import load_robot_model
+from cams.motion.geometry import grid_lookup, waypoints
+from cams.motion.segments import ARC, CLOTHOID, LINE, Segment
+from cams.motion.trajectory import Trajectory, TrajectoryError, trajectory_from_path
 
 MODEL = load_robot_model("robots/atrv-mini.toml")
 LIM = MODEL.limits
@@ -35,19 +27,31 @@ def disc(cx: float, cy: float, r: float):
     return lambda xy: np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) <= r
 
 
-paths = st.lists(
-    st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=2, max_size=7
-).map(lambda p: np.array(p, dtype=float)).filter(
-    lambda p: np.all(np.hypot(*np.diff(p, axis=0).T) > 0.3))
+paths = (
+    st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=2, max_size=7)
+    .map(lambda p: np.array(p, dtype=float))
+    .filter(lambda p: np.all(np.hypot(*np.diff(p, axis=0).T) > 0.3))
+)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(pts=paths, theta0=st.floats(-math.pi, math.pi), goal=st.none() | st.floats(-3, 3),
-       slow=st.tuples(st.floats(-15, 15), st.floats(-15, 15), st.floats(1, 6)),
-       rough=st.tuples(st.floats(-15, 15), st.floats(-15, 15), st.floats(1, 6)))
+@given(
+    pts=paths,
+    theta0=st.floats(-math.pi, math.pi),
+    goal=st.none() | st.floats(-3, 3),
+    slow=st.tuples(st.floats(-15, 15), st.floats(-15, 15), st.floats(1, 6)),
+    rough=st.tuples(st.floats(-15, 15), st.floats(-15, 15), st.floats(1, 6)),
+)
 def test_every_sample_respects_every_limit(pts, theta0, goal, slow, rough):
-    tr = trajectory_from_path(pts, MODEL, start_theta=theta0, goal_theta=goal,
-                              slow_zone_fn=disc(*slow), rough_fn=disc(*rough), tolerance=0.05)
+    tr = trajectory_from_path(
+        pts,
+        MODEL,
+        start_theta=theta0,
+        goal_theta=goal,
+        slow_zone_fn=disc(*slow),
+        rough_fn=disc(*rough),
+        tolerance=0.05,
+    )
     t, s = dense(tr)
     x, y, th, v, w = s.T
     assert np.all(np.abs(v) <= LIM.v_max + TOL)
@@ -76,8 +80,9 @@ def test_every_sample_respects_every_limit(pts, theta0, goal, slow, rough):
 @pytest.mark.parametrize("length", [0.1, 0.5, 1.2, 3.0, 25.0, 400.0])
 @pytest.mark.parametrize("headroom", [1.0, HEADROOM])
 def test_straight_run_takes_the_trapezoid_closed_form(length, headroom):
-    tr = trajectory_from_path(np.array([[2.0, 1.0], [2.0 + length, 1.0]]), MODEL,
-                              start_theta=0.0, headroom=headroom)
+    tr = trajectory_from_path(
+        np.array([[2.0, 1.0], [2.0 + length, 1.0]]), MODEL, start_theta=0.0, headroom=headroom
+    )
     v, a = headroom * LIM.v_max, headroom * LIM.a_max
     expected = length / v + v / a if length >= v * v / a else 2.0 * math.sqrt(length / a)
     assert tr.duration == pytest.approx(expected, rel=1e-12)
@@ -87,8 +92,9 @@ def test_straight_run_takes_the_trapezoid_closed_form(length, headroom):
 
 def test_point_turn_takes_the_trapezoid_closed_form():
     angle = 2.5
-    tr = trajectory_from_path(np.array([[0.0, 0.0]]), MODEL, start_theta=0.0, goal_theta=angle,
-                              headroom=1.0)
+    tr = trajectory_from_path(
+        np.array([[0.0, 0.0]]), MODEL, start_theta=0.0, goal_theta=angle, headroom=1.0
+    )
     w, g = LIM.omega_max, LIM.gamma_max
     expected = angle / w + w / g if angle >= w * w / g else 2.0 * math.sqrt(angle / g)
     assert tr.duration == pytest.approx(expected, rel=1e-12)
@@ -96,8 +102,9 @@ def test_point_turn_takes_the_trapezoid_closed_form():
 
 
 def test_sample_matches_the_vectorised_sampler_and_rests_outside_its_span():
-    tr = trajectory_from_path(np.array([[0, 0], [5, 0], [5, 5], [9, 1]], float), MODEL,
-                              start_theta=1.0, goal_theta=-2.0)
+    tr = trajectory_from_path(
+        np.array([[0, 0], [5, 0], [5, 5], [9, 1]], float), MODEL, start_theta=1.0, goal_theta=-2.0
+    )
     t = np.linspace(tr.t_start - 1, tr.t_end + 1, 777)
     one = np.array([tr.sample(ti) for ti in t])
     assert np.abs(one - tr.samples(t)).max() < 1e-12
@@ -118,8 +125,20 @@ def test_arc_rows_sample_on_the_circle():
         s += length
         t += 2 * length / (v0 + v1)
         phi = s / r
-        rows.append(seg(len(rows), ARC, "path", (0.0, r, r, length / r), r * math.sin(phi),
-                        r - r * math.cos(phi), phi, v1, v1 / r, t))
+        rows.append(
+            seg(
+                len(rows),
+                ARC,
+                "path",
+                (0.0, r, r, length / r),
+                r * math.sin(phi),
+                r - r * math.cos(phi),
+                phi,
+                v1,
+                v1 / r,
+                t,
+            )
+        )
     tr = Trajectory(rows)
     _, smp = dense(tr)
     assert np.abs(np.hypot(smp[:, 0], smp[:, 1] - r) - r).max() < 1e-12
@@ -224,8 +243,9 @@ def test_startup_joins_a_new_path_without_a_jump():
 
 def test_then_refuses_a_discontinuous_join():
     a = trajectory_from_path(np.array([[0, 0], [1, 0]], float), MODEL, start_theta=0.0)
-    b = trajectory_from_path(np.array([[1.5, 0], [2, 0]], float), MODEL, start_theta=0.0,
-                             t0=a.t_end)
+    b = trajectory_from_path(
+        np.array([[1.5, 0], [2, 0]], float), MODEL, start_theta=0.0, t0=a.t_end
+    )
     with pytest.raises(TrajectoryError, match="cannot join"):
         a.then(b)
 
@@ -246,10 +266,11 @@ def test_planned_paths_around_random_obstacles_never_touch_them(seed, theta0):
     rng = np.random.default_rng(seed)
     res, n = 0.5, 40
     mask = np.zeros((n, n), bool)
-    for r, c, rad in zip(rng.integers(0, n, 12), rng.integers(0, n, 12), rng.uniform(1, 4, 12),
-                         strict=True):
+    for r, c, rad in zip(
+        rng.integers(0, n, 12), rng.integers(0, n, 12), rng.uniform(1, 4, 12), strict=True
+    ):
         rr, cc = np.ogrid[:n, :n]
-        mask |= (rr - r) ** 2 + (cc - c) ** 2 <= rad ** 2
+        mask |= (rr - r) ** 2 + (cc - c) ** 2 <= rad**2
     mask[:3, :3] = mask[-3:, -3:] = False
     cost = np.where(mask, np.inf, 1.0)
     try:

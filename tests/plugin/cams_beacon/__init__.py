@@ -15,5 +15,4 @@ class DeployBeacon(Behavior):
         self.progress = 1.0 if work <= 0 else self.progress + dt / work
         if self.progress >= 1.0 - 1e-9:  # a whole number of steps sums with rounding
             self.progress = 1.0
-        return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING,
-                          self.progress)
+        return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING, self.progress)

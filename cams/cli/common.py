@@ -1,0 +1,159 @@
+"""What every ``cams`` sub-command shares: exit codes, loading, option groups, the parser shape."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from pathlib import Path
+
+from cams.config.mission import Mission, load_mission
+from cams.config.schema import ValidationError
+from cams.net.bus import BusConfig
+
+EXIT_OK = 0
+EXIT_FAILED = 1  # the mission ran but did not succeed, or a runtime fault
+EXIT_INVALID = 2  # bad command line or invalid input file
+EXIT_UNREACHABLE = 3  # a goal that no path reaches
+EXIT_INTERRUPTED = 130  # Ctrl-C
+
+EPILOG = f"""\
+exit codes:
+  {EXIT_OK}    success
+  {EXIT_FAILED}    the mission failed or timed out, or a process faulted
+  {EXIT_INVALID}    bad command line or invalid mission/robot file (every problem is listed)
+  {EXIT_UNREACHABLE}    a goal cannot be reached (cams plan)
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
+
+Run 'cams COMMAND --help' for the options of one command.
+"""
+
+
+def print_problems(path: str, exc: ValidationError) -> None:
+    """Every problem of an invalid input file, on stderr."""
+    print(f"{path}: invalid, {len(exc.problems)} problem(s):", file=sys.stderr)
+    for line in exc.problems:
+        print(f"  {line}", file=sys.stderr)
+
+
+def load(path: str, *, feasible: bool = False) -> Mission | None:
+    """The validated mission, or None after printing every problem.
+
+    With ``feasible``, also check start poses and task points against the prior
+    map (builds the terrain, so only the commands that start a mission do it).
+    """
+    try:
+        mission = load_mission(path)
+        if feasible:
+            from cams.world.feasibility import check_feasible  # numpy/scipy work: only when asked
+
+            check_feasible(mission)
+        return mission
+    except ValidationError as exc:
+        print_problems(path, exc)
+        return None
+
+
+def speed(text: str) -> float:
+    """``--speed``: simulated seconds per wall second, or ``max`` for as fast as possible."""
+    if text.lower() in ("max", "inf"):
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0 or 'max', found {text!r}")
+    return value
+
+
+def speed_options(p: argparse.ArgumentParser) -> None:
+    """The --speed / --realtime pair."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument(
+        "--speed",
+        type=speed,
+        metavar="X",
+        help="simulated seconds per wall second, or 'max' (default: the mission's)",
+    )
+    group.add_argument(
+        "--realtime",
+        dest="speed",
+        action="store_const",
+        const=1.0,
+        help="run at wall-clock pace (speed 1), as a real robot would",
+    )
+
+
+def bus_options(p: argparse.ArgumentParser, mode: str) -> None:
+    """The zenoh option group (mode, endpoints, scouting, config file)."""
+    g = p.add_argument_group("zenoh bus")
+    g.add_argument(
+        "--mode",
+        choices=("peer", "client", "router"),
+        default=mode,
+        help=f"zenoh mode (default {mode})",
+    )
+    g.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to listen on, e.g. tcp/0.0.0.0:7500 (repeatable)",
+    )
+    g.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to connect to, e.g. tcp/10.0.0.1:7500 (repeatable)",
+    )
+    g.add_argument(
+        "--multicast",
+        action="store_true",
+        default=None,
+        help="switch on zenoh multicast scouting (off unless asked)",
+    )
+    g.add_argument(
+        "--zenoh-config",
+        type=Path,
+        metavar="FILE",
+        help="a zenoh JSON5 configuration (TLS, authentication) to start from",
+    )
+
+
+def bus_config(args: argparse.Namespace, mission: Mission, role: str) -> BusConfig:
+    """CLI endpoints, else the mission's ``[bus] control`` endpoint for this role."""
+    listen, connect = list(args.listen), list(args.connect)
+    if not listen and not connect and mission.file.bus.control:
+        (listen if role == "control" else connect).append(mission.file.bus.control)
+    if not listen and not connect:
+        raise ValueError(
+            f"{role}: no zenoh endpoint: give --listen/--connect or set "
+            f"[bus] control in {mission.path}"
+        )
+    multicast = mission.file.bus.multicast if args.multicast is None else args.multicast
+    return BusConfig(
+        mode=args.mode,
+        listen=tuple(listen),
+        connect=tuple(connect),
+        multicast=multicast,
+        zenoh_config=args.zenoh_config,
+    )
+
+
+def setup_logging() -> None:
+    """Log lines on stdout, which the launcher sends to logs/<process>.log."""
+    logging.basicConfig(
+        level=logging.INFO,
+        stream=sys.stdout,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
+
+
+def command(sub: argparse._SubParsersAction, name: str, **kw: str) -> argparse.ArgumentParser:
+    """A sub-command parser: every one ends its --help with the exit codes."""
+    return sub.add_parser(
+        name, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter, **kw
+    )

@@ -1,0 +1,308 @@
+"""The sub-commands that run or inspect a mission: validate, run, control, robot, report, replay."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cams.cli.common import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    bus_config,
+    bus_options,
+    command,
+    load,
+    setup_logging,
+    speed,
+    speed_options,
+)
+from cams.config.mission import Mission
+from cams.net.bus import BusConfig
+from cams.runtime.faults import KINDS, parse_fault, parse_kill
+
+
+def _summary(mission: Mission) -> str:
+    """One screen about a validated mission."""
+    f = mission.file
+    t = f.terrain
+    x0, y0, x1, y1 = mission.extent
+    source = f"generator {t.generator} {t.size[0]}x{t.size[1]}" if t.generator else t.file
+    lines = [
+        f"mission {mission.id}: seed {f.mission.seed}, time limit {f.mission.time_limit:g} s, "
+        f"speed {f.mission.speed:g}x, tick {f.mission.tick:g} s",
+        f"  terrain   {source}, x [{x0:g}, {x1:g}] m, y [{y0:g}, {y1:g}] m",
+        f"  zones     {len(f.prohibited)} prohibited, {len(f.hidden_obstacles)} hidden obstacles",
+        f"  planner   alpha1 {f.planner.alpha1:g}, alpha2 {f.planner.alpha2:g}, "
+        f"epsilon {f.planner.epsilon:g} m, tau {f.planner.tau:g} m, delta {f.planner.delta:g} m",
+        f"  robots    {len(f.robots)}",
+    ]
+    for r in f.robots:
+        pose = ", ".join(f"{v:g}" for v in r.start)
+        lines.append(f"    {r.id:<12} {r.model:<10} at ({pose})  sets: {', '.join(r.behaviors)}")
+    lines.append(f"  tasks     {len(f.tasks)}")
+    for task in f.tasks:
+        after = f"  after {', '.join(task.depends_on)}" if task.depends_on else ""
+        lines.append(f"    {task.id:<16} {task.behavior:<15} work {task.work:g}{after}")
+    return "\n".join(lines)
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Validate each mission file; print a summary or every problem."""
+    status = EXIT_OK
+    for i, path in enumerate(args.files):
+        if i:
+            print()
+        mission = load(path, feasible=True)
+        if mission is None:
+            status = EXIT_INVALID
+        else:
+            print(f"{path}: valid")
+            print(_summary(mission))
+    return status
+
+
+def cmd_control(args: argparse.Namespace) -> int:
+    """Run mission control until the mission ends."""
+    from cams.runtime import mission_control
+
+    mission = load(args.mission)
+    if mission is None:
+        return EXIT_INVALID
+    try:
+        config = bus_config(args, mission, "control")
+    except ValueError as exc:
+        print(f"cams control: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    setup_logging()
+    out = args.out or Path("runs") / f"{mission.id}-control"
+    result, reason = mission_control.main(
+        mission,
+        config,
+        out,
+        speed=args.speed,
+        ack_timeout=args.ack_timeout,
+        join_timeout=args.join_timeout,
+    )
+    if reason == mission_control.INTERRUPTED:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if result == mission_control.SUCCEEDED else EXIT_FAILED
+
+
+def add_control(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams control`` to the sub-commands."""
+    p = command(
+        sub,
+        "control",
+        help="run mission control: clock, task ledger, summary",
+        description="Mission control: publishes the simulated clock in lockstep "
+        "with the live robots, keeps the task ledger, records the bus and writes "
+        "DIR/summary.json.",
+    )
+    p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="run directory (recording, summary)")
+    p.add_argument(
+        "--ack-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="wall seconds to wait for a robot's tick acknowledgement (10)",
+    )
+    p.add_argument(
+        "--join-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="wall seconds to wait for every robot to join (60)",
+    )
+    speed_options(p)
+    bus_options(p, "router")
+    p.set_defaults(handler=cmd_control)
+
+
+def cmd_robot(args: argparse.Namespace) -> int:
+    """Run one robot node until mission control ends the mission."""
+    from cams.runtime import robot_node
+
+    mission = load(args.mission)
+    if mission is None:
+        return EXIT_INVALID
+    try:
+        mission.robot(args.id)
+        config = bus_config(args, mission, "robot")
+    except (KeyError, ValueError) as exc:
+        print(f"cams robot: {exc.args[0]}", file=sys.stderr)
+        return EXIT_INVALID
+    setup_logging()
+    return EXIT_OK if robot_node.main(mission, args.id, config) else EXIT_FAILED
+
+
+def add_robot(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams robot`` to the sub-commands."""
+    p = command(
+        sub,
+        "robot",
+        help="run one robot node (body, behaviours, ALLIANCE)",
+        description="One robot: the simulated body, its behaviours and its "
+        "ALLIANCE engine, stepping on mission control's clock.",
+    )
+    p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
+    p.add_argument("--id", required=True, help="robot id from the mission")
+    bus_options(p, "client")
+    p.set_defaults(handler=cmd_robot)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Launch control and every robot on this machine and supervise them."""
+    from cams.runtime import launch
+
+    mission = load(args.file, feasible=True)
+    if mission is None:
+        return EXIT_INVALID
+    try:
+        faults = [parse_kill(k) for k in args.kill] + [parse_fault(f) for f in args.fault]
+        for f in faults:
+            mission.robot(f.robot)
+    except (KeyError, ValueError) as exc:
+        print(f"cams run: {exc.args[0]}", file=sys.stderr)
+        return EXIT_INVALID
+    run_dir = args.out or launch.default_run_dir(mission)
+    outcome = launch.run(
+        mission, speed=args.speed, run_dir=run_dir, faults=faults, quiet=args.quiet
+    )
+    code = {"succeeded": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(outcome, EXIT_FAILED)
+    if args.report:
+        code = max(code, cmd_report(argparse.Namespace(dir=run_dir)))
+    return code
+
+
+def add_run(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams run`` to the sub-commands."""
+    p = command(
+        sub,
+        "run",
+        help="run a mission: control and one process per robot",
+        description="Start mission control and one process per robot on this "
+        "machine over loopback, supervise them, shut down cleanly at the end or "
+        "on Ctrl-C, and print who did what.",
+    )
+    p.add_argument("file", metavar="FILE", help="mission file (TOML)")
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="run directory (default runs/<mission>-<timestamp>)"
+    )
+    p.add_argument(
+        "--kill",
+        action="append",
+        default=[],
+        metavar="ROBOT@SECONDS",
+        help="shorthand of --fault ROBOT@SECONDS:kill (repeatable)",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="ROBOT@SECONDS:KIND[:ARG]",
+        help="inject a fault into that robot at that simulated time (repeatable); kinds: "
+        + "; ".join(
+            f"{k.name}" + (f":{k.arg}" if k.arg else "") + f" = {k.doc}" for k in KINDS.values()
+        ),
+    )
+    p.add_argument("--quiet", action="store_true", help="no live progress view while it runs")
+    p.add_argument(
+        "--report",
+        action="store_true",
+        help="write the mission report (DIR/report/) at the end, as `cams report`",
+    )
+    speed_options(p)
+    p.set_defaults(handler=cmd_run)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write a recorded run's report: figures and tables under RUN_DIR/report/."""
+    from cams.tools.report import write_report  # matplotlib only when asked for
+    from cams.tools.run import ReportError  # matplotlib only when asked for
+
+    try:
+        index = write_report(args.dir)
+    except ReportError as exc:
+        print(f"cams report: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    print(f"cams report: wrote {index}")
+    return EXIT_OK
+
+
+def add_report(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams report`` to the sub-commands."""
+    p = command(
+        sub,
+        "report",
+        help="write a run's report: terrain, motivation, timeline, tracking figures and tables",
+        description="Read a recorded run (meta.json, bus.msgpack, summary.json) "
+        "and write RUN_DIR/report/index.html and report.md with PNG figures. "
+        "A run that crashed midway is reported from what was recorded.",
+    )
+    p.add_argument("dir", type=Path, metavar="RUN_DIR", help="run directory of `cams run`")
+    p.set_defaults(handler=cmd_report)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Print a recording, or republish it on the bus."""
+    from cams.net import record
+    from cams.net.bus import Bus, Keys
+
+    try:
+        meta = record.read_meta(args.dir)
+        records = record.read_recording(args.dir)
+        keys = Keys(meta["mission"])
+        if not args.publish:
+            t0 = None
+            for rec in records:
+                t0 = rec.received if t0 is None else t0
+                print(record.describe(rec, keys, t0))
+            return EXIT_OK
+        config = BusConfig(
+            mode=args.mode,
+            listen=tuple(args.listen),
+            connect=tuple(args.connect),
+            multicast=bool(args.multicast),
+            zenoh_config=args.zenoh_config,
+        )
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"cams replay: {args.dir}: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    with Bus(keys, config) as bus:
+        n = record.republish(args.dir, bus, args.speed or 1.0)
+    print(f"cams replay: republished {n} messages")
+    return EXIT_OK
+
+
+def add_replay(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams replay`` to the sub-commands."""
+    p = command(
+        sub,
+        "replay",
+        help="print a run's recording or republish it",
+        description="Print every recorded bus message with its receive time, or "
+        "put them back on the bus (--publish) at their recorded pace.",
+    )
+    p.add_argument("dir", type=Path, metavar="DIR", help="run directory")
+    p.add_argument("--publish", action="store_true", help="republish instead of printing")
+    p.add_argument("--speed", type=speed, metavar="X", help="pace factor or 'max' (1)")
+    bus_options(p, "peer")
+    p.set_defaults(handler=cmd_replay)
+
+
+def add_validate(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams validate`` to the sub-commands."""
+    p = command(
+        sub,
+        "validate",
+        help="check mission files and print a summary of each",
+        description="Check mission files: every problem is reported at once, as "
+        "FILE: key.path: what was expected, what was found; then start poses and "
+        "task points are checked against each robot model's prior map.",
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help="mission file (TOML)")
+    p.set_defaults(handler=cmd_validate)

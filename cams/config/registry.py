@@ -1,0 +1,41 @@
+"""The behaviour registry: the entry-point group ``cams.behaviors`` and what is installed in it.
+
+Mission validation asks it which behaviours exist and what their tasks need; it
+sits below the behaviour base class (:mod:`cams.team.behavior`), so it knows a
+behaviour by its lifecycle methods rather than by its base class.
+"""
+
+from __future__ import annotations
+
+from importlib import metadata
+from typing import Any
+
+ENTRY_POINT_GROUP = "cams.behaviors"
+#: The lifecycle a behaviour class must have (``cams.behavior.Behavior`` gives it).
+LIFECYCLE = ("setup", "applicable", "start", "step", "stop")
+
+
+class UnknownBehavior(LookupError):
+    """A behaviour name that no installed package registers."""
+
+    def __init__(self, name: str, installed: list[str]):
+        self.behavior = name
+        self.installed = installed
+        listing = ", ".join(installed) if installed else "none"
+        super().__init__(f"unknown behaviour {name!r} (installed: {listing})")
+
+
+def installed_behaviors() -> dict[str, metadata.EntryPoint]:
+    """Entry-point name → entry point, for every registered behaviour."""
+    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def load_behavior(name: str) -> type[Any]:
+    """Import and return the behaviour class registered as ``name``."""
+    installed = installed_behaviors()
+    if name not in installed:
+        raise UnknownBehavior(name, sorted(installed))
+    cls = installed[name].load()
+    if not (isinstance(cls, type) and all(callable(getattr(cls, m, None)) for m in LIFECYCLE)):
+        raise TypeError(f"entry point {name!r} does not name a cams.behavior.Behavior subclass")
+    return cls

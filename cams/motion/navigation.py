@@ -1,0 +1,371 @@
+"""The path-planner behaviour's engine, PP for one robot: plan → trajectory → track.
+
+A :class:`Navigator` owns one robot's current trajectory, its D* Lite planner
+and its tracking controller. The robot node (or a behaviour through it) calls,
+per control step::
+
+    nav.go_to(pose, goal, t)                   # once per goal: D* Lite + trajectory from rest
+    wl, wr = nav.step(t, body.measured_pose(), dt)
+    body.step(wl, wr, dt, roughness=...)        # or send the wheel rates to a real robot
+    if nav.arrived(t, pose): ...
+
+Replanning in the loop (paper §IV, DESIGN §4): when the map changes (a sensor
+or a teammate reveals an obstacle), ``nav.update_map(new_site, t)`` updates the
+one D* Lite kept per goal with the out-edges of the changed cells. If the
+trajectory still to be driven crosses newly forbidden space, it inserts a stop
+segment at the current place (ramp-down at a_max), replans from the cell where
+the robot comes to rest, and appends a startup segment onto the revised path,
+all at once, so the reference stays continuous and the robot never waits for a
+plan. The returned :class:`ReplanResult` carries what the events
+``stop_inserted``, ``replanned`` and ``startup`` report. Time ``t`` is the
+mission's (simulated) clock.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from cams.config.mission import PlannerSpec
+from cams.config.robot_model import RobotModel
+from cams.motion.control import TrackingController, error_posture
+from cams.motion.geometry import grid_lookup
+from cams.motion.trajectory import Trajectory, trajectory_from_path
+from cams.planning import DStarLite, NoPath, Path, changed_cells, forbid, in_metres, site_edge_costs
+from cams.world.kinematics import Pose, wheel_speeds
+from cams.world.site import SiteMaps
+
+__all__ = ["Navigator", "NoPath", "ReplanResult"]
+
+JOIN_DISTANCE = 0.25  # m: a stopped reference this close to the robot is continued, not restarted
+
+
+@dataclass(frozen=True)
+class ReplanResult:
+    """What one map change did to PP (see :meth:`Navigator.update_map`).
+
+    Attributes:
+        cells: how many cells became forbidden.
+        stopped: the trajectory still to be driven crossed them, so a stop was inserted.
+        stopped_short: the obstacle lies within the stopping distance: the stop
+            ramp (at a_max, as fast as allowed) itself meets the new forbidden space.
+        stop_t, stop_xy: where the stop segment begins (the reference at the change).
+        rest_t, rest_xy: where the robot comes to rest; the startup begins there.
+        start_cell: the cell the replan started from (the rest cell, or the nearest
+            free cell when the robot comes to rest inside forbidden space).
+        goal_cell: the goal's cell.
+        cost_before: optimal cost from ``start_cell`` to the goal on the old map.
+        cost_after: the same on the updated map (equal to a fresh A*); None if unreachable.
+        seconds: wall time of the D* Lite update and replan.
+        expanded: cells the replan expanded.
+        unreachable: why the goal cannot be reached any more (the robot then stays
+            stopped), else None.
+    """
+
+    cells: int
+    stopped: bool = False
+    stopped_short: bool = False
+    stop_t: float | None = None
+    stop_xy: tuple[float, float] | None = None
+    rest_t: float | None = None
+    rest_xy: tuple[float, float] | None = None
+    start_cell: tuple[int, int] | None = None
+    goal_cell: tuple[int, int] | None = None
+    cost_before: float | None = None
+    cost_after: float | None = None
+    seconds: float = 0.0
+    expanded: int = 0
+    unreachable: str | None = None
+
+    def events(self) -> list[tuple[str, dict]]:
+        """The events this change calls for, (kind, fields), in the order they happen."""
+        if not self.stopped:
+            return []
+        out = [
+            (
+                "stop_inserted",
+                {
+                    "t_stop": self.stop_t,
+                    "at": list(self.stop_xy),
+                    "t_rest": self.rest_t,
+                    "rest": list(self.rest_xy),
+                    "stopped_short": self.stopped_short,
+                },
+            )
+        ]
+        if self.unreachable is not None:
+            return [*out, ("unreachable", {"reason": self.unreachable})]
+        return [
+            *out,
+            (
+                "replanned",
+                {
+                    "cost_before": self.cost_before,
+                    "cost_after": self.cost_after,
+                    "seconds": self.seconds,
+                    "expanded": self.expanded,
+                    "from_cell": list(self.start_cell),
+                    "to_cell": list(self.goal_cell),
+                },
+            ),
+            ("startup", {"t_start": self.rest_t, "at": list(self.rest_xy)}),
+        ]
+
+
+class Navigator:
+    """Plans on a robot's site maps, builds the trajectory, and tracks it.
+
+    Args:
+        model: the robot description (limits, safe speeds, gains).
+        site: the maps the robot believes (usually the prior map,
+            ``site_maps(..., include_hidden=False)``); replace them with
+            :meth:`set_site` or, incrementally while driving, :meth:`update_map`.
+        weights: the mission's ``[planner]`` table (α₁, α₂, margins).
+    """
+
+    def __init__(self, model: RobotModel, site: SiteMaps, weights: PlannerSpec):
+        """Start with no trajectory: :meth:`step` then holds the robot still."""
+        self.model = model
+        self.weights = weights
+        self.controller = TrackingController(model)
+        self.trajectory: Trajectory | None = None
+        self.path: Path | None = None
+        self.goal: tuple[float, ...] | None = None
+        self.set_site(site)
+
+    def set_site(self, site: SiteMaps) -> None:
+        """Use new maps from scratch for the next :meth:`go_to` (drops the D* Lite search)."""
+        self._use(site)
+        self._cost: np.ndarray | None = None
+        self._dstar: DStarLite | None = None
+
+    def _use(self, site: SiteMaps) -> None:
+        self.site = site
+        res, origin = site.terrain.resolution, site.terrain.origin
+        self._forbidden = grid_lookup(site.forbidden, res, origin, outside=True)
+        self._slow = grid_lookup(site.slow_zone, res, origin)
+        self._rough = grid_lookup(site.rough_patch, res, origin)
+
+    def _edge_cost(self) -> np.ndarray:
+        """The site's edge costs, this navigator's own copy: update_map blocks cells in it."""
+        if self._cost is None:
+            self._cost = site_edge_costs(self.site, self.model, self.weights).copy()
+        return self._cost
+
+    def _planner(self, start: tuple[int, int], goal: tuple[int, int]) -> DStarLite:
+        """The goal's D* Lite, its start moved to ``start``; a new search for a new goal."""
+        if self._dstar is None or self._dstar.goal != goal:
+            self._dstar = DStarLite(self._edge_cost(), start, goal)
+        elif self._dstar.start != start:
+            self._dstar.move_start(start)
+        return self._dstar
+
+    def _cell(self, xy) -> tuple[int, int]:
+        return self.site.terrain.world_to_cell(float(xy[0]), float(xy[1]))
+
+    def go_to(self, pose: Pose, goal: tuple[float, ...], t: float) -> Trajectory:
+        """Plan from ``pose`` (at rest) to goal (x, y) or (x, y, θ) and start at time t.
+
+        Raises :class:`cams.planning.NoPath` (naming both points and why) when the
+        goal cannot be reached; ValueError for a point off the terrain. If the last
+        trajectory has come to rest near ``pose`` (after :meth:`stop`), the new one
+        continues it with a startup segment.
+        """
+        if len(goal) not in (2, 3):
+            raise ValueError(f"goal must be (x, y) or (x, y, theta); found {goal!r}")
+        old = self.trajectory
+        joined = (
+            old is not None
+            and t >= old.t_end
+            and math.dist(old.end_pose[:2], pose[:2]) <= JOIN_DISTANCE
+        )
+        start = old.end_pose if joined else pose
+        try:
+            path = self._planner(self._cell(start), self._cell(goal)).plan()
+        except NoPath as exc:
+            raise in_metres(exc, start[:2], goal[:2]) from None
+        self.goal = tuple(goal)
+        self.trajectory = self._follow(path, start, t, old.rest_until(t) if joined else None)
+        return self.trajectory
+
+    def _follow(
+        self, path: Path, start: Pose, t: float, stopped: Trajectory | None, via_first: bool = False
+    ) -> Trajectory:
+        """Trajectory along ``path`` from ``start``; from ``stopped``'s rest with a startup.
+
+        The exact ends replace the end cells' centres: each lies in its (free) end
+        cell, so the chords stay in free cells. ``via_first`` keeps the first cell's
+        centre (the path starts beside the robot, not under it).
+        """
+        assert self.goal is not None
+        xs, ys = self.site.terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1])
+        centres = np.column_stack([xs, ys])
+        points = np.vstack([start[:2], centres[0 if via_first else 1 : -1], self.goal[:2]])
+        options = dict(
+            goal_theta=self.goal[2] if len(self.goal) == 3 else None,
+            slow_zone_fn=self._slow,
+            rough_fn=self._rough,
+            forbidden_fn=self._forbidden,
+            tolerance=0.5 * self.site.terrain.resolution,
+        )
+        self.path = path
+        if stopped is not None:
+            return stopped.startup(points[1:], self.model, **options)
+        self.controller.reset()
+        return trajectory_from_path(points, self.model, start_theta=start[2], t0=t, **options)
+
+    def update_map(self, site: SiteMaps, t: float) -> ReplanResult:
+        """Take new maps at time t; stop, replan and start up again if the path is now blocked.
+
+        The one D* Lite of the current goal gets the changed cells' out-edges
+        (when the maps only gained forbidden cells the edge costs are blocked in
+        place, else rebuilt and compared) and its start moves to where the robot
+        is. If the trajectory still to be driven crosses a newly forbidden cell,
+        a stop segment ramps down at a_max from the reference at t, D* Lite
+        replans from the cell where the robot comes to rest, and a startup segment
+        leads onto the revised path. If it comes to rest inside forbidden space
+        (obstacle within the stopping distance), the replan starts from the
+        nearest free cell and the startup first backs out to it.
+        """
+        old = self.site
+        newly = site.forbidden & ~old.forbidden
+        traj = self.trajectory
+        blocked = (
+            traj is not None
+            and self.goal is not None
+            and t < traj.t_end
+            and _meets(traj, t, traj.t_end, newly, site)
+        )
+        stop = traj.insert_stop(t, self.model) if blocked else None
+        cost_before = start_cell = None
+        if stop is not None:
+            start_cell = _free_cell(site.forbidden, self._cell(stop.end_pose))
+        if start_cell is not None and self._dstar is not None:
+            try:
+                cost_before = self._planner(start_cell, self._dstar.goal).plan().cost
+            except NoPath:
+                cost_before = math.inf
+        self._use(site)
+        tic = time.perf_counter()
+        if self._cost is not None:
+            same_ground = (
+                site.terrain is old.terrain
+                and site.roughness is old.roughness
+                and not (old.forbidden & ~site.forbidden).any()
+            )
+            if same_ground:
+                changed = forbid(self._cost, newly, self.weights.corner_cutting)
+            else:
+                fresh = site_edge_costs(site, self.model, self.weights).copy()
+                changed, self._cost = changed_cells(self._cost, fresh), fresh
+            if self._dstar is not None:
+                if traj is not None and not blocked:
+                    self._dstar.move_start(self._cell(traj.sample(t)[:2]))
+                self._dstar.update(self._cost, changed)
+        prep = time.perf_counter() - tic
+        if stop is None:
+            return ReplanResult(cells=int(newly.sum()))
+        assert traj is not None and self.goal is not None
+        x0, y0 = traj.sample(t)[:2]
+        rest = stop.end_pose
+        result = dict(
+            cells=int(newly.sum()),
+            stopped=True,
+            stopped_short=_meets(stop, t, stop.t_end, newly, site),
+            stop_t=t,
+            stop_xy=(x0, y0),
+            rest_t=stop.t_end,
+            rest_xy=rest[:2],
+        )
+        self.trajectory = stop
+        assert start_cell is not None
+        goal_cell = self._cell(self.goal)
+        result.update(start_cell=start_cell, goal_cell=goal_cell)
+        tic = time.perf_counter()
+        try:
+            path = self._planner(start_cell, goal_cell).plan()
+        except NoPath as exc:
+            return ReplanResult(
+                **result,
+                cost_before=cost_before,
+                seconds=prep + time.perf_counter() - tic,
+                unreachable=str(in_metres(exc, rest[:2], self.goal[:2])),
+            )
+        seconds = prep + time.perf_counter() - tic
+        self.trajectory = self._follow(
+            path, rest, stop.t_end, stop, via_first=start_cell != self._cell(rest)
+        )
+        return ReplanResult(
+            **result,
+            cost_before=cost_before,
+            cost_after=path.cost,
+            seconds=seconds,
+            expanded=path.expanded,
+        )
+
+    def step(self, t: float, measured_pose: Pose, dt: float) -> tuple[float, float]:
+        """Wheel rates (ω_L, ω_R) for this control step: track the reference at time t.
+
+        Without a trajectory the command ramps down to rest within the limits.
+        """
+        ref = (
+            self.trajectory.sample(t) if self.trajectory is not None else (*measured_pose, 0.0, 0.0)
+        )
+        v, omega = self.controller.command(ref, measured_pose, dt)
+        return wheel_speeds(v, omega, self.model)
+
+    def error(self, t: float, pose: Pose) -> Pose:
+        """Error posture (5) of ``pose`` against the reference at time t."""
+        if self.trajectory is None:
+            return 0.0, 0.0, 0.0
+        return error_posture(self.trajectory.sample(t)[:3], pose)
+
+    def arrived(
+        self,
+        t: float,
+        pose: Pose,
+        tolerance: float = 0.1,
+        heading_tolerance: float = math.radians(5.0),
+    ) -> bool:
+        """Whether the reference has reached its final rest and ``pose`` is on it.
+
+        Heading counts only if the goal gave one (x, y, θ).
+        """
+        if self.trajectory is None or t < self.trajectory.t_end:
+            return False
+        xe, ye, te = self.error(t, pose)
+        heading_ok = self.goal is None or len(self.goal) < 3 or abs(te) <= heading_tolerance
+        return math.hypot(xe, ye) <= tolerance and heading_ok
+
+    def stop(self, t: float) -> Trajectory | None:
+        """Insert a stop segment at time t: ramp down to rest at a_max along the path."""
+        if self.trajectory is not None:
+            self.trajectory = self.trajectory.insert_stop(t, self.model)
+        return self.trajectory
+
+
+def _free_cell(forbidden: np.ndarray, cell: tuple[int, int]) -> tuple[int, int]:
+    """``cell`` if it is free, else the nearest free cell (to back out of a margin)."""
+    if not forbidden[cell] or forbidden.all():
+        return cell
+    _, (rows, cols) = ndimage.distance_transform_edt(forbidden, return_indices=True)
+    return int(rows[cell]), int(cols[cell])
+
+
+def _meets(traj: Trajectory, t0: float, t1: float, mask: np.ndarray, site: SiteMaps) -> bool:
+    """Whether the reference between t0 and t1 enters a cell of ``mask``.
+
+    Sampled every quarter cell at the robot's top speed, so no cell is skipped.
+    """
+    if not mask.any() or t1 <= t0:
+        return False
+    v = max(abs(r.v) for r in traj.table) or 1.0
+    step = 0.25 * site.terrain.resolution / v
+    times = np.append(np.arange(t0, t1, step), t1)
+    xy = traj.samples(times)[:, :2]
+    hit = grid_lookup(mask, site.terrain.resolution, site.terrain.origin)
+    return bool(hit(xy).any())

@@ -1,0 +1,330 @@
+"""The zenoh bus: one session per process, the key expressions, and the inbound queue.
+
+Every CAMS process (robot node, mission control, launcher fault injector, replay)
+opens exactly one :class:`Bus`, after any child process has been spawned. Zenoh
+callbacks only enqueue ``(key, payload bytes, receive time)``; the node's own
+thread decodes with :mod:`cams.net.messages` in :meth:`Bus.poll`, where a malformed
+payload is dropped, counted and logged once per sender key.
+
+Key expressions (DESIGN §7) live in :class:`Keys` and nowhere else.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import queue
+import socket
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from cams.net import messages
+from cams.net.messages import MalformedMessage, Message
+
+log = logging.getLogger("cams.bus")
+
+MODES = ("peer", "client", "router")
+ROOT = "cams"
+CONTROL_ID = "control"  # mission control's id: alive/control and Control.sender
+#: Quality of service of every CAMS publisher (a raw peer in a benchmark uses the same);
+#: zenoh-python's own default reliability is best effort.
+PUBLISH_QOS: dict[str, Any] = {
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+    "reliability": zenoh.Reliability.RELIABLE,
+}
+
+
+def free_endpoint(host: str = "127.0.0.1") -> str:
+    """A ``tcp/<host>:<port>`` endpoint on a port that is free now (never zenoh's 7447)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return f"tcp/{host}:{s.getsockname()[1]}"
+
+
+class Keys:
+    """The key expressions of one mission, all under ``cams/<mission-id>/``.
+
+    Each method with an id argument returns the concrete key for that id, or
+    the wildcard expression for every id when called without one.
+    """
+
+    def __init__(self, mission_id: str):
+        self.prefix = f"{ROOT}/{mission_id}"
+
+    def all(self) -> str:
+        """Every key of the mission (what the recorder subscribes to)."""
+        return f"{self.prefix}/**"
+
+    def state(self, robot: str = "*") -> str:
+        """``robot/<id>/state``: pose, velocity, wheel speeds, energy; acknowledges a tick."""
+        return f"{self.prefix}/robot/{robot}/state"
+
+    def activity(self, robot: str = "*") -> str:
+        """``robot/<id>/activity``: the ALLIANCE broadcast at rate rho."""
+        return f"{self.prefix}/robot/{robot}/activity"
+
+    def plan(self, robot: str = "*") -> str:
+        """``robot/<id>/plan``: the trajectory table when it changes."""
+        return f"{self.prefix}/robot/{robot}/plan"
+
+    def event(self, robot: str = "*") -> str:
+        """``robot/<id>/event``: obstacle_seen, stop_inserted, replanned, startup, takeover."""
+        return f"{self.prefix}/robot/{robot}/event"
+
+    def progress(self, task: str = "*") -> str:
+        """``task/<task-id>/progress``: progress 0..1 and who holds the task."""
+        return f"{self.prefix}/task/{task}/progress"
+
+    def obstacles(self) -> str:
+        """``map/obstacles``: obstacles any robot discovered."""
+        return f"{self.prefix}/map/obstacles"
+
+    def clock(self) -> str:
+        """``clock``: simulated time ticks from mission control."""
+        return f"{self.prefix}/clock"
+
+    def control(self, cmd: str = "*") -> str:
+        """``control/<cmd>``: start, pause, resume, abort, end."""
+        return f"{self.prefix}/control/{cmd}"
+
+    def alive(self, ident: str = "*") -> str:
+        """``alive/<id>``: liveliness tokens of robots and mission control."""
+        return f"{self.prefix}/alive/{ident}"
+
+    def kind_of(self, key: str) -> tuple[str, str | None]:
+        """The message kind a key carries and the id in it, e.g. ("state", "scout1").
+
+        Raises:
+            ValueError: the key is not one of this mission's key expressions.
+        """
+        rest = key[len(self.prefix) + 1 :].split("/") if key.startswith(self.prefix + "/") else []
+        match rest:
+            case ["robot", ident, kind] if kind in ("state", "activity", "plan", "event"):
+                return kind, ident
+            case ["task", ident, "progress"]:
+                return "progress", ident
+            case ["map", "obstacles"]:
+                return "obstacles", None
+            case ["clock"]:
+                return "clock", None
+            case ["control", cmd]:
+                return "control", cmd
+            case ["alive", ident]:
+                return "alive", ident
+        raise ValueError(f"not a CAMS key of mission {self.prefix!r}: {key!r}")
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How a process joins the bus: zenoh mode, endpoints, scouting, extra config.
+
+    Multicast scouting stays off unless asked for; tests and the launcher use
+    explicit ``tcp/127.0.0.1:<port>`` endpoints.
+    """
+
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    multicast: bool = False
+    zenoh_config: Path | None = None  # a zenoh JSON5 file (TLS, auth), overlaid first
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"zenoh mode must be one of {', '.join(MODES)}, not {self.mode!r}")
+        for ep in self.listen + self.connect:
+            if "/" not in ep:
+                raise ValueError(
+                    f"zenoh endpoint {ep!r} is not of the form proto/address "
+                    "(e.g. tcp/127.0.0.1:7500)"
+                )
+
+    def to_zenoh(self) -> zenoh.Config:
+        """The zenoh configuration: the file (if any), then mode, endpoints and scouting."""
+        conf = zenoh.Config.from_file(str(self.zenoh_config)) if self.zenoh_config else None
+        conf = conf or zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast))
+        if self.connect:  # keep trying while the peer we connect to is starting
+            conf.insert_json5("connect/timeout_ms", "-1")
+        return conf
+
+
+@dataclass(slots=True)
+class Inbound:
+    """One received bus sample, decoded: its key, kind, id, message and receive time."""
+
+    key: str
+    kind: str
+    ident: str | None
+    message: Message | None  # None for liveliness changes
+    received: float  # wall clock, seconds since the epoch
+    alive: bool | None = None  # liveliness: True = token appeared, False = it went away
+
+
+@dataclass
+class Counters:
+    """Message counts of one process, reported in the summary."""
+
+    sent: int = 0
+    received: int = 0
+    dropped_malformed: int = 0
+    warned: set[str] = field(default_factory=set)
+
+
+class Bus:
+    """One zenoh session with CAMS keys, an inbound queue and message counters."""
+
+    def __init__(self, keys: Keys, config: BusConfig):
+        self.keys = keys
+        self.config = config
+        self.counters = Counters()
+        self._queue: queue.SimpleQueue[tuple[str, bytes | None, float, bool | None]] = (
+            queue.SimpleQueue()
+        )
+        self._session = zenoh.open(config.to_zenoh())
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._declared: list[Any] = []
+        self._kinds: dict[str, tuple[str, str | None, Callable[[bytes], Message]]] = {}
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The zenoh session itself, for tools that need raw zenoh (benchmarks)."""
+        return self._session
+
+    # -- sending -----------------------------------------------------------------------
+    def put(self, key: str, message: Message) -> None:
+        """Encode and publish ``message`` on ``key`` (reliable, blocking on congestion)."""
+        self.put_raw(key, messages.encode(message))
+
+    def put_raw(self, key: str, payload: bytes) -> None:
+        """Publish bytes as they are (the recorder's replay and the garbage tests use it)."""
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._session.declare_publisher(key, **PUBLISH_QOS)
+            self._publishers[key] = pub
+        pub.put(payload)
+        self.counters.sent += 1
+
+    def token(self, key: str) -> None:
+        """Declare a liveliness token held until the session closes."""
+        self._declared.append(self._session.liveliness().declare_token(key))
+
+    # -- receiving ---------------------------------------------------------------------
+    def subscribe(self, key_expr: str) -> None:
+        """Queue every sample whose key matches ``key_expr``."""
+        put, now = self._queue.put, time.time
+
+        def enqueue(sample: zenoh.Sample) -> None:
+            put((str(sample.key_expr), sample.payload.to_bytes(), now(), None))
+
+        self._declared.append(self._session.declare_subscriber(key_expr, enqueue))
+
+    def watch_liveliness(self, key_expr: str) -> None:
+        """Queue appearance and loss of liveliness tokens, those present now included."""
+        put, now, appeared = self._queue.put, time.time, zenoh.SampleKind.PUT
+
+        def enqueue(sample: zenoh.Sample) -> None:
+            put((str(sample.key_expr), None, now(), sample.kind == appeared))
+
+        self._declared.append(
+            self._session.liveliness().declare_subscriber(key_expr, enqueue, history=True)
+        )
+
+    def raw(self, timeout: float | None = None) -> tuple[str, bytes | None, float, bool | None]:
+        """The next queued sample undecoded; raises queue.Empty after ``timeout``."""
+        if timeout is not None and timeout <= 0:
+            return self._queue.get_nowait()
+        return self._queue.get(timeout=timeout)
+
+    def decode(self, item: tuple[str, bytes | None, float, bool | None]) -> Inbound | None:
+        """Decode a queued sample; a malformed or foreign one is counted and dropped (None)."""
+        key, payload, received, alive = item
+        known = self._kinds.get(key)
+        if known is None:
+            known = self._classify(key)
+            if known is None:
+                return None
+        kind, ident, decode = known
+        if payload is None:
+            return Inbound(key, kind, ident, None, received, alive)
+        self.counters.received += 1
+        try:
+            return Inbound(key, kind, ident, decode(payload), received)
+        except MalformedMessage as exc:
+            self._drop(key, str(exc))
+            return None
+
+    def _classify(self, key: str) -> tuple[str, str | None, Callable[[bytes], Message]] | None:
+        """Memoise a key's kind, id and decoder; a foreign key is dropped (None)."""
+        try:
+            kind, ident = self.keys.kind_of(key)
+        except ValueError as exc:
+            self._drop(key, str(exc))
+            return None
+        # a payload on a key without a message type (alive) is malformed: decode says so
+        decode = (
+            messages.decoder(kind)
+            if kind in messages.TYPES
+            else functools.partial(messages.decode, kind)
+        )
+        known = self._kinds[key] = (kind, ident, decode)
+        return known
+
+    def poll(self, timeout: float | None = None) -> Inbound | None:
+        """The next valid inbound sample, or None when nothing valid came within ``timeout``."""
+        try:
+            inbound = self.decode(self.raw(timeout))
+        except queue.Empty:
+            return None
+        if inbound is not None:
+            return inbound
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:  # only after a drop: keep waiting for the rest of the timeout
+            left = None if deadline is None else max(deadline - time.monotonic(), 0.0)
+            try:
+                inbound = self.decode(self.raw(left))
+            except queue.Empty:
+                return None
+            if inbound is not None:
+                return inbound
+
+    def drain(self) -> Iterator[Inbound]:
+        """Every valid sample queued now, without waiting."""
+        while (inbound := self.poll(0.0)) is not None:
+            yield inbound
+
+    def _drop(self, key: str, why: str) -> None:
+        self.counters.dropped_malformed += 1
+        if key not in self.counters.warned:  # once per sender key, never a flood
+            self.counters.warned.add(key)
+            log.warning(
+                "dropped a malformed message on %s: %s (further drops there are only counted)",
+                key,
+                why,
+            )
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (liveliness tokens go away)."""
+        for entity in reversed(self._declared + list(self._publishers.values())):
+            try:
+                entity.undeclare()
+            except zenoh.ZError:  # already gone with a closing session
+                pass
+        self._declared.clear()
+        self._publishers.clear()
+        if not self._session.is_closed():
+            self._session.close()
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,90 @@
+"""Fault injection: the one grammar of ``cams run --fault ROBOT@SECONDS:KIND[:ARG]``.
+
+A fault names a robot, the simulated time at which it strikes and its kind;
+some kinds take an argument (a duration in simulated seconds, a factor). Every
+kind is listed in :data:`KINDS` with what its argument means, so the parser, the
+``--help`` text and the launcher that carries faults out share one table.
+``--kill ROBOT@SECONDS`` is shorthand for ``ROBOT@SECONDS:kill``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class FaultKind:
+    """One kind of fault: its name, its argument (None if it takes none) and what it does."""
+
+    name: str
+    arg: str | None
+    doc: str
+    arg_range: tuple[float, float] = (0.0, math.inf)  # open at the bottom, closed at the top
+
+
+KINDS: dict[str, FaultKind] = {
+    k.name: k for k in (FaultKind("kill", None, "SIGKILL the robot's process"),)
+}
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault to inject: ``kind`` strikes ``robot`` when simulated time reaches ``at``."""
+
+    robot: str
+    at: float
+    kind: str = "kill"
+    arg: float | None = None
+
+    def __str__(self) -> str:
+        arg = "" if self.arg is None else f":{self.arg:g}"
+        return f"{self.robot}@{self.at:g}:{self.kind}{arg}"
+
+
+def grammar() -> str:
+    """The accepted forms, one per kind, for messages and ``--help``."""
+    return ", ".join(
+        f"ROBOT@SECONDS:{k.name}" + (f":{k.arg}" if k.arg else "") for k in KINDS.values()
+    )
+
+
+def parse_fault(text: str) -> Fault:
+    """Parse ``ROBOT@SECONDS:KIND[:ARG]``; ValueError saying what was expected and found."""
+    robot, sep, rest = text.rpartition("@")
+    at_text, _, tail = rest.partition(":")
+    kind_name, _, arg_text = tail.partition(":")
+    at = _number(at_text)
+    if not sep or not robot or not (math.isfinite(at) and at >= 0.0) or not kind_name:
+        raise ValueError(f"--fault expects ROBOT@SECONDS:KIND[:ARG] ({grammar()}); found {text!r}")
+    kind = KINDS.get(kind_name)
+    if kind is None:
+        raise ValueError(f"--fault {text!r}: unknown kind {kind_name!r}; known: {', '.join(KINDS)}")
+    if kind.arg is None:
+        if arg_text:
+            raise ValueError(f"--fault {text!r}: {kind.name} takes no argument")
+        return Fault(robot, at, kind.name)
+    arg = _number(arg_text)
+    low, high = kind.arg_range
+    if not (low < arg <= high and math.isfinite(arg)):
+        raise ValueError(
+            f"--fault {text!r}: {kind.name} needs {kind.arg} in ({low:g}, {high:g}], "
+            f"found {arg_text or 'nothing'!r}"
+        )
+    return Fault(robot, at, kind.name, arg)
+
+
+def parse_kill(text: str) -> Fault:
+    """Parse the shorthand ``ROBOT@SECONDS`` of ``--kill``."""
+    robot, sep, at_text = text.rpartition("@")
+    at = _number(at_text)
+    if not sep or not robot or not (math.isfinite(at) and at >= 0.0):
+        raise ValueError(f"--kill expects ROBOT@SECONDS (e.g. scout1@40), found {text!r}")
+    return Fault(robot, at)
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan

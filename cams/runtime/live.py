@@ -1,0 +1,211 @@
+"""Live progress of a running mission, drawn by the launcher from its own bus subscribers.
+
+The view must not slow the mission, yet ``state`` comes every tick from every
+robot. So :meth:`LiveView.subscribe` declares one zenoh subscriber per robot
+``state``/``activity`` key and per task ``progress`` key with a ring channel of
+one sample: zenoh keeps only the newest, no Python code runs per sample, and
+:meth:`LiveView.refresh` decodes just that newest sample when it draws. The rare
+samples (liveliness, ``control/end``, and ``clock`` when the launcher injects
+faults) reach :meth:`LiveView.feed` through the launcher's bus queue.
+
+It draws at most every ``period`` wall seconds: on a terminal a compact block
+redrawn in place four times a second, elsewhere (CI, a pipe) a plain block of
+log lines every five seconds. ``benchmarks/live_overhead.py`` measures the cost.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TextIO
+
+import zenoh
+
+from cams.config.mission import Mission
+from cams.net import messages
+from cams.net.bus import Bus, Inbound
+from cams.net.messages import Activity, Clock, Control, Progress, State
+
+TTY_PERIOD = 0.25  # wall seconds between redraws on a terminal
+LOG_PERIOD = 5.0  # wall seconds between plain log blocks
+
+
+@dataclass
+class _Robot:
+    alive: bool | None = None  # None until its liveliness token was seen
+    task: str | None = None
+    speed: float = 0.0
+    t: float = 0.0  # simulated time of its newest state
+
+
+@dataclass
+class _Task:
+    behavior: str
+    progress: float = 0.0
+    holder: str | None = None
+    done: bool = False
+
+
+class LiveView:
+    """What a person watching ``cams run`` sees: robots, tasks, simulated time and speed-up.
+
+    Args:
+        mission: the mission being run (names every robot and task up front).
+        out: where to draw.
+        tty: whether ``out`` is a terminal (default: ask it).
+        period: wall seconds between draws (default 0.25 on a terminal, 5 otherwise).
+        clock: wall clock, for the speed-up and the throttle.
+    """
+
+    def __init__(
+        self,
+        mission: Mission,
+        out: TextIO | None = None,
+        *,
+        tty: bool | None = None,
+        period: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        self.mission = mission
+        self.out = out if out is not None else sys.stdout
+        self.tty = self.out.isatty() if tty is None else tty
+        self.period = period if period is not None else (TTY_PERIOD if self.tty else LOG_PERIOD)
+        self._clock = clock
+        self.robots = {r.id: _Robot() for r in mission.robots}
+        self.tasks = {t.id: _Task(t.behavior) for t in mission.tasks}
+        self.behavior_of = {t.id: t.behavior for t in mission.tasks}
+        self._tick = mission.file.mission.tick + 1e-9
+        self.sim_time = 0.0
+        self.ended: str | None = None  # control/end's reason: robots then leave, not die
+        self._first: tuple[float, float] | None = None  # (wall, sim) at the first tick
+        self._wall = 0.0
+        self._drawn_at: float | None = None
+        self._lines = 0  # height of the last block drawn on a terminal
+        self._newest: list[tuple[str, Any]] = []  # (kind, ring-channel subscriber)
+
+    def subscribe(self, bus: Bus) -> None:
+        """Declare the view's subscribers on ``bus`` (newest-sample rings and the rare keys)."""
+        k = bus.keys
+        keys = [("state", k.state(r)) for r in self.robots]
+        keys += [("activity", k.activity(r)) for r in self.robots]
+        keys += [("progress", k.progress(t)) for t in self.tasks]
+        for kind, key in keys:
+            ring = zenoh.handlers.RingChannel(1)
+            self._newest.append((kind, bus.session.declare_subscriber(key, ring)))
+        bus.subscribe(k.control())
+        bus.watch_liveliness(k.alive())
+
+    def pull(self) -> None:
+        """Take the newest ``state``, ``activity`` and ``progress`` samples, if any came."""
+        for kind, sub in self._newest:
+            sample = sub.try_recv()
+            if sample is None:
+                continue
+            try:
+                message = messages.decode(kind, sample.payload.to_bytes())
+            except messages.MalformedMessage:
+                continue  # the recorder keeps it and mission control counts it
+            self.feed(Inbound(str(sample.key_expr), kind, None, message, time.time()))
+
+    def feed(self, inbound: Inbound | None) -> None:
+        """Take in one polled sample (None, or anything the view does not show, is ignored)."""
+        if inbound is None:
+            return
+        msg = inbound.message
+        if isinstance(msg, State):
+            r = self.robots.get(msg.robot)
+            if r is not None:
+                r.task, r.speed, r.t = msg.task, msg.v, msg.t
+            self._at(msg.t)
+        elif isinstance(msg, Clock):
+            self._at(msg.t)
+        elif isinstance(msg, Progress):
+            t = self.tasks.get(msg.task)
+            if t is not None:
+                t.progress = max(t.progress, min(max(msg.progress, 0.0), 1.0))
+                t.holder, t.done = msg.robot, t.done or msg.done
+        elif isinstance(msg, Activity):
+            r = self.robots.get(msg.robot)
+            if r is not None:
+                r.task = msg.task
+        elif isinstance(msg, Control) and inbound.ident in ("end", "abort"):
+            self.ended = self.ended or msg.reason or inbound.ident
+        elif inbound.kind == "alive" and inbound.ident in self.robots:
+            self.robots[inbound.ident].alive = bool(inbound.alive)
+
+    def _at(self, t: float) -> None:
+        """Simulated time ``t`` was seen now."""
+        if t > self.sim_time:
+            self.sim_time = t
+            self._wall = self._clock()
+            if self._first is None:
+                self._first = (self._wall, t)
+
+    def speedup(self) -> float | None:
+        """Simulated seconds per wall second since the first tick, once measurable."""
+        if self._first is None or self._wall <= self._first[0]:
+            return None
+        return (self.sim_time - self._first[1]) / (self._wall - self._first[0])
+
+    def lines(self) -> list[str]:
+        """The view as text lines: a header, one line per robot, one line per task."""
+        rate = self.speedup()
+        pace = f"{rate:.1f}x real time" if rate is not None else "waiting for the clock"
+        out = [
+            f"{self.mission.id}: t = {self.sim_time:8.1f} s simulated ({pace})"
+            + (f", ended: {self.ended}" if self.ended else "")
+        ]
+        for rid, r in self.robots.items():
+            state = {None: "joining", True: "alive", False: "DEAD"}[r.alive]
+            if r.alive is False and self.ended and r.t >= self.sim_time - self._tick:
+                state = "ended"  # worked to the last tick and left on control/end
+            doing = f"{self.behavior_of.get(r.task, '?')}/{r.task}" if r.task else "idle"
+            speed = round(r.speed, 2) + 0.0  # never "-0.00"
+            out.append(f"  robot {rid:<12} {state:<7} {doing:<28} {speed:5.2f} m/s")
+        for tid, t in self.tasks.items():
+            state = "done" if t.done else f"{100 * t.progress:3.0f}%"
+            out.append(f"  task  {tid:<20} {t.behavior:<14} {state:>5}  held by {t.holder or '-'}")
+        return out
+
+    def refresh(self) -> bool:
+        """Draw if ``period`` has passed since the last draw; whether it drew."""
+        now = self._clock()
+        if self._drawn_at is not None and now - self._drawn_at < self.period:
+            return False
+        self.pull()
+        self.draw(now)
+        return True
+
+    def draw(self, now: float | None = None) -> None:
+        """Draw the view now: in place on a terminal, as appended log lines otherwise."""
+        self._drawn_at = self._clock() if now is None else now
+        lines = self.lines()
+        if self.tty:
+            up = f"\x1b[{self._lines}F" if self._lines else ""
+            width = shutil.get_terminal_size().columns - 1  # a wrapped line would break "up"
+            self.out.write(up + "".join(f"{line[:width]}\x1b[K\n" for line in lines) + "\x1b[J")
+            self._lines = len(lines)
+        else:
+            self.out.write("\n".join(["live: " + lines[0], *lines[1:]]) + "\n")
+        self.out.flush()
+
+    def say(self, line: str) -> None:
+        """Print a line of its own (e.g. a fault injected) above the view, not into it."""
+        if self.tty and self._lines:
+            self.out.write(f"\x1b[{self._lines}F\x1b[J")
+            self._lines = 0
+        self.out.write(line + "\n")
+        self.out.flush()
+        if self.tty:
+            self.draw()
+
+    def close(self) -> None:
+        """Draw the final state once more and undeclare the view's subscribers."""
+        self.pull()
+        self.draw()
+        for _, sub in self._newest:
+            sub.undeclare()
+        self._newest.clear()

@@ -1,0 +1,481 @@
+"""The robot node behind ``cams robot``: one robot's body, behaviours and ALLIANCE on the bus.
+
+The node is driven by mission control's clock. On each ``clock`` tick (a quantum
+of ``dt`` simulated seconds) it:
+
+1. takes in every teammate message sent before the tick — all that the tick
+   says were sent, in an order fixed by their contents (activity → ALLIANCE,
+   progress → best-known task progress, obstacles → the map); see
+   :class:`cams.runtime.inbox.TeamInbox`;
+2. runs one ALLIANCE update at the start of the quantum and starts/stops
+   behaviours when the active set changes (a takeover resumes at the team's
+   recorded progress);
+3. sub-steps the active behaviour (PP: navigator → wheel speeds) and the
+   simulated body at the model's control rate inside the quantum;
+4. senses hidden obstacles near the true pose and shares them (``map/obstacles``);
+5. publishes events, ``activity`` (when ALLIANCE's rate rho says so),
+   ``progress``, and last ``state``, which acknowledges the tick — one bus round
+   trip per quantum.
+
+What a node knows when it steps therefore never depends on thread or network
+timing, and a seeded mission is repeatable. Liveliness (a teammate lost) is the
+one input taken as it comes: it is a fault, not part of the plan.
+
+The node is the production :class:`cams.behavior.RobotHandle`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from typing import Any
+
+import numpy as np
+from scipy import spatial
+
+from cams.config.mission import Mission, TaskSpec
+from cams.config.registry import load_behavior
+from cams.config.robot_model import RobotModel
+from cams.motion.navigation import Navigator
+from cams.motion.segments import COLUMNS
+from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
+from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
+from cams.runtime.inbox import TeamInbox
+from cams.team.alliance import Alliance, TeammateActivity
+from cams.team.behavior import Behavior, Pose, Status, StepResult
+from cams.world.sensing import RangeSensor
+from cams.world.sim import Body
+from cams.world.site import SiteMaps, site_maps
+from cams.world.terrain import CellLookup, terrain_from_mission
+
+log = logging.getLogger("cams.robot")
+
+JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear
+HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by a tick
+
+
+class RobotNode:
+    """One robot: body, navigator, behaviours (one per behaviour set) and ALLIANCE."""
+
+    def __init__(self, mission: Mission, robot_id: str, bus: Bus):
+        self._mission = mission
+        self._id = robot_id
+        self.bus = bus
+        self.keys: Keys = bus.keys
+        self.spec = mission.robot(robot_id)
+        self._model: RobotModel = mission.model_of(robot_id)
+        index = [r.id for r in mission.robots].index(robot_id)
+        terrain = terrain_from_mission(mission)
+        self.prior = site_maps(mission, self._model, include_hidden=False, terrain=terrain)
+        # the true world is the prior map plus the hidden obstacles (cams.world.terrain.SiteMaps)
+        self.truth = dataclasses.replace(
+            self.prior, include_hidden=True, forbidden=self.prior.forbidden | self.prior.hidden
+        )
+        self.grid = CellLookup(self.truth.terrain)
+        # forbidden space of the true world: its samples, each standing for a disc of
+        # radius res/2; clearance = distance to the nearest one minus res/2, floored at 0
+        blocked = np.argwhere(self.truth.forbidden)
+        self._forbidden_tree = (
+            spatial.cKDTree(np.column_stack(terrain.cell_to_world(blocked[:, 0], blocked[:, 1])))
+            if len(blocked)
+            else None
+        )
+        self.sensor = RangeSensor(self._model.sensor, self.prior, self.truth)
+        self.body = Body(
+            self._model, tuple(self.spec.start), seed=mission.file.mission.seed * 1009 + index
+        )
+        self.known = self.prior.forbidden.copy()  # prior map plus obstacles learnt so far
+        self._navigator = Navigator(self._model, self._belief(), mission.file.planner)
+        self.alliance = Alliance.from_mission(mission, robot_id)
+        self.tasks: dict[str, TaskSpec] = {
+            t.id: t for t in mission.tasks if t.id in self.alliance.sets
+        }
+        self.behaviors: dict[str, Behavior] = {}
+        for tid, task in self.tasks.items():
+            behavior = load_behavior(task.behavior)()
+            behavior.setup(self)
+            self.behaviors[tid] = behavior
+        self.done: set[str] = set()
+        self.failed: set[str] = set()
+        self.active: str | None = None
+        self._time = 0.0
+        self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
+        self._wheels = (0.0, 0.0)
+        self._events: list[Event] = []
+        self._blocked: str | None = None  # task whose goal a replan found unreachable
+        self._published_progress: float | None = None
+        self._last_plan: Any = None  # the trajectory last published on robot/<id>/plan
+        self.replans = 0
+        self.takeovers = 0
+        self.ended: str | None = None
+        self.control_seen = False
+        self.team_sent = 0  # own activity, progress and obstacles messages
+        self.inbox = TeamInbox(robot_id)
+
+    # -- RobotHandle -------------------------------------------------------------------
+    @property
+    def id(self) -> str:
+        """Robot id."""
+        return self._id
+
+    @property
+    def model(self) -> RobotModel:
+        """The robot description."""
+        return self._model
+
+    @property
+    def mission(self) -> Mission:
+        """The validated mission."""
+        return self._mission
+
+    @property
+    def time(self) -> float:
+        """Simulated time at the start of the current control step."""
+        return self._time
+
+    @property
+    def pose(self) -> Pose:
+        """Measured pose at the start of the current control step."""
+        return self._pose
+
+    @property
+    def navigator(self) -> Navigator:
+        """This robot's PP on its prior map plus the obstacles learnt so far."""
+        return self._navigator
+
+    def _belief(self) -> SiteMaps:
+        """The prior site maps with every obstacle learnt so far forbidden."""
+        return dataclasses.replace(self.prior, forbidden=self.known.copy())
+
+    def drive(self, wheel_left: float, wheel_right: float) -> None:
+        """Wheel speeds (rad/s) held until the next call."""
+        self._wheels = (float(wheel_left), float(wheel_right))
+
+    def task_progress(self, task_id: str) -> float:
+        """Best-known progress of a task: own work, teammates' broadcasts and progress."""
+        return 1.0 if task_id in self.done else self.alliance.progress(task_id)
+
+    def roughness_at(self, x: float, y: float) -> float:
+        """Prior-map roughness at the nearest sample."""
+        return float(self.prior.roughness[self.grid.cell(x, y)])
+
+    def emit(self, kind: str, **fields: Any) -> None:
+        """Queue an event for ``robot/<id>/event`` (sent with this tick's messages)."""
+        if kind == "replanned":
+            self.replans += 1
+        task = fields.pop("task", self.active)
+        self._events.append(
+            Event(
+                robot=self._id,
+                t=self._time,
+                event=kind,
+                task=task if isinstance(task, str) else None,
+                detail=plain(fields),
+            )
+        )
+
+    # -- bus input ---------------------------------------------------------------------
+    def handle(self, inbound: Inbound) -> None:
+        """Take in one bus message; a teammate's team message waits for its tick (the inbox)."""
+        if not self.inbox.hold(inbound):
+            self._take_in(inbound)
+
+    def _take_in(self, inbound: Inbound) -> None:
+        msg = inbound.message
+        if inbound.kind == "alive":
+            if inbound.ident == CONTROL_ID:
+                self.control_seen = self.control_seen or bool(inbound.alive)
+                if not inbound.alive and self.control_seen:
+                    self.ended = "mission control is gone"
+            elif not inbound.alive and inbound.ident != self._id:
+                self.alliance.lost(inbound.ident or "", self._time)
+        elif isinstance(msg, Activity) and msg.robot != self._id:
+            self.alliance.hear(
+                TeammateActivity(
+                    msg.robot,
+                    msg.t,
+                    msg.task,
+                    min(max(msg.progress, 0.0), 1.0),
+                    dict(msg.motivation),
+                )
+            )
+        elif isinstance(msg, Progress) and msg.robot != self._id:
+            self.alliance.record_progress(msg.task, min(max(msg.progress, 0.0), 1.0))
+            if msg.done:
+                self.done.add(msg.task)
+        elif isinstance(msg, Obstacles) and msg.robot != self._id:
+            self._learn(msg.cells)
+        elif inbound.kind == "control" and inbound.ident in ("end", "abort"):
+            self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
+
+    # -- one quantum -------------------------------------------------------------------
+    def tick(self, clock: Clock) -> None:
+        """Advance from ``clock.t - clock.dt`` to ``clock.t`` and publish; then acknowledge."""
+        t0 = clock.t - clock.dt
+        self._time = t0
+        self._pose = self.body.measured_pose()
+        self._select(t0)
+        n = max(1, round(clock.dt * self._model.tracking.control_rate))
+        h = clock.dt / n
+        for i in range(n):
+            self._time = t0 + i * h
+            if i:
+                self._pose = self.body.measured_pose()
+            if self.active is not None:
+                self._step_behavior(h)
+            x, y, _ = self.body.pose
+            self.body.step(
+                *self._wheels, h, roughness=float(self.truth.roughness[self.grid.cell(x, y)])
+            )
+        self._time = clock.t
+        self._sense()
+        self._publish(clock)
+
+    def _select(self, now: float) -> None:
+        feedback = {
+            tid: tid not in self.done
+            and tid not in self.failed
+            and self.behaviors[tid].applicable(self.tasks[tid])
+            for tid in self.tasks
+        }
+        active = self.alliance.update(now, feedback)
+        for ev in self.alliance.pop_events():
+            if ev.kind == "takeover":
+                self.takeovers += 1
+            self._events.append(
+                Event(
+                    robot=self._id,
+                    t=ev.time,
+                    event=ev.kind,
+                    task=ev.task,
+                    detail={"detail": ev.detail} if ev.detail else {},
+                )
+            )
+        if active != self.active:
+            if self.active is not None:
+                self.behaviors[self.active].stop()
+            self.active = active
+            self._published_progress = None
+            if active is not None:
+                self.behaviors[active].start(self.tasks[active], self.task_progress(active))
+            else:
+                self.drive(0.0, 0.0)
+
+    def _step_behavior(self, h: float) -> None:
+        assert self.active is not None
+        task = self.active
+        nav = self._navigator
+        if (
+            task == self._blocked
+            and nav.trajectory is not None
+            and (self._time >= nav.trajectory.t_end)
+        ):  # stopped: the goal cannot be reached
+            self._blocked = None
+            result = StepResult(Status.FAILURE, self.task_progress(task))
+        else:
+            result = self.behaviors[task].step(h)
+        progress = min(max(result.progress, 0.0), 1.0)
+        self.alliance.record_progress(task, progress)
+        if result.status is Status.RUNNING:
+            return
+        self.behaviors[task].stop()
+        if result.status is Status.SUCCESS:
+            self.done.add(task)
+            self.emit("finished", task=task)
+        else:
+            self.failed.add(task)
+            self.emit("fault", task=task, reason="behaviour failed")
+        self._send_progress(task, self._time + h)  # as of the end of this control step
+        self.active = None
+        self.drive(0.0, 0.0)
+
+    def _sense(self) -> None:
+        """Hidden obstacles in the sensor's range and field of view become known and shared."""
+        cells = self.sensor.sense(self.body.pose)
+        if not len(cells):
+            return
+        x, y, _ = self.body.pose
+        self.emit("obstacle_seen", cells=len(cells), at=[x, y], clearance=self.clearance(x, y))
+        self._team_put(
+            self.keys.obstacles(), Obstacles(robot=self._id, t=self._time, cells=cells.tolist())
+        )
+        self._learn(cells)
+
+    def _learn(self, cells: np.ndarray | list[list[int]]) -> None:
+        """Forbid newly known obstacle cells and tell PP (``Navigator.update_map``).
+
+        If the trajectory still to be driven crosses one, PP inserts a stop
+        segment, replans with D* Lite from where the robot comes to rest and
+        appends a startup segment; each step becomes an event.
+        """
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        inside = (
+            (cells[:, 0] >= 0)
+            & (cells[:, 0] < self.grid.rows)
+            & (cells[:, 1] >= 0)
+            & (cells[:, 1] < self.grid.cols)
+        )
+        cells = cells[inside]
+        new = cells[~self.known[cells[:, 0], cells[:, 1]]]
+        self.sensor.forget(new)  # known now: never reported again by this robot
+        if not len(new):
+            return
+        self.known[new[:, 0], new[:, 1]] = True
+        result = self._navigator.update_map(self._belief(), self._time)
+        x, y, _ = self.body.pose
+        if result.unreachable is not None:
+            self._blocked = self.active  # fails once the stop segment has come to rest
+        for kind, fields in result.events():
+            if kind == "stop_inserted":
+                fields["clearance"] = self.clearance(x, y)
+            elif kind == "replanned":  # the map it replanned on: prior plus these cells
+                fields["known"] = int((self.known & ~self.prior.forbidden).sum())
+            self.emit(kind, **fields)
+
+    def clearance(self, x: float, y: float) -> float | None:
+        """Metres from (x, y) to forbidden space on the true map (None if there is none)."""
+        if self._forbidden_tree is None:
+            return None
+        d, _ = self._forbidden_tree.query((x, y))
+        return max(0.0, float(d) - 0.5 * self.grid.res)
+
+    # -- bus output --------------------------------------------------------------------
+    def _send_progress(self, task: str, t: float | None = None) -> None:
+        """Progress as of ``t`` (default now); within tick k, t is in (t_k-1, t_k]."""
+        p = self.task_progress(task)
+        self._published_progress = p
+        self._team_put(
+            self.keys.progress(task),
+            Progress(
+                task=task,
+                t=self._time if t is None else t,
+                robot=self._id,
+                progress=p,
+                done=task in self.done,
+            ),
+        )
+
+    def _team_put(self, key: str, message: Activity | Progress | Obstacles) -> None:
+        """Publish a message teammates listen to, and count it (see :class:`Clock`)."""
+        self.bus.put(key, message)
+        self.team_sent += 1
+
+    def _publish(self, clock: Clock) -> None:
+        k, c = self.keys, self.bus.counters
+        plan = self._navigator.trajectory
+        if plan is not None and plan is not self._last_plan:
+            self._last_plan = plan
+            self.bus.put(
+                k.plan(self._id),
+                Plan(
+                    robot=self._id,
+                    t=float(plan.t_start),
+                    task=self.active,
+                    duration=float(plan.duration),
+                    table=[
+                        dict(zip(COLUMNS, plain(row), strict=True)) for row in plan.to_records()
+                    ],
+                ),
+            )
+        for ev in self._events:
+            self.bus.put(k.event(self._id), ev)
+        self._events.clear()
+        decided = clock.t - clock.dt  # the activity is as of this tick's ALLIANCE update,
+        if self.alliance.due_broadcast(decided):  # so claims made at one instant tie exactly
+            a = self.alliance.broadcast(decided)
+            self._team_put(
+                k.activity(self._id),
+                Activity(
+                    robot=self._id,
+                    t=decided,
+                    task=a.task,
+                    behavior=self.tasks[a.task].behavior if a.task else None,
+                    progress=a.progress,
+                    motivation=a.motivations,
+                ),
+            )
+            if self.active is not None and self.task_progress(self.active) != (
+                self._published_progress
+            ):
+                self._send_progress(self.active)
+        x, y, th = self.body.pose
+        wl, wr = self._wheels
+        self.bus.put(
+            k.state(self._id),
+            State(  # last of the tick: acknowledges it
+                robot=self._id,
+                tick=clock.tick,
+                t=clock.t,
+                pose=[float(x), float(y), float(th)],
+                v=float(self.body.v),
+                omega=float(self.body.omega),
+                wheels=[wl, wr],
+                distance=float(self.body.odometer),
+                energy=float(self.body.energy),
+                clearance=self.clearance(x, y),
+                task=self.active,
+                replans=self.replans,
+                takeovers=self.takeovers,
+                team_sent=self.team_sent,
+                sent=c.sent + 1,
+                received=c.received,
+                dropped=c.dropped_malformed,
+            ),
+        )
+
+    # -- the loop ----------------------------------------------------------------------
+    def run(self) -> str:
+        """Serve ticks until mission control ends the mission; the reason it ended."""
+        b, k = self.bus, self.keys
+        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
+            b.subscribe(key)
+        b.watch_liveliness(k.alive())
+        b.token(k.alive(self._id))
+        joined = time.monotonic()
+        while self.ended is None:
+            got = b.poll(1.0)
+            if got is None:
+                if not self.control_seen and time.monotonic() - joined > JOIN_TIMEOUT:
+                    return f"no mission control within {JOIN_TIMEOUT:g} s"
+                continue
+            if isinstance(got.message, Clock):
+                self._hear_all(got.message)
+                self.tick(got.message)
+            else:
+                self.handle(got)
+        return self.ended
+
+    def _hear_all(self, clock: Clock) -> None:
+        """Take in every teammate message sent before this tick, all that the tick promises.
+
+        Wait (up to HEAR_TIMEOUT) until the inbox holds every message ``clock.sent``
+        promises, then take them in in the inbox's fixed order.
+        """
+        deadline = time.monotonic() + HEAR_TIMEOUT
+        while (late := self.inbox.missing(clock)) and self.ended is None:
+            left = deadline - time.monotonic()
+            got = self.bus.poll(left) if left > 0 else None
+            if got is None:
+                log.warning(
+                    "tick %d: messages from %s still missing after %g s; going on",
+                    clock.tick,
+                    ", ".join(late),
+                    HEAR_TIMEOUT,
+                )
+                break
+            if isinstance(got.message, Clock):  # cannot come before our acknowledgement
+                log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
+                continue
+            self.handle(got)
+        for inbound in self.inbox.due(clock):
+            self._take_in(inbound)
+
+
+def main(mission: Mission, robot_id: str, config: BusConfig) -> bool:
+    """``cams robot``: run one node until the mission ends; whether control ended it."""
+    with Bus(Keys(mission.id), config) as bus:
+        node = RobotNode(mission, robot_id, bus)
+        reason = node.run()
+    print(f"cams robot {robot_id}: {reason}", flush=True)
+    return reason.startswith("control/end")

@@ -1,0 +1,351 @@
+"""ALLIANCE (Parker 1998): the motivation engine of one robot, as pure logic.
+
+One :class:`Alliance` per robot. It is told the time, the teammates' activity
+broadcasts it has heard and its own sensory feedback, and it answers which
+behaviour set is active. It has no clock and no transport inside, so a test can
+drive it tick by tick and a robot node can drive it from the bus.
+
+A behaviour set ``j`` is one mission task the robot may do; its parameters are
+``mission.alliance[robot][task.behavior]``. At every update, for every set::
+
+    m_j(t) = [m_j(t-1) + impatience_j(t) * dt] * sensory_feedback_j(t)
+             * activity_suppression_j(t) * impatience_reset_j(t) * acquiescence_j(t)
+
+with ``m_j(0) = 0``; a set activates when ``m_j >= theta`` and no other is
+active. Rates ``delta_slow`` and ``delta_fast`` are motivation per second, so
+the answer does not depend on the tick length.
+
+- impatience: ``delta_slow`` while some teammate has been heard claiming ``j``
+  within ``tau`` and its current claim is younger than ``phi``; ``delta_fast``
+  otherwise (nobody on it, the claimant is silent or lost, or it took too long).
+- impatience_reset: 0 at the first update after a teammate is first ever heard
+  claiming ``j`` (Parker's ``comm_received(i, k, j, 0, t - dt) = 0``).
+- activity_suppression: 0 while another set of this robot is active.
+- acquiescence (active set only): 0 when it has been active longer than ``psi``
+  while a live teammate claims the same task (yield), or longer than ``lambda``
+  (give up); 1 otherwise.
+
+Simultaneous claims: Parker's factors assume claims are heard in order. When
+two robots claim a task at the same instant (identical robots in lockstep
+simulated time), the literal factors would make both drop it on the first
+claim, and both yield it after ``psi``, forever in step. So the active set's
+reset applies only to a teammate's claim that precedes ours, and at ``psi`` a
+robot does not yield to a claim exactly as old as its own from a higher robot
+id: the earlier claim keeps the task, then the lower id. Any other case is
+Parker's formula unchanged.
+- sensory_feedback: the caller's boolean per set (the behaviour's ``applicable``).
+
+A teammate's claim is "continuous" while its broadcasts about the same task
+arrive less than ``tau`` apart; a change of task, a silence longer than ``tau``
+or :meth:`Alliance.lost` (liveliness) ends it. Broadcasts carry the claimed
+task's progress, and every robot keeps the best progress heard per task, so a
+robot taking a task over resumes it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cams.config.mission import AllianceParams, Mission
+
+#: Event kinds of :class:`AllianceEvent`, for the robot node's ``robot/<id>/event``.
+ACTIVATE, TAKEOVER, RELEASED, YIELD, GIVE_UP, RESET = (
+    "activate",
+    "takeover",
+    "released",
+    "yield",
+    "give_up",
+    "reset",
+)
+_SAME_TIME = 1e-9  # s; claims this close count as simultaneous
+
+
+@dataclass(frozen=True)
+class TeammateActivity:
+    """One activity broadcast (``robot/<id>/activity``), at rate rho.
+
+    Attributes:
+        robot: sender's id.
+        time: sender's simulated time when it was made.
+        task: the task of the sender's active set, or None when idle.
+        progress: 0..1, the sender's best-known progress of ``task`` (0 when idle).
+        motivations: the sender's motivation per behaviour set (task id), for
+            figures and monitors; receivers' formula does not use it.
+        done: tasks the sender knows to be finished, so that completion spreads
+            even after the finisher's set went idle.
+    """
+
+    robot: str
+    time: float
+    task: str | None
+    progress: float = 0.0
+    motivations: dict[str, float] = field(default_factory=dict)
+    done: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class AllianceEvent:
+    """A change of the active set: ``kind`` is one of the event kinds above."""
+
+    time: float
+    kind: str
+    task: str
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class _Claim:
+    """What one teammate was last heard doing."""
+
+    task: str | None
+    since: float  # start of its current continuous claim
+    heard: float  # time of its last message
+
+
+class Alliance:
+    """The ALLIANCE motivation engine of one robot (see the module docstring).
+
+    Args:
+        robot_id: this robot's id; its own broadcasts are ignored by :meth:`hear`.
+        sets: behaviour sets, task id → parameters, in priority order for ties.
+    """
+
+    def __init__(self, robot_id: str, sets: Mapping[str, AllianceParams]):
+        if not sets:
+            raise ValueError(f"robot {robot_id!r}: ALLIANCE needs at least one behaviour set")
+        self.robot_id = robot_id
+        self.sets: dict[str, AllianceParams] = dict(sets)
+        self.active: str | None = None
+        self.active_since: float | None = None
+        self.gave_up: set[str] = set()
+        self._m = dict.fromkeys(self.sets, 0.0)
+        self._teammates: dict[str, _Claim] = {}
+        self._first_heard: set[tuple[str, str]] = set()
+        self._pending_reset: dict[str, set[str]] = {}  # task -> teammates' first claims
+        self._progress: dict[str, float] = {}
+        self._now: float | None = None
+        self._last_broadcast: float | None = None
+        self._broadcast_task: str | None = None
+        self._events: list[AllianceEvent] = []
+
+    @classmethod
+    def from_mission(cls, mission: Mission, robot_id: str) -> Alliance:
+        """The engine of one mission robot: a set per task whose behaviour it lists."""
+        robot = mission.robot(robot_id)
+        params = mission.alliance[robot_id]
+        sets = {t.id: params[t.behavior] for t in mission.tasks if t.behavior in robot.behaviors}
+        if not sets:
+            raise ValueError(
+                f"mission {mission.id}: robot {robot_id!r} can do none of the tasks "
+                f"(its behaviours: {', '.join(robot.behaviors)})"
+            )
+        return cls(robot_id, sets)
+
+    @property
+    def motivation(self) -> dict[str, float]:
+        """Current motivation per behaviour set (a copy)."""
+        return dict(self._m)
+
+    def progress(self, task_id: str) -> float:
+        """Best-known progress 0..1 of any task: own records and teammates' broadcasts."""
+        return self._progress.get(task_id, 0.0)
+
+    def record_progress(self, task_id: str, progress: float) -> None:
+        """Note known progress of a task: own work, or a ``task/<id>/progress`` message.
+
+        Progress never goes back: the best value is kept.
+        """
+        self._note_progress(task_id, progress, self.robot_id)
+
+    def hear(self, activity: TeammateActivity) -> None:
+        """Take in a teammate's activity broadcast (own and stale ones are ignored)."""
+        k = activity.robot
+        if k == self.robot_id:
+            return
+        claim = self._teammates.get(k)
+        if claim is not None and activity.time < claim.heard:
+            return  # older than what we know (or than its liveliness loss)
+        task = activity.task
+        if task is not None:
+            self._note_progress(task, activity.progress, k)
+        for finished in activity.done:
+            self._progress[finished] = 1.0
+        tau = self.sets[task].tau if task in self.sets else math.inf
+        continuing = (
+            claim is not None
+            and task is not None
+            and claim.task == task
+            and activity.time - claim.heard <= tau
+        )
+        since = claim.since if continuing and claim is not None else activity.time
+        self._teammates[k] = _Claim(task, since, activity.time)
+        if task is not None and (k, task) not in self._first_heard:
+            self._first_heard.add((k, task))
+            if task in self.sets:
+                self._pending_reset.setdefault(task, set()).add(k)
+
+    def lost(self, robot_id: str, now: float) -> None:
+        """A teammate's liveliness token is gone: it counts as failed from ``now``."""
+        if robot_id != self.robot_id:
+            self._teammates[robot_id] = _Claim(None, now, now)
+
+    def update(self, now: float, feedback: Mapping[str, bool]) -> str | None:
+        """One ALLIANCE tick at time ``now``: apply the formula, return the active task.
+
+        Args:
+            now: simulated seconds; never less than at the previous update.
+            feedback: sensory feedback, exactly one bool per behaviour set.
+        """
+        if set(feedback) != set(self.sets):
+            missing = sorted(set(self.sets) - set(feedback))
+            extra = sorted(set(feedback) - set(self.sets))
+            raise ValueError(
+                f"robot {self.robot_id!r}: sensory feedback must name every "
+                f"behaviour set exactly (missing {missing}, unknown {extra})"
+            )
+        if self._now is not None and now < self._now:
+            raise ValueError(
+                f"robot {self.robot_id!r}: time went back from {self._now:g} to {now:g}"
+            )
+        dt = 0.0 if self._now is None else now - self._now
+        self._now = now
+        resets, self._pending_reset = self._pending_reset, {}
+        for j in self.sets:
+            m = self._m[j] + self.impatience(j, now) * dt
+            reason = ""
+            if not feedback[j]:
+                m, reason = 0.0, RELEASED
+            elif j in resets and (j != self.active or any(self._precedes(k, j) for k in resets[j])):
+                m, reason = 0.0, RESET
+            elif j == self.active:
+                reason = self._acquiescence(j, now)
+                if reason:
+                    m = 0.0
+            self._m[j] = m
+            if j == self.active and reason:
+                self._deactivate(now, reason)
+        if self.active is None:
+            self._select(now)
+        if self.active is not None:  # activity suppression of every other set
+            for j in self.sets:
+                if j != self.active:
+                    self._m[j] = 0.0
+        return self.active
+
+    def impatience(self, task_id: str, now: float) -> float:
+        """Impatience rate of one set: delta_slow while a teammate is fairly on it."""
+        p = self.sets[task_id]
+        for claim in self._teammates.values():
+            if claim.task == task_id and now - claim.heard <= p.tau and now - claim.since < p.phi:
+                return p.delta_slow
+        return p.delta_fast
+
+    def claimants(self, task_id: str, now: float) -> list[str]:
+        """Teammates heard claiming ``task_id`` within its silence timeout tau."""
+        tau = self.sets[task_id].tau if task_id in self.sets else math.inf
+        return sorted(
+            k for k, c in self._teammates.items() if c.task == task_id and now - c.heard <= tau
+        )
+
+    def due_broadcast(self, now: float) -> bool:
+        """Whether to broadcast now: every 1/rho seconds, and at once when the set changed.
+
+        rho is the active set's; while idle, the fastest of all sets.
+        """
+        if self._last_broadcast is None or self.active != self._broadcast_task:
+            return True
+        rho = (
+            self.sets[self.active].rho
+            if self.active is not None
+            else max(p.rho for p in self.sets.values())
+        )
+        return now - self._last_broadcast >= 1.0 / rho - 1e-9
+
+    def activity(self, now: float) -> TeammateActivity:
+        """This robot's activity message at ``now`` (does not count as broadcast)."""
+        task = self.active
+        done = tuple(sorted(j for j, p in self._progress.items() if p >= 1.0))
+        return TeammateActivity(
+            self.robot_id,
+            now,
+            task,
+            self.progress(task) if task is not None else 0.0,
+            self.motivation,
+            done,
+        )
+
+    def broadcast(self, now: float) -> TeammateActivity:
+        """The activity message to send now; resets the rho timer."""
+        self._last_broadcast = now
+        self._broadcast_task = self.active
+        return self.activity(now)
+
+    def pop_events(self) -> list[AllianceEvent]:
+        """Changes of the active set since the last call, oldest first."""
+        events, self._events = self._events, []
+        return events
+
+    def _note_progress(self, task_id: str, progress: float, source: str) -> None:
+        if not 0.0 <= progress <= 1.0 or math.isnan(progress):
+            raise ValueError(
+                f"robot {source!r}: progress of task {task_id!r} must be in "
+                f"[0, 1], got {progress!r}"
+            )
+        self._progress[task_id] = max(self.progress(task_id), progress)
+
+    def _acquiescence(self, j: str, now: float) -> str:
+        """Why the active set ``j`` acquiesces now (YIELD, GIVE_UP), or ""."""
+        p = self.sets[j]
+        assert self.active_since is not None
+        active_for = now - self.active_since
+        if active_for > p.lambda_:
+            return GIVE_UP
+        tied = {
+            k
+            for k, c in self._teammates.items()
+            if c.task == j and abs(c.since - self.active_since) <= _SAME_TIME
+        }
+        if active_for > p.psi and any(
+            k not in tied or self._precedes(k, j) for k in self.claimants(j, now)
+        ):
+            return YIELD
+        return ""
+
+    def _precedes(self, k: str, j: str) -> bool:
+        """Whether teammate ``k``'s claim of our active set ``j`` beats ours.
+
+        The earlier claim wins, and at the same time the lower robot id: the
+        tie-break that keeps identical robots in lockstep time from all
+        dropping (reset) or all yielding (psi) a task at once.
+        """
+        claim = self._teammates.get(k)
+        if claim is None or claim.task != j or self.active_since is None:
+            return False
+        if abs(claim.since - self.active_since) <= _SAME_TIME:
+            return k < self.robot_id
+        return claim.since < self.active_since
+
+    def _deactivate(self, now: float, reason: str) -> None:
+        assert self.active is not None
+        if reason == GIVE_UP:
+            self.gave_up.add(self.active)
+        self._events.append(AllianceEvent(now, reason, self.active))
+        self.active = None
+        self.active_since = None
+
+    def _select(self, now: float) -> None:
+        """Activate the set furthest over its threshold, if any (first set wins ties)."""
+        ready = [j for j in self.sets if self._m[j] >= self.sets[j].theta]
+        if not ready:
+            return
+        best = max(ready, key=lambda j: self._m[j] / self.sets[j].theta)
+        self.active, self.active_since = best, now
+        done = self.progress(best)
+        if done > 0.0:
+            self._events.append(AllianceEvent(now, TAKEOVER, best, f"resuming at {done:.3f}"))
+        else:
+            self._events.append(AllianceEvent(now, ACTIVATE, best))

@@ -1,0 +1,245 @@
+"""The mission report: figures and tables of one recorded run, in ``RUN_DIR/report/``.
+
+Everything comes from the run directory that :mod:`cams.net.record` writes
+(``meta.json``, ``bus.msgpack``, ``summary.json``) and the mission file named in
+``meta.json``. A run whose processes crashed has a torn log and no summary; the
+report is then built from what was recorded, with the summary rebuilt by mission
+control's own ledger and marked incomplete (:mod:`cams.tools.run`).
+
+
+Figures are drawn by :mod:`cams.tools.figures`. Tables: the longest trajectory
+in the paper's Table I format, and the summary.
+"""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, never a window
+
+from cams.motion.trajectory import Trajectory, TrajectoryError  # noqa: E402
+from cams.net.messages import Plan  # noqa: E402
+from cams.tools.figures import plot_motivations, plot_terrain, plot_timeline, plot_tracking
+from cams.tools.run import Run, load_run, plan_trajectory
+
+REPORT = "report"
+SEGMENT_TYPES = {0: "line", 1: "arc", 2: "clothoid"}
+
+
+def trajectory_table(run: Run) -> tuple[str, list[str], list[list[str]]]:
+    """The longest planned trajectory in the paper's Table I format: (caption, header, rows)."""
+    best: tuple[float, str, Plan, Trajectory] | None = None
+    for robot, plans in run.plans.items():
+        for p in plans:
+            try:
+                tr = plan_trajectory(p)
+            except (TrajectoryError, KeyError, TypeError):
+                continue
+            if best is None or tr.length > best[0]:
+                best = (tr.length, robot, p, tr)
+    header = [
+        "segment",
+        "type",
+        "parameters",
+        "ending waypoint (x, y, θ)",
+        "velocity (v, ω)",
+        "t (s)",
+    ]
+    if best is None:
+        return "No trajectory was recorded.", header, []
+    length, robot, plan, tr = best
+    rows = []
+    for r in tr.table:
+        rows.append(
+            [
+                str(r.seg),
+                f"{r.type} ({SEGMENT_TYPES.get(r.type, '?')}, {r.kind})",
+                ", ".join(f"{v:.4g}" for v in r.params),
+                f"({r.x:.3f}, {r.y:.3f}, {r.theta:.3f})",
+                f"({r.v:.3f}, {r.omega:.3f})",
+                f"{r.t:.2f}",
+            ]
+        )
+    caption = (
+        f"Trajectory of {robot} for task {plan.task or '-'} planned at t={plan.t:.1f} s: "
+        f"{length:.2f} m, {tr.duration:.1f} s. Types 0 = line (params dx, dy), "
+        f"1 = arc (centre x, y, radius, sweep; radius 0 = point turn), "
+        f"2 = clothoid (κ0, σ, length)."
+    )
+    return caption, header, rows
+
+
+def _num(value: Any, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def summary_tables(run: Run) -> list[tuple[str, list[str], list[list[str]]]]:
+    """Mission, task and robot tables from the summary: (caption, header, rows) each."""
+    s = run.summary
+    mission = [
+        ["result", str(s.get("result"))],
+        ["simulated time (s)", _num(s.get("sim_time"), ".2f")],
+        ["reason", str(run.meta.get("reason", "the run did not finish"))],
+        ["recorded messages", str(run.records)],
+        ["malformed", str(run.malformed)],
+    ]
+    if s.get("messages"):
+        m = s["messages"]
+        mission.append(
+            [
+                "bus messages sent / received / dropped",
+                f"{m['sent']} / {m['received']} / {m['dropped_malformed']}",
+            ]
+        )
+    tasks = [
+        [
+            t["id"],
+            t["behavior"],
+            "yes" if t["done"] else "no",
+            f"{100 * t['progress']:.0f}%",
+            t["done_by"] or "-",
+            _num(t["started"], ".2f"),
+            _num(t["finished"], ".2f"),
+            " → ".join(t["holders"]) or "-",
+        ]
+        for t in s.get("tasks", [])
+    ]
+    robots = [
+        [
+            r["id"],
+            "yes" if r["alive"] else "no",
+            f"{r['distance']:.2f}",
+            f"{r['energy']:.1f}",
+            str(r["replans"]),
+            str(r["takeovers"]),
+            _num(r["min_clearance"], ".2f"),
+        ]
+        for r in s.get("robots", [])
+    ]
+    note = "" if run.complete else " (rebuilt from the recording: the run did not finish)"
+    return [
+        (f"Mission {s.get('mission')}{note}", ["", ""], mission),
+        (
+            "Tasks",
+            [
+                "task",
+                "behaviour",
+                "done",
+                "progress",
+                "done by",
+                "started (s)",
+                "finished (s)",
+                "holders",
+            ],
+            tasks,
+        ),
+        (
+            "Robots",
+            [
+                "robot",
+                "alive",
+                "distance (m)",
+                "energy (J)",
+                "replans",
+                "takeovers",
+                "min clearance (m)",
+            ],
+            robots,
+        ),
+    ]
+
+
+def _html_table(caption: str, header: list[str], rows: list[list[str]]) -> str:
+    esc = html.escape
+    head = "".join(f"<th>{esc(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in rows)
+    return f"<table><caption>{esc(caption)}</caption><tr>{head}</tr>{body}</table>"
+
+
+def _md_table(caption: str, header: list[str], rows: list[list[str]]) -> str:
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+    return "\n".join(
+        [
+            f"**{caption}**",
+            "",
+            line(header),
+            line(["---"] * len(header)),
+            *(line(r) for r in rows),
+            "",
+        ]
+    )
+
+
+# ---------------------------------------------------------------- the report
+def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Write the figures, index.html and report.md of a run; return index.html's path.
+
+    Args:
+        run_dir: a run directory of ``cams run`` (or ``cams control --out``).
+        out: where to write (default ``RUN_DIR/report``).
+
+    Raises:
+        ReportError: the directory holds no readable run.
+    """
+    run = load_run(run_dir)
+    out = Path(out) if out is not None else run.run_dir / REPORT
+    out.mkdir(parents=True, exist_ok=True)
+    figures = [
+        (
+            "The terrain: zones, hidden obstacles, planned paths, driven tracks, "
+            "stop and replan points",
+            plot_terrain(run, out / "terrain.png"),
+        ),
+        (
+            "Motivation per robot and behaviour set (dashed: threshold θ)",
+            plot_motivations(run, out / "motivation.png"),
+        ),
+        ("Task holders over time", plot_timeline(run, out / "timeline.png")),
+    ]
+    for r in run.mission.robots:
+        figures.append(
+            (
+                f"Tracking error and speed of {r.id}",
+                plot_tracking(run, r.id, out / f"tracking-{r.id}.png"),
+            )
+        )
+    tables = [*summary_tables(run), trajectory_table(run)]
+    title = f"CAMS report: mission {run.mission.id}, {run.run_dir.name}"
+    (out / "index.html").write_text(
+        "\n".join(
+            [
+                "<!doctype html>",
+                "<html><head><meta charset='utf-8'>",
+                f"<title>{html.escape(title)}</title>",
+                "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
+                "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;"
+                "padding:2px 6px;font-size:small}caption{font-weight:bold;text-align:left}"
+                "img{max-width:100%}</style></head><body>",
+                f"<h1>{html.escape(title)}</h1>",
+                *(_html_table(*t) for t in tables),
+                *(
+                    f"<h2>{html.escape(c)}</h2><img src='{p.name}' alt='{html.escape(c)}'>"
+                    for c, p in figures
+                ),
+                "</body></html>",
+                "",
+            ]
+        )
+    )
+    (out / "report.md").write_text(
+        "\n".join(
+            [
+                f"# {title}",
+                "",
+                *(_md_table(*t) for t in tables),
+                *(f"## {c}\n\n![{c}]({p.name})\n" for c, p in figures),
+            ]
+        )
+    )
+    return out / "index.html"

@@ -1,0 +1,169 @@
+"""One recorded run, loaded for the report: meta, recording by kind, summary, mission.
+
+A run whose processes crashed has a torn log and no summary; the summary is then
+rebuilt by mission control's own ledger (:class:`cams.runtime.ledger.TaskLedger`,
+:class:`cams.runtime.ledger.RobotEntry`) and marked incomplete.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cams.config.mission import Mission, load_mission
+from cams.config.schema import ValidationError
+from cams.motion.segments import COLUMNS
+from cams.motion.trajectory import Trajectory, TrajectoryError
+from cams.net import messages
+from cams.net.bus import Keys
+from cams.net.messages import Activity, Event, MalformedMessage, Obstacles, Plan, Progress, State
+from cams.net.record import SUMMARY, read_meta, read_recording
+from cams.runtime.ledger import RobotEntry, TaskLedger
+
+
+class ReportError(ValueError):
+    """A run directory the report cannot be made from; the message says why."""
+
+
+@dataclass
+class Run:
+    """One recorded run, decoded: messages per robot, the mission and the summary."""
+
+    run_dir: Path
+    meta: dict[str, Any]
+    mission: Mission
+    summary: dict[str, Any]
+    complete: bool  # summary.json was written by mission control
+    states: dict[str, list[State]] = field(default_factory=lambda: defaultdict(list))
+    activities: list[Activity] = field(default_factory=list)
+    plans: dict[str, list[Plan]] = field(default_factory=lambda: defaultdict(list))
+    events: list[Event] = field(default_factory=list)
+    progress: list[Progress] = field(default_factory=list)
+    obstacles: list[Obstacles] = field(default_factory=list)
+    alive: dict[str, bool] = field(default_factory=dict)  # liveliness per robot until the end
+    malformed: int = 0
+    records: int = 0
+
+
+def load_run(run_dir: str | Path) -> Run:
+    """Decode a run directory; rebuild the summary from the log if the run crashed.
+
+    Raises:
+        ReportError: no meta.json or recording, or the mission file cannot be loaded.
+    """
+    run_dir = Path(run_dir)
+    try:
+        meta = read_meta(run_dir)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ReportError(f"{run_dir}: not a run directory (meta.json: {exc})") from None
+    mission = _mission(run_dir, meta)
+    keys = Keys(mission.id)
+    run = Run(run_dir, meta, mission, {}, complete=False)
+    per_kind: dict[str, list[Any]] = {
+        "activity": run.activities,
+        "event": run.events,
+        "progress": run.progress,
+        "obstacles": run.obstacles,
+    }
+    try:
+        records = list(read_recording(run_dir))
+    except FileNotFoundError as exc:
+        raise ReportError(str(exc)) from None
+    ended = False  # after control/end robots leave: their tokens going is no death
+    for rec in records:
+        run.records += 1
+        try:
+            kind, ident = keys.kind_of(rec.key)
+        except ValueError:
+            run.malformed += 1
+            continue
+        if rec.payload is None:
+            if kind == "alive" and ident is not None and not ended:
+                run.alive[ident] = bool(rec.alive)
+            continue
+        ended = ended or (kind == "control" and ident == "end")
+        if kind not in ("state", "plan", *per_kind):
+            continue
+        try:
+            msg = messages.decode(kind, rec.payload)
+        except MalformedMessage:
+            run.malformed += 1
+            continue
+        if isinstance(msg, State):
+            run.states[msg.robot].append(msg)
+        elif isinstance(msg, Plan):
+            run.plans[msg.robot].append(msg)
+        else:
+            per_kind[kind].append(msg)
+    path = run_dir / SUMMARY
+    if path.is_file():
+        run.summary, run.complete = json.loads(path.read_text()), True
+    else:
+        run.summary = rebuilt_summary(run)
+    return run
+
+
+def _mission(run_dir: Path, meta: dict[str, Any]) -> Mission:
+    """The mission named in meta.json (as recorded, or relative to the run directory)."""
+    name = meta.get("mission_file")
+    if not name:
+        raise ReportError(f"{run_dir}/meta.json names no mission_file")
+    candidates = [Path(name), run_dir / name]
+    for path in candidates:
+        if path.is_file():
+            try:
+                return load_mission(path)
+            except ValidationError as exc:
+                raise ReportError(f"{path}: invalid mission: {'; '.join(exc.problems)}") from None
+    raise ReportError(f"{run_dir}: mission file {name!r} of this run is not found")
+
+
+def rebuilt_summary(run: Run) -> dict[str, Any]:
+    """summary.json as mission control would have written it, from the recorded messages.
+
+    A robot counts as alive at the end if its liveliness token was there when
+    ``control/end`` was recorded, or if its states reached the last recorded tick
+    (it left with the end, whichever of the two was recorded first).
+    """
+    ledger = TaskLedger(run.mission)
+    for p in run.progress:
+        ledger.update(p)
+    times = [s[-1].t for s in run.states.values() if s]
+    end = max(times, default=0.0)
+    robots = []
+    for r in run.mission.robots:
+        states = run.states.get(r.id, [])
+        alive = run.alive.get(r.id, False) or (bool(states) and states[-1].t >= end)
+        entry = RobotEntry(r.id, alive=alive)
+        for s in states:
+            entry.update(s)
+        robots.append(entry.summary())
+    return {
+        "mission": run.mission.id,
+        "result": "incomplete",
+        "sim_time": end,
+        "tasks": ledger.summary(),
+        "robots": robots,
+        "messages": None,
+    }
+
+
+# ---------------------------------------------------------------- trajectories
+def plan_trajectory(plan: Plan) -> Trajectory:
+    """The trajectory of a plan message, whose rows are maps keyed by the table's COLUMNS."""
+    return Trajectory.from_records([[row[c] for c in COLUMNS] for row in plan.table])
+
+
+def plan_trajectories(plans: Sequence[Plan]) -> list[Trajectory]:
+    """The trajectories of a robot's plans, skipping tables that do not describe one."""
+    out = []
+    for p in plans:
+        try:
+            out.append(plan_trajectory(p))
+        except (TrajectoryError, KeyError, TypeError):
+            continue  # a plan that does not describe a trajectory is left out of the figures
+    return out
