@@ -22,11 +22,11 @@ import numpy as np
 
 from cams.config.registry import installed_behaviors, load_behavior
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
-from cams.config.schema import Problems, ValidationError, load, load_field, read_toml, spec
+from cams.config.schema import Bounds, Problems, ValidationError, load, load_field, read_toml, spec
 
 NAME = r"[A-Za-z0-9_-]+"  # ids become zenoh key-expression chunks
-POSITIVE = {"min": 0.0, "min_exclusive": True}
-NON_NEGATIVE = {"min": 0.0}
+POSITIVE: Bounds = {"min": 0.0, "min_exclusive": True}
+NON_NEGATIVE: Bounds = {"min": 0.0}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -204,8 +204,8 @@ def load_mission(path: str | Path) -> Mission:
     path = Path(path)
     problems = Problems(path)
     table = read_toml(path, problems)
-    if table is None:
-        problems.raise_if_any()
+    if table is None:  # read_toml recorded why
+        raise ValidationError(problems.lines)
     sections = _load_sections(table, problems)
     terrain, robots, tasks = sections.get("terrain"), sections.get("robots"), sections.get("tasks")
     extent = _check_terrain(terrain, path, problems) if terrain else None

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cams.config.data import shipped
-from cams.config.schema import Problems, load, read_toml, spec
+from cams.config.schema import Bounds, Problems, load, read_toml, spec
 
-POSITIVE = {"min": 0.0, "min_exclusive": True}
+POSITIVE: Bounds = {"min": 0.0, "min_exclusive": True}
 
 
 @dataclass(frozen=True, kw_only=True)

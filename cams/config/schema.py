@@ -22,7 +22,7 @@ import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypedDict, TypeVar
 
 T = TypeVar("T")
 
@@ -53,6 +53,13 @@ class Problems:
         """Raise :class:`ValidationError` listing everything recorded."""
         if self.lines:
             raise ValidationError(self.lines)
+
+
+class Bounds(TypedDict, total=False):
+    """Numeric bounds shared by many fields, spread into :func:`spec` (``**POSITIVE``)."""
+
+    min: float
+    min_exclusive: bool
 
 
 def spec(
@@ -123,7 +130,11 @@ def load(cls: type[T], table: Any, path: str, problems: Problems) -> T | None:
         problems.add(path, f"expected a table, found {describe(table)}")
         return None
     hints = typing.get_type_hints(cls)
-    fields = {f.metadata.get("key") or f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {
+        f.metadata.get("key") or f.name: f
+        for f in dataclasses.fields(typing.cast(Any, cls))
+        if f.init
+    }
     for key in table:
         if key not in fields:
             known = ", ".join(sorted(fields))
@@ -200,7 +211,7 @@ def _convert(
         problems.add(path, f"expected {_type_name(tp)}, found {describe(value)}")
         return False, None
     if dataclasses.is_dataclass(tp):
-        built = load(tp, value, path, problems)
+        built = load(typing.cast(type, tp), value, path, problems)
         return built is not None, built
     if origin is dict:
         _, inner = typing.get_args(tp)

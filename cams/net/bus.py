@@ -321,7 +321,7 @@ class Bus:
         self._declared.clear()
         self._publishers.clear()
         if not self._session.is_closed():
-            self._session.close()
+            self._session.close()  # type: ignore[no-untyped-call]  # zenoh ships no stub
 
     def __enter__(self) -> Bus:
         return self

@@ -104,7 +104,8 @@ def read_recording(run_dir: Path) -> Iterator[Record]:
 
 def read_meta(run_dir: Path) -> dict[str, Any]:
     """The run's meta.json."""
-    return json.loads((Path(run_dir) / META).read_text())
+    meta: dict[str, Any] = json.loads((Path(run_dir) / META).read_text())
+    return meta
 
 
 def describe(record: Record, keys: Keys, t0: float) -> str:

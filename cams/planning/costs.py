@@ -147,7 +147,8 @@ def forbid(edge_cost: np.ndarray, mask: np.ndarray, corner_cutting: bool = True)
     window = (slice(r0, r1), slice(c0, c1))
     _apply_blocked(edge_cost[(slice(None), *window)], mask[window], corner_cutting)
     near = np.argwhere(site_mod.within(mask[window], 1.5, 1.0))
-    return near + np.array([r0, c0])
+    changed: np.ndarray = near + np.array([r0, c0])
+    return changed
 
 
 def changed_cells(old: np.ndarray, new: np.ndarray) -> np.ndarray:

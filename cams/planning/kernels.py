@@ -6,9 +6,7 @@ indices ``row * W + col``; the edge-cost array ``cost`` has shape (8, H, W) in
 the direction order of :data:`cams.planning.DIRECTIONS`, so the step in
 direction ``d`` is ``(DR[d], DC[d])`` and its reverse is direction ``7 - d``.
 
-The heap is a binary min-heap keyed lexicographically on two floats with a
-position array per cell, so a cell is in the heap at most once and its key can
-be raised, lowered or removed in O(log n): A* keys on (f, h), D* Lite on
+The binary heap (:mod:`cams.planning.heap`) keys A* on (f, h) and D* Lite on
 (k1, k2) of Koenig & Likhachev (2002). When every step costs something, A*
 instead uses a ring of buckets (:func:`astar_buckets`), O(1) per operation, on
 a cell-major copy of the costs (:func:`by_cell`), because corner to corner it
@@ -20,90 +18,21 @@ their inputs.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
+from cams.planning.heap import Array, heap_remove, heap_set, sift_down, sift_up
+
 DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], dtype=np.int64)
 DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1], dtype=np.int64)
-SQRT2_M1 = np.sqrt(2.0) - 1.0
-
-
-# ---------------------------------------------------------------- the heap
-@njit(cache=True, inline="always")
-def _before(a1, a2, b1, b2):
-    """Key (a1, a2) orders before key (b1, b2)."""
-    return a1 < b1 or (a1 == b1 and a2 < b2)
-
-
-@njit(cache=True, inline="always")
-def _place(nodes, k1, k2, pos, i, node, a, b):
-    """Put ``node`` with key (a, b) in slot i."""
-    nodes[i], pos[node], k1[i], k2[i] = node, i, a, b
-
-
-@njit(cache=True)
-def _sift_up(nodes, k1, k2, pos, i, node, a, b):
-    """Move the hole at slot i up until (a, b) fits, then put ``node`` there."""
-    while i > 0:
-        parent = (i - 1) >> 1
-        if not _before(a, b, k1[parent], k2[parent]):
-            break
-        _place(nodes, k1, k2, pos, i, nodes[parent], k1[parent], k2[parent])
-        i = parent
-    _place(nodes, k1, k2, pos, i, node, a, b)
-
-
-@njit(cache=True)
-def _sift_down(nodes, k1, k2, pos, size, i, node, a, b):
-    """Move the hole at slot i down until (a, b) fits, then put ``node`` there."""
-    while True:
-        child = 2 * i + 1
-        if child >= size:
-            break
-        if child + 1 < size and _before(k1[child + 1], k2[child + 1], k1[child], k2[child]):
-            child += 1
-        if not _before(k1[child], k2[child], a, b):
-            break
-        _place(nodes, k1, k2, pos, i, nodes[child], k1[child], k2[child])
-        i = child
-    _place(nodes, k1, k2, pos, i, node, a, b)
-
-
-@njit(cache=True)
-def heap_set(nodes, k1, k2, pos, size, node, a, b):
-    """Insert ``node`` with key (a, b), or move it there if already queued."""
-    i = pos[node]
-    if i < 0:
-        i = size[0]
-        size[0] += 1
-        _sift_up(nodes, k1, k2, pos, i, node, a, b)
-    elif _before(a, b, k1[i], k2[i]):
-        _sift_up(nodes, k1, k2, pos, i, node, a, b)
-    else:
-        _sift_down(nodes, k1, k2, pos, size[0], i, node, a, b)
-
-
-@njit(cache=True)
-def heap_remove(nodes, k1, k2, pos, size, node):
-    """Take ``node`` out of the heap (no-op if it is not queued)."""
-    i = pos[node]
-    if i < 0:
-        return
-    pos[node] = -1
-    last = size[0] - 1
-    size[0] = last
-    if i == last:
-        return
-    m, a, b = nodes[last], k1[last], k2[last]
-    if i > 0 and _before(a, b, k1[(i - 1) >> 1], k2[(i - 1) >> 1]):
-        _sift_up(nodes, k1, k2, pos, i, m, a, b)
-    else:
-        _sift_down(nodes, k1, k2, pos, last, i, m, a, b)
+SQRT2_M1 = math.sqrt(2.0) - 1.0
 
 
 # ---------------------------------------------------------------- shared helpers
 @njit(cache=True, inline="always")
-def octile(a, b, width, scale):
+def octile(a: int, b: int, width: int, scale: float) -> float:
     """Admissible, consistent estimate: ``scale`` × octile distance in cells."""
     dr = abs(a // width - b // width)
     dc = abs(a % width - b % width)
@@ -114,7 +43,7 @@ def octile(a, b, width, scale):
 
 # ---------------------------------------------------------------- A*
 @njit(cache=True, inline="always")
-def _octile_rc(dr, dc, scale):
+def _octile_rc(dr: int, dc: int, scale: float) -> float:
     dr, dc = abs(dr), abs(dc)
     if dr > dc:
         return scale * (dr + SQRT2_M1 * dc)
@@ -122,7 +51,7 @@ def _octile_rc(dr, dc, scale):
 
 
 @njit(cache=True)
-def astar(cost, start, goal, scale):
+def astar(cost: Array, start: int, goal: int, scale: float) -> tuple[Array, float, int]:
     """A* from ``start`` to ``goal`` (flat indices) on the (8, H, W) edge costs.
 
     Returns (cells as flat indices from start to goal, cost, expanded); an empty
@@ -143,7 +72,7 @@ def astar(cost, start, goal, scale):
     gr, gc = goal // width, goal % width
     g[start] = 0.0
     h0 = _octile_rc(start // width - gr, start % width - gc, scale)
-    _sift_up(nodes, k1, k2, pos, 0, start, h0, h0)
+    sift_up(nodes, k1, k2, pos, 0, start, h0, h0)
     size = 1
     expanded = 0
     found = False
@@ -151,7 +80,7 @@ def astar(cost, start, goal, scale):
         u = np.int64(nodes[0])
         size -= 1
         if size > 0:
-            _sift_down(nodes, k1, k2, pos, size, 0, nodes[size], k1[size], k2[size])
+            sift_down(nodes, k1, k2, pos, size, 0, nodes[size], k1[size], k2[size])
         pos[u] = -2  # closed: never queued again
         expanded += 1
         if u == goal:
@@ -173,7 +102,7 @@ def astar(cost, start, goal, scale):
                 if i < 0:
                     i = size
                     size += 1
-                _sift_up(nodes, k1, k2, pos, i, v, gv + h, h)
+                sift_up(nodes, k1, k2, pos, i, v, gv + h, h)
     if not found:
         return np.empty(0, dtype=np.int64), np.inf, expanded
     return trace_back(came, start, goal, width), g[goal], expanded
@@ -197,7 +126,7 @@ def by_cell(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def _gather(cost, out):
+def _gather(cost: Array, out: Array) -> Array:
     """Fill ``out`` for :func:`by_cell`; return the minimum of each direction."""
     rows, cols = cost.shape[1], cost.shape[2]
     wide = cols + 2
@@ -224,7 +153,7 @@ def astar_buckets(
     scale: float,
     width: float,
     cells: np.ndarray | None = None,
-):
+) -> tuple[Array, float, int]:
     """A* whose open list is a ring of buckets ``width`` wide (Dinitz's rule).
 
     Valid when every reduced edge cost c(u, v) - h(u) + h(v) is at least
@@ -244,7 +173,17 @@ def astar_buckets(
 
 
 @njit(cache=True)
-def _bucket_search(cells, cols, start, goal, scale, width, g, head, entries):
+def _bucket_search(
+    cells: Array,
+    cols: int,
+    start: int,
+    goal: int,
+    scale: float,
+    width: float,
+    g: Array,
+    head: Array,
+    entries: Array,
+) -> tuple[Array, float, int]:
     """The search of :func:`astar_buckets` on the padded cell-major costs.
 
     A cell's g turns negative (exactly -g) once it is expanded: that is the
@@ -300,7 +239,7 @@ def _bucket_search(cells, cols, start, goal, scale, width, g, head, entries):
 
 
 @njit(cache=True)
-def _descend(cells, g, wide, s, t, cols):
+def _descend(cells: Array, g: Array, wide: int, s: int, t: int, cols: int) -> Array:
     """Cells start → goal (unpadded flat indices), read back from |g|.
 
     Each step goes to a neighbour p with |g(p)| + c(p, v) == |g(v)| exactly: the
@@ -325,7 +264,7 @@ def _descend(cells, g, wide, s, t, cols):
 
 
 @njit(cache=True)
-def trace_back(came, start, goal, width):
+def trace_back(came: Array, start: int, goal: int, width: int) -> Array:
     """Follow the arrival directions back from ``goal``; cells start → goal."""
     count = 1
     v = goal
@@ -352,7 +291,7 @@ KEY_SLACK = 1e-9  # relative: a queue key this close to the start's counts as no
 
 
 @njit(cache=True)
-def _best_successor(cost, g, u, height, width):
+def _best_successor(cost: Array, g: Array, u: int, height: int, width: int) -> tuple[float, int]:
     """Minimum over successors s' of c(u, s') + g(s'), and the direction reaching it."""
     r, c = u // width, u % width
     best = np.inf
@@ -369,7 +308,20 @@ def _best_successor(cost, g, u, height, width):
 
 
 @njit(cache=True)
-def _update_vertex(g, rhs, nodes, k1, k2, pos, size, u, start, km, scale, width):
+def _update_vertex(
+    g: Array,
+    rhs: Array,
+    nodes: Array,
+    k1: Array,
+    k2: Array,
+    pos: Array,
+    size: Array,
+    u: int,
+    start: int,
+    km: float,
+    scale: float,
+    width: int,
+) -> None:
     if g[u] != rhs[u]:
         m = min(g[u], rhs[u])
         heap_set(nodes, k1, k2, pos, size, u, m + octile(start, u, width, scale) + km, m)
@@ -378,7 +330,19 @@ def _update_vertex(g, rhs, nodes, k1, k2, pos, size, u, start, km, scale, width)
 
 
 @njit(cache=True)
-def dstar_reset(g, rhs, nodes, k1, k2, pos, size, start, goal, scale, width):
+def dstar_reset(
+    g: Array,
+    rhs: Array,
+    nodes: Array,
+    k1: Array,
+    k2: Array,
+    pos: Array,
+    size: Array,
+    start: int,
+    goal: int,
+    scale: float,
+    width: int,
+) -> None:
     """Initialize(): everything unknown, the goal queued with rhs 0 (k_m = 0)."""
     g[:] = np.inf
     rhs[:] = np.inf
@@ -389,7 +353,20 @@ def dstar_reset(g, rhs, nodes, k1, k2, pos, size, start, goal, scale, width):
 
 
 @njit(cache=True)
-def dstar_compute(cost, g, rhs, nodes, k1, k2, pos, size, start, goal, km, scale):
+def dstar_compute(
+    cost: Array,
+    g: Array,
+    rhs: Array,
+    nodes: Array,
+    k1: Array,
+    k2: Array,
+    pos: Array,
+    size: Array,
+    start: int,
+    goal: int,
+    km: float,
+    scale: float,
+) -> int:
     """ComputeShortestPath() of optimized D* Lite; returns cells expanded."""
     height, width = cost.shape[1], cost.shape[2]
     expanded = 0
@@ -441,7 +418,21 @@ def dstar_compute(cost, g, rhs, nodes, k1, k2, pos, size, start, goal, km, scale
 
 
 @njit(cache=True)
-def dstar_changed(cost, g, rhs, nodes, k1, k2, pos, size, cells, start, goal, km, scale):
+def dstar_changed(
+    cost: Array,
+    g: Array,
+    rhs: Array,
+    nodes: Array,
+    k1: Array,
+    k2: Array,
+    pos: Array,
+    size: Array,
+    cells: Array,
+    start: int,
+    goal: int,
+    km: float,
+    scale: float,
+) -> None:
     """Out-edges of ``cells`` (M, 2) changed: recompute their rhs and requeue them."""
     height, width = cost.shape[1], cost.shape[2]
     for i in range(cells.shape[0]):
@@ -452,7 +443,7 @@ def dstar_changed(cost, g, rhs, nodes, k1, k2, pos, size, cells, start, goal, km
 
 
 @njit(cache=True)
-def dstar_path(cost, g, start, goal):
+def dstar_path(cost: Array, g: Array, start: int, goal: int) -> Array:
     """Greedy descent of c + g from ``start``; empty when no finite step exists."""
     height, width = cost.shape[1], cost.shape[2]
     n = height * width

@@ -6,6 +6,7 @@ cell of step length anywhere in the array (see :mod:`cams.planning`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,9 @@ from cams.config.robot_model import RobotModel
 from cams.planning import kernels
 from cams.planning.costs import DIRECTIONS, STEP_LENGTHS, site_edge_costs
 from cams.world.site import SiteMaps
+
+Cell = Sequence[int] | np.ndarray
+"""A grid cell (row, col): a pair of ints or an array of two."""
 
 BUCKET_SLACK = 1.0 / 16
 """A* buckets: heuristic m(1 - slack) × octile, so every reduced step costs >= m·slack."""
@@ -29,7 +33,7 @@ class NoPath(ValueError):
         self.start, self.goal, self.reason = start, goal, reason
         super().__init__(f"no path from {start} to {goal}: {reason}")
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[NoPath], tuple[object, object, str]]:
         return NoPath, (self.start, self.goal, self.reason)
 
 
@@ -87,7 +91,7 @@ def _heuristic_scale(cost: np.ndarray, lowest: np.ndarray | None = None) -> floa
     return best if np.isfinite(best) else 0.0
 
 
-def _cell(cell, shape: tuple[int, ...], name: str) -> tuple[int, int]:
+def _cell(cell: Cell, shape: tuple[int, ...], name: str) -> tuple[int, int]:
     """A (row, col) inside the grid, or a ValueError saying which end is wrong."""
     try:
         r, c = (int(v) for v in np.asarray(cell).reshape(2))
@@ -125,7 +129,7 @@ def _path(cost: np.ndarray, flat: np.ndarray, expanded: int) -> Path:
     return Path(cells=cells, cost=total, expanded=int(expanded))
 
 
-def astar(edge_cost: np.ndarray, start, goal) -> Path:
+def astar(edge_cost: np.ndarray, start: Cell, goal: Cell) -> Path:
     """Optimal path from ``start`` to ``goal`` (row, col) on an (8, H, W) edge-cost array.
 
     Raises :class:`NoPath` when the goal is unreachable or an end is forbidden.
@@ -159,7 +163,7 @@ class DStarLite:
     only by passing the new array and the changed cells to :meth:`update`.
     """
 
-    def __init__(self, edge_cost: np.ndarray, start, goal):
+    def __init__(self, edge_cost: np.ndarray, start: Cell, goal: Cell):
         self._cost = _edge_costs(edge_cost)
         self._start = _cell(start, self._cost.shape, "start")
         self._goal = _cell(goal, self._cost.shape, "goal")
@@ -182,7 +186,7 @@ class DStarLite:
         return self._goal
 
     def _flat(self, cell: tuple[int, int]) -> int:
-        return cell[0] * self._cost.shape[2] + cell[1]
+        return int(cell[0] * self._cost.shape[2] + cell[1])
 
     def _reset(self) -> None:
         self._km = 0.0
@@ -218,7 +222,11 @@ class DStarLite:
             self._km,
             self._scale,
         )
-        flat = kernels.dstar_path(self._cost, self._g, s, goal) if self._rhs[s] < np.inf else []
+        flat = (
+            kernels.dstar_path(self._cost, self._g, s, goal)
+            if self._rhs[s] < np.inf
+            else np.empty(0, dtype=np.int64)
+        )
         if not len(flat):
             raise NoPath(self._start, self._goal, "the goal is unreachable")
         return _path(self._cost, flat, expanded)
@@ -268,7 +276,7 @@ class DStarLite:
             self._scale,
         )
 
-    def move_start(self, cell) -> None:
+    def move_start(self, cell: Cell) -> None:
         """The robot advanced to ``cell``; k_m grows by h(old start, new start)."""
         new = _cell(cell, self._cost.shape, "cell")
         self._km += kernels.octile(
