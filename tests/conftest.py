@@ -102,7 +102,7 @@ lambda = 100.0
     for i, r in enumerate(robots):
         lines.append(
             f'[[robots]]\nid = "{r}"\nmodel = "atrv-mini"\n'
-            f'start = [{1.0 + i}, 1.0, 0.0]\nbehaviors = ["dwell"]\n'
+            f'start = [{1.0 + i % 6}, {1.0 + i // 6}, 0.0]\nbehaviors = ["dwell"]\n'
             + (robot_extra or {}).get(r, "")
         )
     for i, w in enumerate(work):

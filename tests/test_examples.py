@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from cams.config.mission import load_mission
+from cams.tools.fleet import fleet_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = sorted((ROOT / "missions").glob("*.toml"))
@@ -14,6 +15,11 @@ MISSIONS = sorted((ROOT / "missions").glob("*.toml"))
 @pytest.mark.slow
 @pytest.mark.parametrize("mission", MISSIONS, ids=lambda p: p.stem)
 def test_shipped_mission_succeeds(tmp_path, launch, mission):
+    if mission.stem.startswith("fleet-"):  # the quick form: the same generator, 8 robots
+        robots = int(mission.stem.split("-")[1])
+        assert mission.read_text() == fleet_mission(robots)  # the shipped file is generated
+        mission = tmp_path / "fleet-8.toml"
+        mission.write_text(fleet_mission(8))
     run = launch(mission, tmp_path / "run", "--speed", "max", "--quiet", "--report")
     code = run.wait(timeout=900)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())

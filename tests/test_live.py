@@ -1,6 +1,7 @@
 """The live progress view: log lines of a real run, terminal redraws, newest-sample rings."""
 
 import io
+import os
 import time
 
 import pytest
@@ -97,7 +98,12 @@ def test_terminal_view_redraws_in_place_and_is_throttled(tmp_path, plugin_path):
     assert view.refresh()
     second = out.getvalue()[len(first) :]
     assert second.startswith(f"\x1b[{height}F")  # back to the top of the block
-    assert "t =      7.0 s" in second and "50.0x real time" in second  # 5 s in 0.1 s
+    assert "t =      7.0 s" in second and "measuring speed" in second  # 0.3 s is too short
+    clock.now += 1.0
+    view.feed(inbound("state", state("r1", 57.0)))
+    assert view.refresh()
+    third = out.getvalue()[len(first) + len(second) :]
+    assert f"{55.0 / 1.3:.1f}x real time" in third  # 55 s simulated over 1.3 s of wall time
     before = len(out.getvalue())
     view.say("cams run: fault injected")
     said = out.getvalue()[before:]
@@ -151,3 +157,37 @@ def test_ring_subscribers_keep_only_the_newest_sample(tmp_path, plugin_path):
     finally:
         watcher.close()
         hub.close()
+
+
+def test_a_fleet_that_does_not_fit_folds_to_a_line_per_behaviour(
+    tmp_path, plugin_path, monkeypatch
+):
+    robots = tuple(f"r{i}" for i in range(30))
+    mission = load_mission(dwell_mission(tmp_path, robots=robots, work=(3.0, 3.0)))
+    monkeypatch.setattr(
+        "cams.runtime.live.shutil.get_terminal_size", lambda: os.terminal_size((120, 20))
+    )
+    out = io.StringIO()
+    view = LiveView(mission, out, tty=True, clock=FakeClock())
+    for i, r in enumerate(robots):
+        view.feed(inbound("alive", ident=r, alive=i != 7))
+        busy = i < 10
+        view.feed(
+            inbound("state", state(r, 2.0, v=0.5 if busy else 0.0, task="job0" if busy else None))
+        )
+    view.draw()
+    lines = out.getvalue().split("\n")[:-1]  # the last is the erase-below code
+    assert len(lines) == 1 + 2 + len(mission.tasks) <= 19  # header, dwell + idle, tasks
+    busy = next(line for line in lines if "robots dwell" in line)
+    idle = next(line for line in lines if "robots idle" in line)
+    assert " 10 (1 DEAD, 9 alive)" in busy and "mean 0.50 m/s" in busy
+    assert " 20 (20 alive)" in idle and "mean 0.00 m/s" in idle
+    assert not any("robot r" in line for line in lines)
+
+
+def test_a_team_that_fits_keeps_a_line_per_robot_in_log_blocks(tmp_path, plugin_path):
+    mission = load_mission(dwell_mission(tmp_path, robots=tuple(f"r{i}" for i in range(8))))
+    out = io.StringIO()
+    view = LiveView(mission, out, tty=False, clock=FakeClock())
+    view.draw()
+    assert sum("  robot r" in line for line in out.getvalue().splitlines()) == 8

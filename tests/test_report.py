@@ -247,3 +247,22 @@ def test_report_of_a_directory_that_is_no_run(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert str(tmp_path) in err and "not a run directory" in err
+
+
+def test_64_robots_get_64_distinct_colours():
+    colours = figures.palette()
+    assert len(colours) >= 64
+    for i, a in enumerate(colours):
+        for b in colours[:i]:
+            assert max(abs(x - y) for x, y in zip(a, b, strict=True)) > 0.05
+
+
+def test_the_timeline_labels_every_lane_with_its_robot(recorded_run, monkeypatch):
+    run_dir, _ = recorded_run
+    drawn = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: drawn.append(fig) or path)
+    run = recorded.load_run(run_dir)
+    figures.plot_timeline(run, run_dir / "unused.png")
+    labels = {t.get_text().strip() for t in drawn[0].axes[0].texts}
+    held = {robot for spans in figures.holder_intervals(run).values() for *_, robot in spans}
+    assert held and held <= labels

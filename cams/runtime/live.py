@@ -18,6 +18,7 @@ from __future__ import annotations
 import shutil
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TextIO
@@ -31,6 +32,8 @@ from cams.net.messages import Activity, Clock, Control, Progress, State
 
 TTY_PERIOD = 0.25  # wall seconds between redraws on a terminal
 LOG_PERIOD = 5.0  # wall seconds between plain log blocks
+MEASURED = 1.0  # wall seconds of clock before a speed-up is shown: less is noise
+LOG_ROWS = 40  # lines a plain log block may take before robots fold per behaviour
 
 
 @dataclass
@@ -145,30 +148,61 @@ class LiveView:
                 self._first = (self._wall, t)
 
     def speedup(self) -> float | None:
-        """Simulated seconds per wall second since the first tick, once measurable."""
-        if self._first is None or self._wall <= self._first[0]:
+        """Simulated seconds per wall second since the first tick, once measured over MEASURED."""
+        if self._first is None or self._wall - self._first[0] < MEASURED:
             return None
         return (self.sim_time - self._first[1]) / (self._wall - self._first[0])
 
     def lines(self) -> list[str]:
         """The view as text lines: a header, one line per robot, one line per task."""
         rate = self.speedup()
-        pace = f"{rate:.1f}x real time" if rate is not None else "waiting for the clock"
+        pace = (
+            f"{rate:.1f}x real time"
+            if rate is not None
+            else "measuring speed"
+            if self._first is not None
+            else "waiting for the clock"
+        )
         out = [
             f"{self.mission.id}: t = {self.sim_time:8.1f} s simulated ({pace})"
             + (f", ended: {self.ended}" if self.ended else "")
         ]
-        for rid, r in self.robots.items():
-            state = {None: "joining", True: "alive", False: "DEAD"}[r.alive]
-            if r.alive is False and self.ended and r.t >= self.sim_time - self._tick:
-                state = "ended"  # worked to the last tick and left on control/end
-            doing = f"{self.behavior_of.get(r.task, '?')}/{r.task}" if r.task else "idle"
-            speed = round(r.speed, 2) + 0.0  # never "-0.00"
-            out.append(f"  robot {rid:<12} {state:<7} {doing:<28} {speed:5.2f} m/s")
+        robots = [self._robot_line(rid, r) for rid, r in self.robots.items()]
+        if 1 + len(robots) + len(self.tasks) > self._rows():
+            robots = self._folded()
+        out += robots
         for tid, t in self.tasks.items():
             state = "done" if t.done else f"{100 * t.progress:3.0f}%"
             out.append(f"  task  {tid:<20} {t.behavior:<14} {state:>5}  held by {t.holder or '-'}")
         return out
+
+    def _state(self, r: _Robot) -> str:
+        if r.alive is False and self.ended and r.t >= self.sim_time - self._tick:
+            return "ended"  # worked to the last tick and left on control/end
+        return {None: "joining", True: "alive", False: "DEAD"}[r.alive]
+
+    def _robot_line(self, rid: str, r: _Robot) -> str:
+        doing = f"{self.behavior_of.get(r.task, '?')}/{r.task}" if r.task else "idle"
+        speed = round(r.speed, 2) + 0.0  # never "-0.00"
+        return f"  robot {rid:<12} {self._state(r):<7} {doing:<28} {speed:5.2f} m/s"
+
+    def _folded(self) -> list[str]:
+        """One line per behaviour (and one for idle robots) when a line per robot won't fit."""
+        groups: dict[str, list[_Robot]] = {}
+        for r in self.robots.values():
+            groups.setdefault(self.behavior_of.get(r.task, "?") if r.task else "idle", []).append(r)
+        out = []
+        for name in sorted(groups, key=lambda g: (g == "idle", g)):
+            members = groups[name]
+            states = Counter(self._state(r) for r in members)
+            mean = sum(r.speed for r in members) / len(members)
+            counts = ", ".join(f"{n} {s}" for s, n in sorted(states.items()))
+            out.append(f"  robots {name:<16} {len(members):3d} ({counts}), mean {mean:4.2f} m/s")
+        return out
+
+    def _rows(self) -> int:
+        """Lines the view may take: the terminal's height, or LOG_ROWS for log blocks."""
+        return shutil.get_terminal_size().lines - 1 if self.tty else LOG_ROWS
 
     def refresh(self) -> bool:
         """Draw if ``period`` has passed since the last draw; whether it drew."""

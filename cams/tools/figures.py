@@ -64,9 +64,23 @@ def tracking_series(states: Sequence[State], trajectories: Sequence[Trajectory])
 
 
 # ---------------------------------------------------------------- figures
+#: Qualitative maps whose colours, one after the other, stay distinct for 68 robots.
+PALETTES = ("tab10", "Dark2", "tab20b", "tab20c", "Set1", "Accent")
+
+
+def palette() -> list[tuple[float, ...]]:
+    """Distinct colours in a fixed order: every colour of :data:`PALETTES`, none twice."""
+    out: list[tuple[float, ...]] = []
+    for name in PALETTES:
+        for c in plt.get_cmap(name).colors:  # type: ignore[attr-defined]
+            if all(max(abs(a - b) for a, b in zip(c[:3], o[:3], strict=True)) > 0.05 for o in out):
+                out.append(tuple(c[:3]))
+    return out
+
+
 def _colours(run: Run) -> dict[str, Any]:
-    cmap = plt.get_cmap("tab10")
-    return {r.id: cmap(i % 10) for i, r in enumerate(run.mission.robots)}
+    colours = palette()
+    return {r.id: colours[i % len(colours)] for i, r in enumerate(run.mission.robots)}
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -261,6 +275,15 @@ def plot_timeline(run: Run, path: Path) -> Path:
                 edgecolor="black",
                 lw=0.4,
             )
+            ax.text(  # the lane's label: colours alone cannot tell 64 robots apart
+                a,
+                row - 0.3 + (lane.get(robot, 0) + 0.5) * h,
+                f" {robot}",
+                va="center",
+                ha="left",
+                fontsize=max(4.0, min(8.0, 72 * h * TIMELINE_ROW)),
+                clip_on=True,
+            )
     finished = {t["id"]: t.get("finished") for t in run.summary.get("tasks", [])}
     for row, tid in enumerate(tasks):
         if finished.get(tid) is not None:
@@ -289,7 +312,12 @@ def plot_timeline(run: Run, path: Path) -> Path:
     ax.set_xlabel("simulated time (s)   ★ task done")
     ax.set_title(f"{run.mission.id}: who holds which task")
     ax.grid(axis="x", alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small")
+    ax.legend(
+        loc="upper left",
+        bbox_to_anchor=(1.0, 1.0),
+        fontsize="small" if len(colour) <= 16 else "xx-small",
+        ncol=1 + len(colour) // 24,
+    )
     fig.tight_layout()
     return _save(fig, path)
 

@@ -1,0 +1,127 @@
+"""Fleet scale: generated missions of 4 to 64 robots, whole `cams run --speed max` each.
+
+For each size prints simulated/wall for the clock loop (control/start to
+control/end, from the recording) and for the whole run, start-up (launch to
+control/start), peak RSS per robot process (VmHWM) and in total, and bus
+messages sent per tick. Targets (issue 16, 2 cores): 32 robots >= 10x real time
+for the whole run, 64 robots finish at >= 4x, <= 100 MB per robot, start-up of
+32 robots <= 10 s, messages per tick linear in the robots.
+
+    python benchmarks/scale.py [--sizes 4,8,16,32,64]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cams.config.mission import load_mission
+from cams.net.record import read_recording
+from cams.tools.fleet import fleet_mission
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def robot_pids(mission: Path) -> list[int]:
+    """Robot processes of this run (their command line names the mission file)."""
+    out = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"robot" in cmd and str(mission).encode() in cmd:
+            out.append(int(proc.name))
+    return out
+
+
+def peak_rss_mb(pid: int) -> float | None:
+    """VmHWM of a live process, in MB (None once it is gone)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def run(robots: int) -> dict[str, float | int | str]:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"fleet-{robots}.toml"
+        path.write_text(fleet_mission(robots))
+        mission = load_mission(path)
+        out = Path(tmp) / "run"
+        t0 = time.time()
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "cams.cli",
+                "run",
+                str(path),
+                "--speed",
+                "max",
+                "--quiet",
+                "--out",
+                str(out),
+            ],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+        )
+        peaks: dict[int, float] = {}
+        while proc.poll() is None:
+            for pid in robot_pids(path):
+                rss = peak_rss_mb(pid)
+                if rss is not None:
+                    peaks[pid] = max(peaks.get(pid, 0.0), rss)
+            time.sleep(0.5)  # sampling VmHWM, a high-water mark: coarse sampling loses nothing late
+        wall = time.time() - t0
+        summary = json.loads((out / "summary.json").read_text())
+        stamps = {
+            r.key.rsplit("/", 1)[-1]: r.received
+            for r in read_recording(out)
+            if "/control/" in r.key
+        }
+    loop = stamps["end"] - stamps["start"]
+    ticks = summary["sim_time"] / mission.file.mission.tick
+    return {
+        "robots": robots,
+        "result": summary["result"],
+        "sim_s": summary["sim_time"],
+        "whole_x": summary["sim_time"] / wall,
+        "loop_x": summary["sim_time"] / loop,
+        "startup_s": stamps["start"] - t0,
+        "rss_robot_mb": max(peaks.values()) if peaks else float("nan"),
+        "rss_total_mb": sum(peaks.values()),
+        "msgs_per_tick": summary["messages"]["sent"] / ticks if ticks else float("nan"),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sizes", default="4,8,16,32,64", help="robot counts, multiples of 4")
+    sizes = [int(s) for s in ap.parse_args().sizes.split(",")]
+    rows = [run(n) for n in sizes]
+    cols = list(rows[0])
+    print(" | ".join(cols))
+    for r in rows:
+        print(" | ".join(f"{r[c]:.2f}" if isinstance(r[c], float) else str(r[c]) for c in cols))
+    base = rows[0]
+    for r in rows[1:]:
+        print(
+            f"{r['robots']} vs {base['robots']} robots: messages per tick x"
+            f"{r['msgs_per_tick'] / base['msgs_per_tick']:.2f} for robots x"
+            f"{r['robots'] / base['robots']:.0f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
