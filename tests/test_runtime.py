@@ -20,15 +20,64 @@ ROOT = Path(__file__).resolve().parent.parent
 CAMS = [sys.executable, "-m", "cams.cli"]
 
 
+def _talk(out, until):
+    """Every recorded message with a payload, per (key, sender), as (path, value) leaves.
+
+    Leaves out the ``received`` counter (arrivals so far: timing by design) and
+    the last second before ``until``: messages of the final ticks may still be on
+    their way when control ends and stops recording.
+    """
+    streams = {}
+    for r in read_recording(out):
+        if r.payload is None:
+            continue  # liveliness: processes start and stop as they come
+        m = msgpack.unpackb(r.payload)
+        if m.get("t", 0.0) > until - 1.0:
+            continue
+        m.pop("received", None)
+        streams.setdefault((r.key, m.get("robot")), []).append(list(_leaves(m)))
+    return streams
+
+
+def _leaves(value, path=""):
+    if isinstance(value, dict):
+        for k in sorted(value):
+            yield from _leaves(value[k], f"{path}.{k}")
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _leaves(v, f"{path}[{i}]")
+    else:
+        yield path, value
+
+
+def _same_talk(a, b):
+    """Assert two runs' recordings agree: same messages in order per key and sender,
+    strings and integers exact, floats to 1e-9 relative."""
+    assert sorted(a, key=str) == sorted(b, key=str)
+    for stream, ma in a.items():
+        mb = b[stream]
+        for i, (x, y) in enumerate(zip(ma, mb, strict=False)):
+            same = [p for p, _ in x] == [p for p, _ in y] and all(
+                u == pytest.approx(v, rel=1e-9, abs=1e-12) if type(u) is float else u == v
+                for (_, u), (_, v) in zip(x, y, strict=True)
+            )
+            assert same, f"{stream} message {i} differs:\n{dict(x)}\n{dict(y)}"
+        assert len(ma) == len(mb), f"{stream}: {len(ma)} vs {len(mb)} messages"
+
+
 def test_quickstart_twice_same_seed_same_result(tmp_path, launch):
     """Quickstart end to end (control + 3 robots); the same seed gives the same run.
 
     Tolerances: assignment (who held and finished each task, in order) and the
     simulated end time are exact; distances, energies, poses and clearances agree
-    to 1e-9 relative (same arithmetic in the same order).
+    to 1e-9 relative (same arithmetic in the same order), and so does every
+    message on the bus, in order per key and sender. Run on a loaded machine the
+    robots' messages overtake clock ticks and each other, which must change
+    nothing; the run must also stay in lockstep (no tick went on without an
+    acknowledgement, no robot went on without a promised message).
     """
     mission = ROOT / "missions" / "quickstart.toml"
-    runs = []
+    runs, talk = [], []
     for i in range(2):
         out = tmp_path / f"run{i}"
         run = launch(mission, out, "--speed", "max")
@@ -41,7 +90,10 @@ def test_quickstart_twice_same_seed_same_result(tmp_path, launch):
             "scout2.log",
             "hauler1.log",
         }
+        for log in (out / "logs").iterdir():
+            assert "going on" not in log.read_text(), f"{log.name} left the lockstep"
         runs.append(summary(out))
+        talk.append(_talk(out, runs[-1]["sim_time"]))
     a, b = runs
     assert a["result"] == "succeeded" and all(t["done"] for t in a["tasks"])
     assert a["messages"]["dropped_malformed"] == 0
@@ -57,6 +109,7 @@ def test_quickstart_twice_same_seed_same_result(tmp_path, launch):
             assert ra[key] == pytest.approx(rb[key], rel=1e-9)
         assert ra["final_pose"] == pytest.approx(rb["final_pose"], rel=1e-9)
         assert ra["distance"] > 0
+    _same_talk(*talk)
     assert "who" not in a  # summary keys are exactly the documented ones
     assert "succeeded" in run.output and "scout1" in run.output
 

@@ -3,11 +3,17 @@
 Zenoh keeps order per key but not across subscribers, so a teammate's message
 sent during tick k may arrive before tick k's clock does. Team messages
 (activity, progress, obstacles) are therefore held and handed out only at the
-first tick that starts after they were sent, sorted by (time, sender, key,
-order on the key): what a robot knows when it steps never depends on timing.
-Each clock tick says how many team messages every live robot had sent by the end
-of the previous tick (``Clock.sent``), so the inbox also knows what is still
-missing.
+first tick that starts after the tick they were sent in, sorted by (time,
+sender, key, order on the key): what a robot knows when it steps never depends
+on timing. Each clock tick says how many team messages every live robot had sent
+by the end of the previous tick (``Clock.sent``), so the inbox also knows what is
+still missing.
+
+A message's time says which tick it was sent in: an activity carries the start
+of its tick's quantum (the ALLIANCE decision it reports, so claims made at one
+instant tie), progress and obstacles a time inside the quantum or at its end.
+An activity stamped with the start of tick k is tick k's own, however early it
+arrives; progress stamped with that instant belongs to tick k-1.
 """
 
 from __future__ import annotations
@@ -36,23 +42,27 @@ class TeamInbox:
 
     def missing(self, clock: Clock) -> list[str]:
         """Teammates whose messages promised by ``clock.sent`` have not all arrived."""
-        t0 = _start(clock)
         due: dict[str, int] = dict(self.applied)
-        for t, robot, *_ in self._pending:
-            if t <= t0:
-                due[robot] = due.get(robot, 0) + 1
+        for p in self._pending:
+            if _before(p, clock):
+                due[p[1]] = due.get(p[1], 0) + 1
         return [m for m, n in clock.sent.items() if m != self.robot_id and due.get(m, 0) < n]
 
     def due(self, clock: Clock) -> list[Inbound]:
-        """Hand out every held message sent at or before the start of this tick, in order."""
-        t0 = _start(clock)
-        due = sorted((p for p in self._pending if p[0] <= t0), key=lambda p: p[:4])
-        self._pending = [p for p in self._pending if p[0] > t0]
+        """Hand out every held message sent in an earlier tick than this one, in order."""
+        due = sorted((p for p in self._pending if _before(p, clock)), key=lambda p: p[:4])
+        self._pending = [p for p in self._pending if not _before(p, clock)]
         for _, robot, *_ in due:
             self.applied[robot] = self.applied.get(robot, 0) + 1
         return [p[4] for p in due]
 
 
-def _start(clock: Clock) -> float:
-    """The start of the tick's quantum (with a µs of slack for float sums)."""
-    return clock.t - clock.dt + 1e-6
+def _before(held: tuple[float, str, str, int, Inbound], clock: Clock) -> bool:
+    """Whether a held message was sent in a tick before ``clock``'s (see the module docstring).
+
+    The slack (half a tick for an activity, a µs otherwise) absorbs float sums.
+    """
+    t, start = held[0], clock.t - clock.dt
+    if isinstance(held[4].message, Activity):
+        return t < start - 0.5 * clock.dt
+    return t <= start + 1e-6

@@ -19,7 +19,9 @@ of ``dt`` simulated seconds) it:
 
 What a node knows when it steps therefore never depends on thread or network
 timing, and a seeded mission is repeatable. Liveliness (a teammate lost) is the
-one input taken as it comes: it is a fault, not part of the plan.
+one input taken as it comes: it is a fault, not part of the plan. So that a
+merely slow first tick is not taken for a hung robot (control's ack timeout, a
+fault too), the node loads PP's compiled search before it joins.
 
 The node is the production :class:`cams.behavior.RobotHandle`.
 """
@@ -41,6 +43,7 @@ from cams.motion.navigation import Navigator
 from cams.motion.segments import COLUMNS
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
+from cams.planning import DStarLite
 from cams.runtime.inbox import TeamInbox
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
@@ -431,6 +434,7 @@ class RobotNode:
         for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
             b.subscribe(key)
         b.watch_liveliness(k.alive())
+        _load_planner()
         b.token(k.alive(self._id))
         joined = time.monotonic()
         while self.ended is None:
@@ -470,6 +474,21 @@ class RobotNode:
             self.handle(got)
         for inbound in self.inbox.due(clock):
             self._take_in(inbound)
+
+
+def _load_planner() -> None:
+    """Run D* Lite once on a tiny grid: numba compiles or loads its kernels on first use.
+
+    That first use takes seconds (tens on a loaded machine, more with no numba
+    cache yet); done here, before the node joins, it is covered by control's join
+    timeout instead of looking like a hung robot in the middle of a tick.
+    """
+    cost = np.ones((8, 3, 3))
+    planner = DStarLite(cost, (0, 0), (2, 2))
+    planner.plan()
+    planner.update(cost, np.array([[1, 1]]))
+    planner.move_start((1, 0))
+    planner.plan()
 
 
 def main(mission: Mission, robot_id: str, config: BusConfig) -> bool:
