@@ -20,6 +20,7 @@ pytestmark = pytest.mark.slow
 CAMS = [sys.executable, "-m", "cams.cli"]
 DT = 0.1
 CLAIM_TICK = 10  # the teammate claims the task at the start of this tick (t = 0.9 s)
+EARLY = 3  # ticks ahead of its own that the early claim is sent
 TICKS = 20
 WAIT = 120.0  # wall seconds to wait for one message (a loaded machine is slow)
 JOIN_WAIT = 600.0  # for the robot process to start and join
@@ -41,7 +42,8 @@ def drive_robot(mission, env, claim_arrives_early, log):
 
     With ``claim_arrives_early`` the claim reaches r1 before tick CLAIM_TICK's clock
     (zenoh keeps order per key only, so a fast teammate's message can overtake the
-    clock); otherwise only after r1 acknowledged that tick. Returns r1's activity
+    clock): it is sent EARLY ticks ahead, so it has had that many round trips to
+    get there; otherwise only after r1 acknowledged tick CLAIM_TICK. Returns r1's activity
     and state messages as dicts per kind, without the ``received`` counter (which
     counts arrivals so far and so depends on timing by design).
     """
@@ -73,7 +75,7 @@ def drive_robot(mission, env, claim_arrives_early, log):
             )
             team_sent = 0
             for tick in range(1, TICKS + 1):
-                if claim_arrives_early and tick == CLAIM_TICK:
+                if claim_arrives_early and tick == CLAIM_TICK - EARLY:
                     hub.put(keys.activity("r2"), claim)
                 sent = {"r1": team_sent, "r2": int(tick > CLAIM_TICK)}
                 hub.put(keys.clock(), Clock(tick=tick, t=round(tick * DT, 9), dt=DT, sent=sent))

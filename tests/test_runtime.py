@@ -23,8 +23,9 @@ CAMS = [sys.executable, "-m", "cams.cli"]
 def _talk(out, until):
     """Every recorded message with a payload, per (key, sender), as (path, value) leaves.
 
-    Leaves out the ``received`` counter (arrivals so far: timing by design) and
-    the last second before ``until``: messages of the final ticks may still be on
+    Leaves out what is timing by design, the ``received`` counter (arrivals so
+    far) and an event's measured wall time (``seconds`` of a replan), and the
+    last second before ``until``: messages of the final ticks may still be on
     their way when control ends and stops recording.
     """
     streams = {}
@@ -35,6 +36,8 @@ def _talk(out, until):
         if m.get("t", 0.0) > until - 1.0:
             continue
         m.pop("received", None)
+        if isinstance(m.get("detail"), dict):
+            m["detail"].pop("seconds", None)
         streams.setdefault((r.key, m.get("robot")), []).append(list(_leaves(m)))
     return streams
 

@@ -1,10 +1,13 @@
 """Mission control: the simulated clock in lockstep, the task ledger, the end and the summary.
 
 Control publishes ``clock`` ticks of ``mission.tick`` simulated seconds. After each
-tick it waits until every live robot has acknowledged it (``robot/<id>/ack``) or
-``ack_timeout`` wall seconds passed, so a dead or hung robot cannot stall the
-team; liveliness (``alive/<id>``) removes a dead robot at once. With a finite
-``speed`` a tick is not published before its wall-clock time, ``t / speed``.
+tick it waits until every live robot has acknowledged it (``robot/<id>/ack``) and
+control has every team message the acknowledgement counts (zenoh keeps order per
+key only: a robot's last progress may come after its state), or ``ack_timeout``
+wall seconds passed, so a dead or hung robot cannot stall the team; liveliness
+(``alive/<id>``) removes a dead robot at once. The tick a mission ends at
+therefore never depends on arrival order. With a finite ``speed`` a tick is not
+published before its wall-clock time, ``t / speed``.
 
 Everything on the bus is recorded (:mod:`cams.net.record`). Progress messages keep
 the task ledger; the mission succeeds when every task is done, times out at the
@@ -29,6 +32,7 @@ from cams.runtime.ledger import RobotEntry, TaskLedger
 log = logging.getLogger("cams.control")
 
 SUCCEEDED, FAILED, TIMEOUT = "succeeded", "failed", "timeout"
+TEAM = ("activity", "progress", "obstacles")  # the messages State.team_sent counts
 INTERRUPTED = "interrupted (Ctrl-C)"  # the reason of a run ended by SIGINT
 
 
@@ -54,6 +58,7 @@ class MissionControl:
         self.join_timeout = join_timeout
         self.ledger = TaskLedger(mission)
         self.robots = {r.id: RobotEntry(r.id) for r in mission.robots}
+        self.heard = dict.fromkeys(self.robots, 0)  # team messages received per robot
         self.recorder = Recorder(
             self.run_dir, {"mission": mission.id, "mission_file": str(mission.path)}
         )
@@ -96,8 +101,11 @@ class MissionControl:
                     log.warning("robot %s lost at t=%.2f s", robot.id, self.t)
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
-        elif inbound.kind == "progress":
-            self.ledger.update(msg)
+        elif inbound.kind in TEAM:
+            if msg.robot in self.heard:
+                self.heard[msg.robot] += 1
+            if inbound.kind == "progress":
+                self.ledger.update(msg)
         elif inbound.kind == "event":
             log.info(
                 "t=%.2f %s: %s %s %s", msg.t, msg.robot, msg.event, msg.task or "", msg.detail or ""
@@ -113,9 +121,13 @@ class MissionControl:
     def _live(self) -> list[RobotEntry]:
         return [r for r in self.robots.values() if r.alive]
 
-    def _satisfied(self) -> bool:
-        """Every live robot has acknowledged the current tick."""
-        return all(r.acked >= self.tick for r in self._live())
+    def _late(self) -> list[str]:
+        """Live robots that have not acknowledged the current tick, or not all it said is here."""
+        return [
+            r.id
+            for r in self._live()
+            if r.acked < self.tick or r.last is None or self.heard[r.id] < r.last.team_sent
+        ]
 
     # -- the run -----------------------------------------------------------------------
     def _say(self, cmd: str, reason: str = "") -> None:
@@ -178,15 +190,15 @@ class MissionControl:
 
     def _await_acks(self) -> None:
         deadline = time.monotonic() + self.ack_timeout
-        while not self._satisfied():
+        while late := self._late():
             left = deadline - time.monotonic()
             if left <= 0:
-                late = ", ".join(r.id for r in self._live() if r.acked < self.tick)
                 log.warning(
-                    "tick %d (t=%.2f s): no ack from %s within %g s; going on",
+                    "tick %d (t=%.2f s): no ack (or not all it counts) from %s within %g s; "
+                    "going on",
                     self.tick,
                     self.t,
-                    late,
+                    ", ".join(late),
                     self.ack_timeout,
                 )
                 break
