@@ -267,10 +267,14 @@ class Launch:
             cwd=ROOT,
             text=True,
         )
+        self.output = ""  # lines before the launcher's own (e.g. the Foxglove server's address)
         first = self.proc.stdout.readline()
-        assert "recording to" in first, first
+        while first and "recording to" not in first:
+            self.output += first
+            first = self.proc.stdout.readline()
+        assert "recording to" in first, self.output + first
         self.endpoint = first.split(" on ")[1].split(";")[0]
-        self.output = first
+        self.output += first
 
     def wait(self, timeout=240):
         try:

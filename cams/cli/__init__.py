@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import mission, tools
+from cams.cli import foxglove, mission, tools
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -48,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     mission.add_robot(sub)
     mission.add_replay(sub)
     mission.add_report(sub)
+    foxglove.add_export(sub)
+    foxglove.add_foxglove(sub)
     return parser
 
 

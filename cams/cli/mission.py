@@ -19,6 +19,7 @@ from cams.cli.common import (
     speed,
     speed_options,
 )
+from cams.cli.foxglove import foxglove_option, spawn_viewer, start_live, stop_viewer
 from cams.config.mission import Mission
 from cams.net.bus import BusConfig
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
@@ -78,14 +79,19 @@ def cmd_control(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     setup_logging()
     out = args.out or Path("runs") / f"{mission.id}-control"
-    result, reason = mission_control.main(
-        mission,
-        config,
-        out,
-        speed=args.speed,
-        ack_timeout=args.ack_timeout,
-        join_timeout=args.join_timeout,
-    )
+    viewer = spawn_viewer(args, config.listen) if args.foxglove else None
+    try:
+        result, reason = mission_control.main(
+            mission,
+            config,
+            out,
+            speed=args.speed,
+            ack_timeout=args.ack_timeout,
+            join_timeout=args.join_timeout,
+        )
+    finally:
+        if viewer is not None:
+            stop_viewer(viewer, grace=10.0)
     if reason == mission_control.INTERRUPTED:
         return EXIT_INTERRUPTED
     return EXIT_OK if result == mission_control.SUCCEEDED else EXIT_FAILED
@@ -118,6 +124,7 @@ def add_control(sub: argparse._SubParsersAction) -> None:
         help="wall seconds to wait for every robot to join (60)",
     )
     speed_options(p)
+    foxglove_option(p)
     bus_options(p, "router")
     p.set_defaults(handler=cmd_control)
 
@@ -169,9 +176,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     run_dir = args.out or launch.default_run_dir(mission)
-    outcome = launch.run(
-        mission, speed=args.speed, run_dir=run_dir, faults=faults, quiet=args.quiet
-    )
+    live = start_live(args.foxglove, mission, "cams run") if args.foxglove else None
+    if args.foxglove and live is None:
+        return EXIT_INVALID
+    try:
+        outcome = launch.run(
+            mission,
+            speed=args.speed,
+            run_dir=run_dir,
+            faults=faults,
+            quiet=args.quiet,
+            watchers=[live] if live else [],
+        )
+    finally:
+        if live is not None:
+            live.close()
     code = {"succeeded": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(outcome, EXIT_FAILED)
     if args.report:
         code = max(code, cmd_report(argparse.Namespace(dir=run_dir)))
@@ -215,6 +234,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="write the mission report (DIR/report/) at the end, as `cams report`",
     )
+    foxglove_option(p)
     speed_options(p)
     p.set_defaults(handler=cmd_run)
 
@@ -256,6 +276,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         meta = record.read_meta(args.dir)
         records = record.read_recording(args.dir)
         keys = Keys(meta["mission"])
+        if args.foxglove:
+            return _replay_to_foxglove(args)
         if not args.publish:
             t0 = None
             for rec in records:
@@ -278,6 +300,27 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _replay_to_foxglove(args: argparse.Namespace) -> int:
+    """Serve a recording to Foxglove at its recorded pace (``cams replay DIR --foxglove``)."""
+    from cams.tools.foxglove.export import recorded_mission
+    from cams.tools.run import ReportError
+
+    try:
+        mission = recorded_mission(args.dir)
+    except ReportError as exc:
+        print(f"cams replay: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    live = start_live(args.foxglove, mission, "cams replay", every_state=True)
+    if live is None:
+        return EXIT_INVALID
+    try:
+        n = live.replay(args.dir, args.speed or 1.0)
+    finally:
+        live.close()
+    print(f"cams replay: served {n} messages to Foxglove")
+    return EXIT_OK
+
+
 def add_replay(sub: argparse._SubParsersAction) -> None:
     """Add ``cams replay`` to the sub-commands."""
     p = command(
@@ -290,6 +333,7 @@ def add_replay(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dir", type=Path, metavar="DIR", help="run directory")
     p.add_argument("--publish", action="store_true", help="republish instead of printing")
     p.add_argument("--speed", type=speed, metavar="X", help="pace factor or 'max' (1)")
+    foxglove_option(p)
     bus_options(p, "peer")
     p.set_defaults(handler=cmd_replay)
 

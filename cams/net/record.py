@@ -121,11 +121,10 @@ def describe(record: Record, keys: Keys, t0: float) -> str:
     return f"{head}  {json.dumps(body, separators=(',', ':'))}"
 
 
-def republish(run_dir: Path, bus: Bus, speed: float) -> int:
-    """Put every recorded payload back on the bus at ``speed`` times its pace; the count."""
+def paced(run_dir: Path, speed: float) -> Iterator[tuple[str, bytes]]:
+    """(key, payload) of every recorded payload, each when ``speed`` times its pace is due."""
     wall0 = time.monotonic()
     t0 = None
-    n = 0
     for record in read_recording(run_dir):
         if record.payload is None:
             continue
@@ -134,6 +133,13 @@ def republish(run_dir: Path, bus: Bus, speed: float) -> int:
             delay = (record.received - t0) / speed - (time.monotonic() - wall0)
             if delay > 0:
                 time.sleep(delay)  # pacing to the recorded timeline, not a wait for an event
-        bus.put_raw(record.key, record.payload)
+        yield record.key, record.payload
+
+
+def republish(run_dir: Path, bus: Bus, speed: float) -> int:
+    """Put every recorded payload back on the bus at ``speed`` times its pace; the count."""
+    n = 0
+    for key, payload in paced(run_dir, speed):
+        bus.put_raw(key, payload)
         n += 1
     return n

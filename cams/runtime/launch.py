@@ -22,16 +22,25 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 from cams.config.mission import Mission
-from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
 from cams.net.messages import Clock
 from cams.net.record import SUMMARY, read_meta
 from cams.runtime.faults import Fault
 from cams.runtime.live import LiveView
 
 GRACE = 10.0  # wall seconds a process gets to end by itself before SIGTERM, then SIGKILL
+
+
+class Watcher(Protocol):
+    """A view the launcher feeds from its bus (the live view; ``cams.tools``' Foxglove server)."""
+
+    def subscribe(self, bus: Bus) -> None: ...  # noqa: D102 (see LiveView)
+    def feed(self, inbound: Inbound | None) -> None: ...  # noqa: D102
+    def refresh(self) -> bool: ...  # noqa: D102
+    def close(self) -> None: ...  # noqa: D102
 
 
 def default_run_dir(mission: Mission) -> Path:
@@ -101,12 +110,14 @@ def run(
     faults: Sequence[Fault] = (),
     extra_env: dict[str, str] | None = None,
     quiet: bool = False,
+    watchers: Sequence[Watcher] = (),
 ) -> str:
     """Run ``mission`` with one process per robot and print the summary.
 
     Returns ``"succeeded"``, ``"failed"`` (mission failed or timed out, or control
     faulted) or ``"interrupted"`` (Ctrl-C or SIGTERM to the launcher). Unless
-    ``quiet``, a :class:`cams.runtime.live.LiveView` shows progress while it runs.
+    ``quiet``, a :class:`cams.runtime.live.LiveView` shows progress while it runs;
+    ``watchers`` (e.g. a Foxglove server) are fed from the launcher's bus the same way.
     """
     for f in faults:
         mission.robot(f.robot)  # KeyError names an unknown robot before anything starts
@@ -151,12 +162,13 @@ def run(
         )
         pending = sorted(faults, key=lambda f: f.at)
         view = None if quiet else LiveView(mission)
-        if pending or view is not None:
+        views: list[Watcher] = ([] if view is None else [view]) + list(watchers)
+        if pending or views:
             bus = Bus(Keys(mission.id), BusConfig(mode="client", connect=(endpoint,)))
             if pending:
                 bus.subscribe(bus.keys.clock())
-            if view is not None:
-                view.subscribe(bus)
+            for v in views:
+                v.subscribe(bus)
         control = team.procs["control"]
         reported: set[str] = set()
         while control.poll() is None:
@@ -169,9 +181,9 @@ def run(
                     control.wait(0.2)
                 continue
             got = bus.poll(0.2)
-            if view is not None:
-                view.feed(got)
-                view.refresh()
+            for v in views:
+                v.feed(got)
+                v.refresh()
             if got is not None and isinstance(got.message, Clock):
                 while pending and got.message.t >= pending[0].at:
                     fault = pending.pop(0)
@@ -181,11 +193,11 @@ def run(
                         view.say(note)  # above the live view, not into it
                     else:
                         print(note, flush=True)
-                if not pending and view is None:
+                if not pending and not views:
                     bus.close()
                     bus = None
-        if view is not None:
-            view.close()
+        for v in views:
+            v.close()
         for r in mission.robots:  # robots end by themselves on control/end
             team.stop(r.id)
         wall = time.monotonic() - wall0

@@ -60,7 +60,7 @@ def load_run(run_dir: str | Path) -> Run:
         meta = read_meta(run_dir)
     except (OSError, json.JSONDecodeError) as exc:
         raise ReportError(f"{run_dir}: not a run directory (meta.json: {exc})") from None
-    mission = _mission(run_dir, meta)
+    mission = mission_of_run(run_dir, meta)
     keys = Keys(mission.id)
     run = Run(run_dir, meta, mission, {}, complete=False)
     per_kind: dict[str, list[Any]] = {
@@ -107,7 +107,7 @@ def load_run(run_dir: str | Path) -> Run:
     return run
 
 
-def _mission(run_dir: Path, meta: dict[str, Any]) -> Mission:
+def mission_of_run(run_dir: Path, meta: dict[str, Any]) -> Mission:
     """The mission named in meta.json (as recorded, or relative to the run directory)."""
     name = meta.get("mission_file")
     if not name:
