@@ -1,11 +1,13 @@
 """Cost of the live progress view: ``cams run`` with the view against ``--quiet``.
 
-Run: ``python benchmarks/live_overhead.py [--mission FILE] [--repeats N]``.
+Run: ``python benchmarks/live_overhead.py [--mission FILE] [--repeats N] [--modes M,...]``.
 
 Each round runs the same seeded mission at ``--speed max`` three ways, in
 rotating order so that drift of the machine falls on every mode alike:
 ``--quiet`` (the peer), the plain log view (stdout a pipe) and the terminal view
-(stdout a pseudo-terminal, redrawn 4 times a second). Two ratios against
+(stdout a pseudo-terminal, redrawn 4 times a second); ``foxglove`` is ``--quiet
+--foxglove 0`` with a WebSocket viewer (in this process, so its CPU is not
+counted) subscribed to every channel the server advertises. Two ratios against
 ``--quiet`` (1.00 means no cost; the target is ≥ 0.95, "a few per cent"):
 
 - speed: simulated seconds per wall second, best of the rounds (the best run is
@@ -18,6 +20,7 @@ rotating order so that drift of the machine falls on every mode alike:
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import os
 import pty
@@ -31,7 +34,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-MODES = ("quiet", "log", "tty")
+MODES = ("quiet", "log", "tty", "foxglove")
+TARGET = {"foxglove": ">= 0.909 (<= 10 % extra CPU)"}  # the rest: >= 0.95
 
 
 def _drain(fd: int) -> None:
@@ -41,6 +45,24 @@ def _drain(fd: int) -> None:
             pass
     except OSError:  # EIO once every slave descriptor is closed
         pass
+
+
+async def _view(url: str) -> None:
+    """A Foxglove client subscribed to every advertised channel, until the server stops."""
+    import websockets
+
+    async with websockets.connect(url, subprotocols=["foxglove.websocket.v1"]) as ws:
+        n = 0
+        try:
+            async for frame in ws:
+                if isinstance(frame, str) and json.loads(frame)["op"] == "advertise":
+                    subs = []
+                    for ch in json.loads(frame)["channels"]:
+                        n += 1
+                        subs.append({"id": n, "channelId": ch["id"]})
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        except websockets.ConnectionClosed:
+            return
 
 
 def _cpu() -> float:
@@ -62,9 +84,18 @@ def run_once(mission: Path, mode: str) -> tuple[float, float, float]:
             "max",
             "--out",
             tmp,
-        ] + (["--quiet"] if mode == "quiet" else [])
+        ] + (["--quiet"] if mode in ("quiet", "foxglove") else [])
         t0 = time.monotonic()
-        if mode == "tty":
+        if mode == "foxglove":
+            proc = subprocess.Popen(
+                [*cmd, "--foxglove", "0"], cwd=ROOT, stdout=subprocess.PIPE, text=True
+            )
+            url = proc.stdout.readline().rsplit(" ", 1)[-1].strip()
+            viewer = threading.Thread(target=asyncio.run, args=(_view(url),), daemon=True)
+            viewer.start()
+            proc.communicate()
+            viewer.join(30)
+        elif mode == "tty":
             master, slave = pty.openpty()
             reader = threading.Thread(target=_drain, args=(master,), daemon=True)
             reader.start()
@@ -86,11 +117,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mission", type=Path, default=ROOT / "missions" / "quickstart.toml")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--modes", default=",".join(MODES), help="comma-separated, quiet first")
     args = ap.parse_args()
-    speed: dict[str, list[float]] = {m: [] for m in MODES}
-    cpu: dict[str, list[float]] = {m: [] for m in MODES}
+    modes = tuple(args.modes.split(","))
+    speed: dict[str, list[float]] = {m: [] for m in modes}
+    cpu: dict[str, list[float]] = {m: [] for m in modes}
     for i in range(args.repeats):
-        order = MODES[i % 3 :] + MODES[: i % 3]
+        k = i % len(modes)
+        order = modes[k:] + modes[:k]
         for mode in order:
             wall, used, sim = run_once(args.mission, mode)
             speed[mode].append(sim / wall)
@@ -100,15 +134,15 @@ def main() -> None:
                 f"({sim / wall:6.1f}x), {used:6.2f} s CPU",
                 flush=True,
             )
-    for mode in ("log", "tty"):
+    for mode in modes[1:]:
         best = max(speed[mode]) / max(speed["quiet"])
         steady = statistics.median(cpu["quiet"]) / statistics.median(cpu[mode])
         fast, peer = max(speed[mode]), max(speed["quiet"])
         used, base = statistics.median(cpu[mode]), statistics.median(cpu["quiet"])
         print(
             f"live view ({mode}) vs --quiet: speed ratio {best:.3f} (best {fast:.1f}x vs "
-            f"{peer:.1f}x), CPU ratio {steady:.3f} (median {used:.2f} s vs {base:.2f} s); "
-            f"target >= 0.95"
+            f"{peer:.1f}x), CPU ratio {steady:.3f} (median {used:.2f} s vs {base:.2f} s, "
+            f"{100 * (used / base - 1):+.1f} % CPU); target {TARGET.get(mode, 0.95)}"
         )
 
 

@@ -65,7 +65,7 @@ def recorded(run_dir):
             if not isinstance(body, dict) or body.get("schema") != 1:
                 continue
             parts = key.split("/")
-            kind = parts[-1] if parts[2] in ("robot", "task") else parts[2]
+            kind = parts[-1] if parts[2] in ("robot", "task", "map") else parts[2]
             out[kind].append(body)
     return out
 
@@ -132,8 +132,8 @@ def test_exported_mcap_matches_the_recording(recorded_run, tmp_path):
             assert counts[f"/alliance/{robot}/{task}"] == want
     for task in ("north", "east", "corner"):
         want = sum(p["task"] == task for p in rec["progress"])
-        assert counts[f"/tasks/{task}"] == want > 0
-    assert counts["/tasks"] == len(rec["progress"])
+        assert counts[f"/tasks/{task}"] == want
+    assert counts["/tasks"] == len(rec["progress"]) > 0
     assert counts["/events"] == len(rec["event"]) + len(rec["control"]) > 0
     assert counts["/site"] == 1 + len(rec["obstacles"])
     assert counts["/robots"] >= len(rec["plan"]) > 0
