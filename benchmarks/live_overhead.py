@@ -51,7 +51,8 @@ async def _view(url: str) -> None:
     """A Foxglove client subscribed to every advertised channel, until the server stops."""
     import websockets
 
-    async with websockets.connect(url, subprotocols=["foxglove.websocket.v1"]) as ws:
+    protocols = ["foxglove.websocket.v1", "foxglove.sdk.v1"]  # the SDK 0.30 speaks the second
+    async with websockets.connect(url, subprotocols=protocols) as ws:
         n = 0
         try:
             async for frame in ws:

@@ -2,7 +2,7 @@
 
 The oracles are independent of the writer: the recording is read with plain
 msgpack, the MCAP file with the `mcap` package, the live server with a plain
-`websockets` client speaking foxglove.websocket.v1, and protobuf payloads are
+`websockets` client speaking the Foxglove WebSocket protocol, and protobuf payloads are
 decoded with `google.protobuf` from the schema each file or server ships.
 """
 
@@ -10,7 +10,9 @@ import asyncio
 import base64
 import json
 import math
+import os
 import shutil
+import signal
 import socket
 import struct
 import subprocess
@@ -21,13 +23,16 @@ import msgpack
 import pytest
 import websockets
 import zenoh
-from conftest import ROOT, SHORT_MISSION, Launch
+from conftest import ROOT, SHORT_MISSION, Launch, our_processes
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
 from cams.net.bus import free_endpoint
 
 CAMS = [sys.executable, "-m", "cams.cli"]
+# The Foxglove WebSocket protocol by its first name and by the one foxglove-sdk 0.30 accepts
+# (it answers a client offering only foxglove.websocket.v1 with HTTP 400).
+PROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
 FOXGLOVE_SCHEMAS = {
     "/terrain": "foxglove.Grid",
     "/site": "foxglove.SceneUpdate",
@@ -166,8 +171,8 @@ def test_exported_mcap_matches_the_recording(recorded_run, tmp_path):
 
 async def watch(url, endpoint, seen):
     """Subscribe to /tf and /events; after the first poses, put garbage on the bus; collect."""
-    async with websockets.connect(url, subprotocols=["foxglove.websocket.v1"]) as ws:
-        assert ws.subprotocol == "foxglove.websocket.v1"
+    async with websockets.connect(url, subprotocols=PROTOCOLS) as ws:
+        assert ws.subprotocol in PROTOCOLS
         channels = {}
         subscribed = {}
         injected = False
@@ -206,6 +211,21 @@ async def watch(url, endpoint, seen):
                     s.put("cams/short/robot/r1/plan", b"\xc1not msgpack")
 
 
+def poses_are_states(seen, run_dir):
+    """Every pose served is one a robot reported, and the server went on after the garbage."""
+    states = recorded(run_dir)["state"]
+    pose = {(s["robot"], round(s["t"] * 1e9)): s["pose"] for s in states}
+    assert len(seen["/tf"]) >= 10
+    for log_time, m, _ in seen["/tf"]:
+        stamp = m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos
+        assert stamp == log_time
+        x, y, theta = pose[(m.child_frame_id, stamp)]  # a pose a robot really reported
+        assert (m.translation.x, m.translation.y) == (x, y)
+        assert same_angle(yaw_of(m.rotation), theta)
+    after = [m for _, m, injected in seen["/tf"] if injected]
+    assert after, "the server went on after malformed payloads"
+
+
 @pytest.mark.slow
 def test_live_server_serves_the_robots_poses(tmp_path):
     mission = tmp_path / "short.toml"
@@ -226,18 +246,51 @@ def test_live_server_serves_the_robots_poses(tmp_path):
     grid = seen["/terrain"][0][1]
     assert grid.column_count == 40 and len(grid.data) == 40 * 40 * 4
 
-    states = recorded(out)["state"]
-    pose = {(s["robot"], round(s["t"] * 1e9)): s["pose"] for s in states}
-    assert len(seen["/tf"]) >= 10
-    for log_time, m, _ in seen["/tf"]:
-        stamp = m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos
-        assert stamp == log_time
-        x, y, theta = pose[(m.child_frame_id, stamp)]  # a pose a robot really reported
-        assert (m.translation.x, m.translation.y) == (x, y)
-        assert same_angle(yaw_of(m.rotation), theta)
-    after = [m for _, m, injected in seen["/tf"] if injected]
-    assert after, "the server went on after malformed payloads"
+    poses_are_states(seen, out)
     assert {m.child_frame_id for _, m, _ in seen["/tf"]} == {"r1", "r2"}
+
+
+@pytest.mark.slow
+def test_control_foxglove_serves_from_a_process_of_its_own(tmp_path):
+    mission = tmp_path / "short.toml"
+    mission.write_text(SHORT_MISSION)
+    endpoint = free_endpoint()
+    port = int(free_endpoint().rsplit(":", 1)[1])
+    out = tmp_path / "run"
+    control = subprocess.Popen(
+        [*CAMS, "control", "--mission", str(mission), "--listen", endpoint, "--out", str(out)]
+        + ["--speed", "10", "--foxglove", str(port)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    procs = [control]
+    try:
+        line = control.stdout.readline()
+        while line and "Foxglove live view" not in line:
+            line = control.stdout.readline()
+        assert line.startswith(f"cams foxglove: Foxglove live view on ws://127.0.0.1:{port}")
+        for r in ("r1", "r2"):
+            procs.append(
+                subprocess.Popen(
+                    [*CAMS, "robot", "--mission", str(mission), "--id", r, "--connect", endpoint],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
+        seen = defaultdict(list)
+        asyncio.run(asyncio.wait_for(watch(f"ws://127.0.0.1:{port}", endpoint, seen), 300))
+        control.communicate(timeout=300)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+        for pid in our_processes(str(mission)):
+            os.kill(pid, signal.SIGKILL)
+    assert control.returncode in (0, 1)
+    assert {"/tf", "/robots", "/terrain", "/alliance/r1/north"} <= seen["topics"]
+    poses_are_states(seen, out)
 
 
 def test_foxglove_port_errors_are_one_line(tmp_path):

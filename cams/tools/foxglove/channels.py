@@ -55,6 +55,7 @@ from cams.tools.foxglove.site import (
     site_update,
     stamp,
     terrain_grid,
+    world_entity,
     yaw,
 )
 from cams.tools.run import plan_trajectory
@@ -358,21 +359,15 @@ class SceneWriter:
         entities = [model]
         if len(r.track) > 1:
             track = line_strip(self.terrain, np.array(r.track), r.color, 3.0)
-            entities.append(
-                SceneEntity(timestamp=ts, frame_id=WORLD, id=f"{rid}/track", lines=[track])
-            )
+            entities.append(world_entity(ts, f"{rid}/track", lines=[track]))
         if r.plan is not None:
             q = r.plan.samples(np.linspace(r.plan.t_start, r.plan.t_end, PLAN_SAMPLES))[:, :2]
             line = line_strip(self.terrain, q, r.faint, 1.5)
-            entities.append(
-                SceneEntity(timestamp=ts, frame_id=WORLD, id=f"{rid}/plan", lines=[line])
-            )
+            entities.append(world_entity(ts, f"{rid}/plan", lines=[line]))
         spheres = [self._sphere(p, STOP_RED) for p in r.stops]
         spheres += [self._sphere(p, GREEN) for p in r.startups]
         if spheres:
-            entities.append(
-                SceneEntity(timestamp=ts, frame_id=WORLD, id=f"{rid}/stops", spheres=spheres)
-            )
+            entities.append(world_entity(ts, f"{rid}/stops", spheres=spheres))
         self._scene.log(SceneUpdate(entities=entities), log_time=nanoseconds(t))
 
     def _sphere(self, xy: tuple[float, float], color: Color) -> SpherePrimitive:

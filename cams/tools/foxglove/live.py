@@ -12,8 +12,10 @@ again whenever a viewer subscribes to them, so one that connects late sees them.
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -31,6 +33,7 @@ from cams.tools.run import ReportError
 DEFAULT_PORT = 8765  # Foxglove's own default
 STATIC = ("/terrain", "/site")
 KINDS = ("state", "activity", "plan", "event", "progress", "obstacles", "control")
+PERIOD = 0.1  # wall seconds between two drains of the subscribers
 BACKLOG = 100_000  # samples a FIFO holds between two refreshes (about 40 s of quickstart at max)
 
 
@@ -85,6 +88,7 @@ class FoxgloveLive:
         self._bus: Bus | None = None
         self._closed = False
         self._failed = False  # a step of the view failed (said once)
+        self._drained_at = -math.inf  # wall time of the last refresh
 
     @property
     def url(self) -> str:
@@ -102,21 +106,27 @@ class FoxgloveLive:
     def feed(self, inbound: Inbound | None) -> None:
         """The launcher's polled samples: the view has its own subscribers, so none is needed."""
 
-    def refresh(self) -> bool:
-        """Take in every sample that came, publish what changed; whether anything came."""
+    def refresh(self, *, force: bool = False) -> bool:
+        """Take in every sample that came, publish what changed; whether it did.
+
+        At most every ``PERIOD`` wall seconds unless ``force``: the launcher's loop
+        may call it for every clock tick it polls.
+        """
         assert self._bus is not None, "subscribe() first"
+        now = time.monotonic()
+        if not force and now - self._drained_at < PERIOD:
+            return False
+        self._drained_at = now
         keys = self._bus.keys
-        came = False
         for sub in self._subs:
             while (sample := sub.try_recv()) is not None:
-                came = True
                 key = str(sample.key_expr)
                 msg = decode(keys, key, sample.payload.to_bytes())
                 if msg is not None:  # mission control counts and logs a malformed one
                     self._guarded(self.writer.feed, msg, key.rsplit("/", 1)[-1])
         self._guarded(self.writer.flush)
         self._resend_static()
-        return came
+        return True
 
     def replay(self, run_dir: Path, speed: float) -> int:
         """Publish a recording at ``speed`` times its recorded pace (``cams replay``); the count."""
@@ -154,7 +164,7 @@ class FoxgloveLive:
         self._closed = True
         if self._bus is not None and self._subs:
             with contextlib.suppress(zenoh.ZError):  # the bus closed first: nothing more came
-                self.refresh()
+                self.refresh(force=True)
         for sub in self._subs:
             with contextlib.suppress(zenoh.ZError):
                 sub.undeclare()

@@ -162,7 +162,7 @@ def site_update(
             for grow, color, width in rings
             for loop in outlines(terrain, zone_mask(terrain, zones, grow))
         ]
-        entities.append(_entity("prohibited", t, lines=lines))
+        entities.append(world_entity(stamp(t), "prohibited", lines=lines))
     cylinders, texts = [], []
     for task in mission.tasks:
         for xy, color in ((task.site, BROWN), (task.dump, BLUE)):
@@ -175,7 +175,7 @@ def site_update(
             texts.append(_label(terrain, where, task.id))
         if task.dump is not None:
             texts.append(_label(terrain, task.dump, f"{task.id} dump"))
-    entities.append(_entity("tasks", t, cylinders=cylinders, texts=texts))
+    entities.append(world_entity(stamp(t), "tasks", cylinders=cylinders, texts=texts))
     res = terrain.resolution
     cubes = []
     for row, col in sorted(set(found)):
@@ -188,9 +188,10 @@ def site_update(
                 color=PURPLE,
             )
         )
-    entities.append(_entity("hidden_found", t, cubes=cubes))
+    entities.append(world_entity(stamp(t), "hidden_found", cubes=cubes))
     return SceneUpdate(entities=entities)
 
 
-def _entity(ident: str, t: float, **primitives: list) -> SceneEntity:
-    return SceneEntity(timestamp=stamp(t), frame_id=WORLD, id=ident, **primitives)
+def world_entity(ts: Timestamp, ident: str, **primitives: list) -> SceneEntity:
+    """A scene entity ``ident`` in the world frame, made of ``primitives`` (lines=[...], ...)."""
+    return SceneEntity(timestamp=ts, frame_id=WORLD, id=ident, **primitives)
