@@ -67,7 +67,9 @@ def recorded(run_dir):
                 body = msgpack.unpackb(payload, raw=False)
             except Exception:
                 continue
-            if not isinstance(body, dict) or body.get("schema") != 1:
+            if not isinstance(body, dict) or body.get("schema") != 1 or "t" not in body:
+                continue
+            if key.endswith("/state") and not {"robot", "pose"} <= body.keys():
                 continue
             parts = key.split("/")
             kind = parts[-1] if parts[2] in ("robot", "task", "map") else parts[2]
@@ -259,17 +261,13 @@ def test_control_foxglove_serves_from_a_process_of_its_own(tmp_path):
     out = tmp_path / "run"
     control = subprocess.Popen(
         [*CAMS, "control", "--mission", str(mission), "--listen", endpoint, "--out", str(out)]
-        + ["--speed", "10", "--foxglove", str(port)],
+        + ["--speed", "10", "--join-timeout", "300", "--foxglove", str(port)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )
     procs = [control]
     try:
-        line = control.stdout.readline()
-        while line and "Foxglove live view" not in line:
-            line = control.stdout.readline()
-        assert line.startswith(f"cams foxglove: Foxglove live view on ws://127.0.0.1:{port}")
         for r in ("r1", "r2"):
             procs.append(
                 subprocess.Popen(
@@ -278,6 +276,10 @@ def test_control_foxglove_serves_from_a_process_of_its_own(tmp_path):
                     stderr=subprocess.DEVNULL,
                 )
             )
+        line = control.stdout.readline()
+        while line and "Foxglove live view" not in line:
+            line = control.stdout.readline()
+        assert line.startswith(f"cams foxglove: Foxglove live view on ws://127.0.0.1:{port}")
         seen = defaultdict(list)
         asyncio.run(asyncio.wait_for(watch(f"ws://127.0.0.1:{port}", endpoint, seen), 300))
         control.communicate(timeout=300)

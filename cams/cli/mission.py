@@ -77,6 +77,12 @@ def cmd_control(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"cams control: {exc}", file=sys.stderr)
         return EXIT_INVALID
+    if args.foxglove and not config.listen:
+        print(
+            "cams control: --foxglove: the viewer joins on a --listen endpoint; give one",
+            file=sys.stderr,
+        )
+        return EXIT_INVALID
     setup_logging()
     out = args.out or Path("runs") / f"{mission.id}-control"
     viewer = spawn_viewer(args, config.listen) if args.foxglove else None

@@ -22,6 +22,7 @@ from typing import Any
 
 import foxglove
 import zenoh
+from foxglove.websocket import ServerListener
 
 from cams.config.mission import Mission
 from cams.net.bus import Bus, Inbound, Keys
@@ -37,13 +38,13 @@ PERIOD = 0.1  # wall seconds between two drains of the subscribers
 BACKLOG = 100_000  # samples a FIFO holds between two refreshes (about 40 s of quickstart at max)
 
 
-class _Listener:
+class _Listener(ServerListener):
     """Notes, on the server's thread, that a viewer subscribed to the terrain or the site."""
 
     def __init__(self) -> None:
         self.resend = threading.Event()
 
-    def on_subscribe(self, client: Any, channel: Any) -> None:
+    def on_subscribe(self, client: Any, channel: Any) -> None:  # noqa: D102 (the SDK's)
         if channel.topic in STATIC:
             self.resend.set()
 
