@@ -165,14 +165,14 @@ def site_update(
         entities.append(world_entity(stamp(t), "prohibited", lines=lines))
     cylinders, texts = [], []
     for task in mission.tasks:
-        for xy, color in ((task.site, BROWN), (task.dump, BLUE)):
+        for xy, color in ((task.site, BROWN), (task.goal, BROWN), (task.dump, BLUE)):
             if xy is not None:
                 cylinders.append(_marker(terrain, xy, color, 0.6))
         for xy in task.points or []:
             cylinders.append(_marker(terrain, xy, BLUE, 0.3))
-        where = task.site or (task.goal[:2] if task.goal else None) or (task.points or [None])[0]
-        if where is not None:
-            texts.append(_label(terrain, where, task.id))
+        where = [p for p in (task.site, task.goal, *(task.points or [])) if p is not None]
+        if where:  # the task's name at its first place
+            texts.append(_label(terrain, where[0], task.id))
         if task.dump is not None:
             texts.append(_label(terrain, task.dump, f"{task.id} dump"))
     entities.append(world_entity(stamp(t), "tasks", cylinders=cylinders, texts=texts))
