@@ -212,13 +212,17 @@ class SceneWriter:
             text = f"control {ident or '?'}: {msg.reason}" if msg.reason else f"control {ident}"
             self._log_line(msg.t, LogLevel.Info, msg.sender, text)
 
-    def flush(self) -> None:
-        """Publish each robot's newest unpublished pose, and its changed entities."""
+    def flush(self, *, final: bool = False) -> None:
+        """Publish each robot's newest unpublished pose, and its entities if they changed.
+
+        A track is redrawn at most every ``TRACK_PERIOD`` simulated seconds unless
+        ``final`` (the end of the run): a long track is thousands of points.
+        """
         for rid, r in self.robots.items():
             if r.newest is not None:
                 self._pose(r.newest)
                 r.newest = None
-            if r.changed:
+            if r.changed and (final or self.t >= r.drawn_at + TRACK_PERIOD):
                 self._draw(rid, self.t)
 
     def _state(self, s: State) -> None:

@@ -93,5 +93,5 @@ def export_mcap(run_dir: str | Path, path: str | Path) -> Exported:
         for msg, ident in decoded(run_dir, Keys(mission.id), counts):
             counts["messages"] += 1
             writer.feed(msg, ident)
-        writer.flush()
+        writer.flush(final=True)
     return Exported(path, counts["messages"], counts["malformed"], writer.t)

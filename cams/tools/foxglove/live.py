@@ -125,7 +125,7 @@ class FoxgloveLive:
                 msg = decode(keys, key, sample.payload.to_bytes())
                 if msg is not None:  # mission control counts and logs a malformed one
                     self._guarded(self.writer.feed, msg, key.rsplit("/", 1)[-1])
-        self._guarded(self.writer.flush)
+        self._guarded(self.writer.flush, final=force)  # forced: the last drain
         self._resend_static()
         return True
 
@@ -140,13 +140,13 @@ class FoxgloveLive:
             self.writer.feed(msg, key.rsplit("/", 1)[-1])
             n += 1
             self._resend_static()
-        self.writer.flush()
+        self.writer.flush(final=True)
         return n
 
-    def _guarded(self, step: Callable[..., None], *args: Any) -> None:
+    def _guarded(self, step: Callable[..., None], *args: Any, **kw: Any) -> None:
         """Run one step of the view; a failure is said once and never stops the mission."""
         try:
-            step(*args)
+            step(*args, **kw)
         except Exception as exc:  # noqa: BLE001 (a viewer must not bring the team down)
             if not self._failed:
                 self._failed = True
