@@ -13,6 +13,7 @@ from cams.cli.common import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_INVALID,
+    EXIT_MISSED,
     EXIT_OK,
     EXIT_UNREACHABLE,
 )
@@ -21,6 +22,7 @@ __all__ = [
     "EXIT_FAILED",
     "EXIT_INTERRUPTED",
     "EXIT_INVALID",
+    "EXIT_MISSED",
     "EXIT_OK",
     "EXIT_UNREACHABLE",
     "build_parser",

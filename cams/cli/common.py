@@ -16,6 +16,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1  # the mission ran but did not succeed, or a runtime fault
 EXIT_INVALID = 2  # bad command line or invalid input file
 EXIT_UNREACHABLE = 3  # a goal that no path reaches
+EXIT_MISSED = 4  # cams plan: the robot ended outside the goal tolerance
 EXIT_INTERRUPTED = 130  # Ctrl-C
 
 EPILOG = f"""\
@@ -24,6 +25,7 @@ exit codes:
   {EXIT_FAILED}    the mission failed or timed out, or a process faulted
   {EXIT_INVALID}    bad command line or invalid mission/robot file (every problem is listed)
   {EXIT_UNREACHABLE}    a goal cannot be reached (cams plan)
+  {EXIT_MISSED}    the robot ended outside the goal tolerance: missed (cams plan)
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
 
 Run 'cams COMMAND --help' for the options of one command.

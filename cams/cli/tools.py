@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from cams.cli.common import EXIT_INVALID, EXIT_OK, EXIT_UNREACHABLE, command, print_problems
+from cams.cli.common import (
+    EXIT_INVALID,
+    EXIT_MISSED,
+    EXIT_OK,
+    EXIT_UNREACHABLE,
+    command,
+    print_problems,
+)
 from cams.config.mission import load_mission
 from cams.config.schema import ValidationError
 
@@ -134,8 +142,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"  final error {distance * 100:.2f} cm, {math.degrees(heading):.2f} deg; "
         f"RMS lateral error {run.rms_lateral * 100:.2f} cm"
     )
+    print(f"  {run.arrival.describe()}")
     print(f"  wrote {', '.join(str(f) for f in run.files)}")
-    return EXIT_OK
+    return EXIT_OK if run.arrival.status == "arrived" else EXIT_MISSED
 
 
 def add_plan(sub: argparse._SubParsersAction) -> None:
@@ -148,8 +157,13 @@ def add_plan(sub: argparse._SubParsersAction) -> None:
         "prior map, the smooth time-optimal trajectory, then tracking on the simulated body "
         "with the robot file's errors and noise. Writes path.csv (row,col,x,y), "
         "trajectory.csv (the table), samples.csv (reference at 100 Hz) and tracking.csv "
-        "(the run at the control rate) to DIR.",
+        "(the run at the control rate) to DIR. The run lasts until PP's goal checker "
+        "decides: 'arrived' within the robot file's [tracking] goal_tolerance (exit 0), or "
+        f"'missed' after its corrective attempts (exit {EXIT_MISSED}), with the residual.",
     )
+    # "-0.6,0.4,2.5" is a value, not an option: argparse's own test takes only "-0.6" for a
+    # number. No option of this parser starts with a digit, so "-" then a digit is a value.
+    p._negative_number_matcher = re.compile(r"^-\.?\d")
     p.add_argument("mission", metavar="MISSION", help="mission file (TOML)")
     p.add_argument("--robot", required=True, metavar="ID", help="robot id in the mission")
     p.add_argument(

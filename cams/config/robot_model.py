@@ -61,12 +61,21 @@ class Sensor:
 
 
 @dataclass(frozen=True, kw_only=True)
+class GoalTolerance:
+    """How close the measured pose must come to the goal for PP to report it arrived."""
+
+    xy: float = spec(0.05, **POSITIVE, doc="m")
+    yaw_deg: float = spec(2.0, **POSITIVE, doc="degrees; counts when the goal has a heading")
+
+
+@dataclass(frozen=True, kw_only=True)
 class Tracking:
-    """Gains of the tracking law (7): c1 damping, c2 gain."""
+    """Gains of the tracking law (7): c1 damping, c2 gain; the goal tolerance."""
 
     c1: float = spec(**POSITIVE)
     c2: float = spec(**POSITIVE)
     control_rate: float = spec(50.0, **POSITIVE, doc="Hz")
+    goal_tolerance: GoalTolerance = spec(factory=GoalTolerance)
 
 
 @dataclass(frozen=True, kw_only=True)

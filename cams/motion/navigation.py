@@ -32,6 +32,7 @@ from scipy import ndimage
 
 from cams.config.mission import PlannerSpec
 from cams.config.robot_model import RobotModel
+from cams.motion.arrival import ATTEMPTS, SETTLE, Arrival, residual, within
 from cams.motion.control import TrackingController, error_posture
 from cams.motion.geometry import grid_lookup
 from cams.motion.trajectory import Trajectory, trajectory_from_path
@@ -39,7 +40,7 @@ from cams.planning import DStarLite, NoPath, Path, changed_cells, forbid, in_met
 from cams.world.kinematics import Pose, wheel_speeds
 from cams.world.site import SiteMaps
 
-__all__ = ["Navigator", "NoPath", "ReplanResult"]
+__all__ = ["Arrival", "Navigator", "NoPath", "ReplanResult"]
 
 JOIN_DISTANCE = 0.25  # m: a stopped reference this close to the robot is continued, not restarted
 
@@ -135,6 +136,8 @@ class Navigator:
         self.trajectory: Trajectory | None = None
         self.path: Path | None = None
         self.goal: tuple[float, ...] | None = None
+        self.arrival: Arrival | None = None  # the goal checker's outcome (cams.motion.arrival)
+        self._attempts = 0
         self.set_site(site)
 
     def set_site(self, site: SiteMaps) -> None:
@@ -189,6 +192,7 @@ class Navigator:
         except NoPath as exc:
             raise in_metres(exc, start[:2], goal[:2]) from None
         self.goal = tuple(goal)
+        self.arrival, self._attempts = None, 0
         self.trajectory = self._follow(path, start, t, old.rest_until(t) if joined else None)
         return self.trajectory
 
@@ -311,7 +315,9 @@ class Navigator:
         """Wheel rates (ω_L, ω_R) for this control step: track the reference at time t.
 
         Without a trajectory the command ramps down to rest within the limits.
+        Once the reference has come to rest the goal checker runs (:meth:`_check_goal`).
         """
+        self._check_goal(t, measured_pose)
         ref = (
             self.trajectory.sample(t) if self.trajectory is not None else (*measured_pose, 0.0, 0.0)
         )
@@ -324,22 +330,64 @@ class Navigator:
             return 0.0, 0.0, 0.0
         return error_posture(self.trajectory.sample(t)[:3], pose)
 
-    def arrived(
-        self,
-        t: float,
-        pose: Pose,
-        tolerance: float = 0.1,
-        heading_tolerance: float = math.radians(5.0),
-    ) -> bool:
-        """Whether the reference has reached its final rest and ``pose`` is on it.
+    def arrived(self, t: float, pose: Pose) -> bool:
+        """Whether the reference has reached its final rest and ``pose`` is within tolerance.
 
-        Heading counts only if the goal gave one (x, y, θ).
+        The tolerance is the robot file's ``[tracking] goal_tolerance``; heading
+        counts only if the goal gave one (x, y, θ).
         """
-        if self.trajectory is None or t < self.trajectory.t_end:
+        if self.trajectory is None or self.goal is None or t < self.trajectory.t_end:
             return False
-        xe, ye, te = self.error(t, pose)
-        heading_ok = self.goal is None or len(self.goal) < 3 or abs(te) <= heading_tolerance
-        return math.hypot(xe, ye) <= tolerance and heading_ok
+        return within(self.model.tracking.goal_tolerance, self.goal, pose)
+
+    def _check_goal(self, t: float, pose: Pose) -> None:
+        """The goal checker: decide ``arrived``, correct from ``pose``, or decide ``missed``.
+
+        Runs once the reference has come to rest at the goal and the outcome is still open. A
+        pose outside tolerance first gets the law's last word (until the robot
+        stands, or :data:`SETTLE` seconds); then PP plans from the measured pose
+        and drives a corrective trajectory, at most :data:`ATTEMPTS` times.
+        """
+        traj, goal = self.trajectory, self.goal
+        if traj is None or goal is None or self.arrival is not None or t < traj.t_end:
+            return
+        if math.dist(traj.end_pose[:2], goal[:2]) > 1e-9:
+            return  # a stop (stop(), or a replan that found no way) is no arrival
+        distance, heading = residual(goal, pose)
+        if within(self.model.tracking.goal_tolerance, goal, pose):
+            self.arrival = Arrival("arrived", t, distance, heading, self._attempts)
+            return
+        standing = self.controller.v == 0.0 and self.controller.omega == 0.0
+        if not standing and t < traj.t_end + SETTLE:
+            return
+        reason = f"still outside the goal tolerance after {ATTEMPTS} corrective attempts"
+        if self._attempts < ATTEMPTS:
+            self._attempts += 1
+            try:
+                self._correct(pose, t)
+                return
+            except NoPath as exc:
+                reason = str(in_metres(exc, pose[:2], goal[:2]))
+        self.arrival = Arrival("missed", t, distance, heading, self._attempts, reason)
+
+    def _correct(self, pose: Pose, t: float) -> None:
+        """A corrective trajectory from the measured pose, at rest, to the goal.
+
+        Planned with the goal's D* Lite from the pose's cell (the nearest free cell
+        if the pose lies in a margin), so it keeps out of forbidden space. Within
+        the position tolerance only the final turn to the goal heading is driven.
+        """
+        assert self.goal is not None
+        if math.dist(pose[:2], self.goal[:2]) <= self.model.tracking.goal_tolerance.xy:
+            self.controller.reset()
+            self.trajectory = trajectory_from_path(
+                np.array([pose[:2]]), self.model, start_theta=pose[2], goal_theta=self.goal[2], t0=t
+            )
+            return
+        cell = self._cell(pose)
+        start = _free_cell(self.site.forbidden, cell)
+        path = self._planner(start, self._cell(self.goal)).plan()
+        self.trajectory = self._follow(path, pose, t, None, via_first=start != cell)
 
     def stop(self, t: float) -> Trajectory | None:
         """Insert a stop segment at time t: ramp down to rest at a_max along the path."""

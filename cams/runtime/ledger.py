@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cams.config.mission import Mission
+from cams.motion.segments import wrap_angle
 from cams.net.messages import Progress, State
 
 
@@ -89,6 +90,6 @@ class RobotEntry:
             "energy": s.energy if s else 0.0,
             "replans": s.replans if s else 0,
             "takeovers": s.takeovers if s else 0,
-            "final_pose": list(s.pose) if s else None,
+            "final_pose": [*s.pose[:2], wrap_angle(s.pose[2])] if s else None,  # θ in (−π, π]
             "min_clearance": self.min_clearance if math.isfinite(self.min_clearance) else None,
         }

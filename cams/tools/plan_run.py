@@ -10,6 +10,9 @@ output folder:
 ``tracking.csv``    t,x,y,theta,v,omega,wheel_left,wheel_right,x_e,y_e,theta_e at the
                     control rate: true pose, commanded (v, ω) and wheel rates, and the
                     error posture (5) of the true pose
+
+The run lasts until PP's goal checker decides (:mod:`cams.motion.arrival`): the
+trajectory files then include any corrective trajectories it drove.
 """
 
 from __future__ import annotations
@@ -21,13 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from cams.config.mission import Mission
-from cams.motion.navigation import Navigator
+from cams.motion.navigation import Arrival, Navigator
 from cams.world.sim import Body
 from cams.world.site import gradient, site_maps
 from cams.world.terrain import terrain_from_mission
 
 SAMPLE_RATE = 100.0  # Hz, samples.csv
-SETTLE = 2.0  # s of tracking after the reference comes to rest
 
 
 @dataclass(frozen=True)
@@ -39,6 +41,7 @@ class PlanRun:
     energy: float  # J, drawn by the simulated body
     final_error: tuple[float, float]  # m, rad: distance and heading error at the end
     rms_lateral: float  # m, RMS of y_e over the run
+    arrival: Arrival  # the goal checker's outcome: arrived or missed, with the residual
     files: tuple[Path, ...]
 
 
@@ -71,10 +74,42 @@ def run_plan(
     prior = site_maps(mission, model, include_hidden=False, terrain=terrain)
     pose = tuple(start) if start is not None else tuple(spec.start)
     nav = Navigator(model, prior, mission.file.planner)
-    traj = nav.go_to(pose, goal, 0.0)
+    first = nav.go_to(pose, goal, 0.0)
+    path = nav.path
+
+    body = Body(
+        model,
+        tuple(p + e for p, e in zip(pose, initial_error, strict=True)),
+        seed=mission.file.mission.seed,
+    )
+    dz_dx, dz_dy = gradient(terrain)
+    dt = 1.0 / model.tracking.control_rate
+    rows = []
+    k = 0
+    while nav.arrival is None:  # decided within SETTLE of each of a bounded number of rests
+        t = k * dt
+        wl, wr = nav.step(t, body.measured_pose(), dt)
+        x, y, th = body.pose
+        cell = terrain.world_to_cell(x, y, clip=True)
+        along = dz_dx[cell] * math.cos(th) + dz_dy[cell] * math.sin(th)
+        body.step(wl, wr, dt, roughness=float(prior.roughness[cell]), slope=float(along))
+        rows.append(
+            (
+                t + dt,
+                *body.pose,
+                nav.controller.v,
+                nav.controller.omega,
+                wl,
+                wr,
+                *nav.error(t + dt, body.pose),
+            )
+        )
+        k += 1
+    log = np.array(rows).reshape(-1, 11)
+    traj = nav.trajectory  # with the corrective trajectories, if any
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    cells = nav.path.cells
+    cells = path.cells
     xs, ys = terrain.cell_to_world(cells[:, 0], cells[:, 1])
     files = [
         _write(
@@ -96,32 +131,6 @@ def run_plan(
             np.column_stack([ts, traj.samples(ts)]).tolist(),
         )
     )
-
-    body = Body(
-        model,
-        tuple(p + e for p, e in zip(pose, initial_error, strict=True)),
-        seed=mission.file.mission.seed,
-    )
-    dz_dx, dz_dy = gradient(terrain)
-    dt = 1.0 / model.tracking.control_rate
-    steps = int(math.ceil((traj.t_end + SETTLE) / dt))
-    log = np.empty((steps, 11))
-    for k in range(steps):
-        t = k * dt
-        wl, wr = nav.step(t, body.measured_pose(), dt)
-        x, y, th = body.pose
-        cell = terrain.world_to_cell(x, y, clip=True)
-        along = dz_dx[cell] * math.cos(th) + dz_dy[cell] * math.sin(th)
-        body.step(wl, wr, dt, roughness=float(prior.roughness[cell]), slope=float(along))
-        log[k] = (
-            t + dt,
-            *body.pose,
-            nav.controller.v,
-            nav.controller.omega,
-            wl,
-            wr,
-            *nav.error(t + dt, body.pose),
-        )
     files.append(
         _write(
             out_dir / "tracking.csv",
@@ -129,12 +138,13 @@ def run_plan(
             log.tolist(),
         )
     )
-    xe, ye, te = log[-1, 8:]
+    xe, ye, te = log[-1, 8:] if len(log) else (0.0, 0.0, 0.0)
     return PlanRun(
-        length=traj.length,
-        duration=traj.duration,
+        length=first.length,
+        duration=first.duration,
         energy=body.energy,
         final_error=(math.hypot(xe, ye), abs(te)),
-        rms_lateral=float(np.sqrt(np.mean(log[:, 9] ** 2))),
+        rms_lateral=float(np.sqrt(np.mean(log[:, 9] ** 2))) if len(log) else 0.0,
+        arrival=nav.arrival,
         files=tuple(files),
     )

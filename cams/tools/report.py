@@ -21,6 +21,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only, never a window
 
+from cams.motion.segments import wrap_angle  # noqa: E402
 from cams.motion.trajectory import Trajectory, TrajectoryError  # noqa: E402
 from cams.net.messages import Plan  # noqa: E402
 from cams.tools.figures import plot_motivations, plot_terrain, plot_timeline, plot_tracking
@@ -59,7 +60,7 @@ def trajectory_table(run: Run) -> tuple[str, list[str], list[list[str]]]:
                 str(r.seg),
                 f"{r.type} ({SEGMENT_TYPES.get(r.type, '?')}, {r.kind})",
                 ", ".join(f"{v:.4g}" for v in r.params),
-                f"({r.x:.3f}, {r.y:.3f}, {r.theta:.3f})",
+                f"({r.x:.3f}, {r.y:.3f}, {wrap_angle(r.theta):.3f})",
                 f"({r.v:.3f}, {r.omega:.3f})",
                 f"{r.t:.2f}",
             ]
