@@ -60,8 +60,8 @@ class Arrival:
 
 def residual(goal: tuple[float, ...], pose: Pose) -> tuple[float, float | None]:
     """(distance, heading error) of ``pose`` from ``goal``; heading None for an (x, y) goal."""
-    heading = wrap_angle(goal[2] - pose[2]) if len(goal) == 3 else None
-    return math.dist(goal[:2], pose[:2]), heading
+    heading = wrap_angle(float(goal[2]) - float(pose[2])) if len(goal) == 3 else None
+    return float(math.dist(goal[:2], pose[:2])), heading
 
 
 def within(tolerance: GoalTolerance, goal: tuple[float, ...], pose: Pose) -> bool:

@@ -65,7 +65,7 @@ def touching(forbidden_fn: PointTest, points: np.ndarray, step: float) -> np.nda
     return forbidden_fn(corners).reshape(4, len(points)).any(axis=0)
 
 
-def _blocked(a: np.ndarray, b: np.ndarray, forbidden_fn: PointTest, step: float) -> bool:
+def chord_blocked(a: np.ndarray, b: np.ndarray, forbidden_fn: PointTest, step: float) -> bool:
     """Whether the segment a→b touches the forbidden region."""
     n = max(2, math.ceil(math.dist(a, b) / step) + 1)
     f = np.linspace(0.0, 1.0, n)[:, None]
@@ -109,7 +109,9 @@ def waypoints(
         else:
             dev = np.hypot(rel[:, 0], rel[:, 1])
         k = int(np.argmax(dev))
-        if dev[k] <= tolerance and (forbidden_fn is None or not _blocked(a, b, forbidden_fn, step)):
+        if dev[k] <= tolerance and (
+            forbidden_fn is None or not chord_blocked(a, b, forbidden_fn, step)
+        ):
             continue
         m = i + 1 + k
         keep[m] = True

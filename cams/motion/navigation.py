@@ -11,13 +11,18 @@ per control step::
 
 Replanning in the loop (paper §IV, DESIGN §4): when the map changes (a sensor
 or a teammate reveals an obstacle), ``nav.update_map(new_site, t)`` updates the
-one D* Lite kept per goal with the out-edges of the changed cells. If the
-trajectory still to be driven crosses newly forbidden space, it inserts a stop
-segment at the current place (ramp-down at a_max), replans from the cell where
-the robot comes to rest, and appends a startup segment onto the revised path,
-all at once, so the reference stays continuous and the robot never waits for a
-plan. The returned :class:`ReplanResult` carries what the events
-``stop_inserted``, ``replanned`` and ``startup`` report. Time ``t`` is the
+one D* Lite kept per goal with the out-edges of the changed cells, all at once.
+If the trajectory still to be driven crosses newly forbidden space, it replans
+on the move when the obstacle is far enough, joining the reference at its
+speed; otherwise it inserts a stop segment (ramp-down at a_max), replans from
+the cell where the robot comes to rest, and appends a startup segment
+(:mod:`cams.motion.replanning`). Either way the reference stays continuous and
+the robot never waits for a plan. The returned :class:`ReplanResult` carries
+what the events ``replanned``, ``stop_inserted`` and ``startup`` report.
+
+Goal tolerance (:mod:`cams.motion.arrival`): once the reference rests at the
+goal, :meth:`Navigator.step` checks the measured pose and drives corrective
+trajectories until ``arrival`` is ``arrived`` or ``missed``. Time ``t`` is the
 mission's (simulated) clock.
 """
 
@@ -25,16 +30,23 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from cams.config.mission import PlannerSpec
 from cams.config.robot_model import RobotModel
 from cams.motion.arrival import ATTEMPTS, SETTLE, Arrival, residual, within
 from cams.motion.control import TrackingController, error_posture
-from cams.motion.geometry import grid_lookup
+from cams.motion.geometry import chord_blocked, grid_lookup
+from cams.motion.profile import TooFast
+from cams.motion.replanning import (
+    NO_JOIN,
+    Lead,
+    ReplanResult,
+    first_hit,
+    free_cell,
+    lead_at,
+)
 from cams.motion.trajectory import Trajectory, trajectory_from_path
 from cams.planning import DStarLite, NoPath, Path, changed_cells, forbid, in_metres, site_edge_costs
 from cams.world.kinematics import Pose, wheel_speeds
@@ -43,78 +55,6 @@ from cams.world.site import SiteMaps
 __all__ = ["Arrival", "Navigator", "NoPath", "ReplanResult"]
 
 JOIN_DISTANCE = 0.25  # m: a stopped reference this close to the robot is continued, not restarted
-
-
-@dataclass(frozen=True)
-class ReplanResult:
-    """What one map change did to PP (see :meth:`Navigator.update_map`).
-
-    Attributes:
-        cells: how many cells became forbidden.
-        stopped: the trajectory still to be driven crossed them, so a stop was inserted.
-        stopped_short: the obstacle lies within the stopping distance: the stop
-            ramp (at a_max, as fast as allowed) itself meets the new forbidden space.
-        stop_t, stop_xy: where the stop segment begins (the reference at the change).
-        rest_t, rest_xy: where the robot comes to rest; the startup begins there.
-        start_cell: the cell the replan started from (the rest cell, or the nearest
-            free cell when the robot comes to rest inside forbidden space).
-        goal_cell: the goal's cell.
-        cost_before: optimal cost from ``start_cell`` to the goal on the old map.
-        cost_after: the same on the updated map (equal to a fresh A*); None if unreachable.
-        seconds: wall time of the D* Lite update and replan.
-        expanded: cells the replan expanded.
-        unreachable: why the goal cannot be reached any more (the robot then stays
-            stopped), else None.
-    """
-
-    cells: int
-    stopped: bool = False
-    stopped_short: bool = False
-    stop_t: float | None = None
-    stop_xy: tuple[float, float] | None = None
-    rest_t: float | None = None
-    rest_xy: tuple[float, float] | None = None
-    start_cell: tuple[int, int] | None = None
-    goal_cell: tuple[int, int] | None = None
-    cost_before: float | None = None
-    cost_after: float | None = None
-    seconds: float = 0.0
-    expanded: int = 0
-    unreachable: str | None = None
-
-    def events(self) -> list[tuple[str, dict]]:
-        """The events this change calls for, (kind, fields), in the order they happen."""
-        if not self.stopped:
-            return []
-        out = [
-            (
-                "stop_inserted",
-                {
-                    "t_stop": self.stop_t,
-                    "at": list(self.stop_xy),
-                    "t_rest": self.rest_t,
-                    "rest": list(self.rest_xy),
-                    "stopped_short": self.stopped_short,
-                },
-            )
-        ]
-        if self.unreachable is not None:
-            return [*out, ("unreachable", {"reason": self.unreachable})]
-        return [
-            *out,
-            (
-                "replanned",
-                {
-                    "cost_before": self.cost_before,
-                    "cost_after": self.cost_after,
-                    "seconds": self.seconds,
-                    "expanded": self.expanded,
-                    "from_cell": list(self.start_cell),
-                    "to_cell": list(self.goal_cell),
-                },
-            ),
-            ("startup", {"t_start": self.rest_t, "at": list(self.rest_xy)}),
-        ]
 
 
 class Navigator:
@@ -209,50 +149,126 @@ class Navigator:
         xs, ys = self.site.terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1])
         centres = np.column_stack([xs, ys])
         points = np.vstack([start[:2], centres[0 if via_first else 1 : -1], self.goal[:2]])
-        options = dict(
-            goal_theta=self.goal[2] if len(self.goal) == 3 else None,
-            slow_zone_fn=self._slow,
-            rough_fn=self._rough,
-            forbidden_fn=self._forbidden,
-            tolerance=0.5 * self.site.terrain.resolution,
-        )
+        options = self._options()
         self.path = path
         if stopped is not None:
             return stopped.startup(points[1:], self.model, **options)
         self.controller.reset()
         return trajectory_from_path(points, self.model, start_theta=start[2], t0=t, **options)
 
+    def _options(self) -> dict:
+        """What trajectory_from_path needs of the goal and the maps."""
+        assert self.goal is not None
+        return dict(
+            goal_theta=self.goal[2] if len(self.goal) == 3 else None,
+            slow_zone_fn=self._slow,
+            rough_fn=self._rough,
+            forbidden_fn=self._forbidden,
+            tolerance=0.5 * self.site.terrain.resolution,
+        )
+
     def update_map(self, site: SiteMaps, t: float) -> ReplanResult:
-        """Take new maps at time t; stop, replan and start up again if the path is now blocked.
+        """Take new maps at time t; replan if the path still to be driven is now blocked.
 
         The one D* Lite of the current goal gets the changed cells' out-edges
         (when the maps only gained forbidden cells the edge costs are blocked in
         place, else rebuilt and compared) and its start moves to where the robot
-        is. If the trajectory still to be driven crosses a newly forbidden cell,
-        a stop segment ramps down at a_max from the reference at t, D* Lite
-        replans from the cell where the robot comes to rest, and a startup segment
-        leads onto the revised path. If it comes to rest inside forbidden space
+        is. A blocked trajectory is replanned on the move when the obstacle is far
+        enough (:mod:`cams.motion.replanning`): D* Lite from the end of a lead
+        chord, and a new trajectory from the reference at t at its speed. Else a
+        stop segment ramps down at a_max from the reference at t, D* Lite replans
+        from the cell where the robot comes to rest, and a startup segment leads
+        onto the revised path; if it comes to rest inside forbidden space
         (obstacle within the stopping distance), the replan starts from the
         nearest free cell and the startup first backs out to it.
         """
         old = self.site
         newly = site.forbidden & ~old.forbidden
         traj = self.trajectory
-        blocked = (
-            traj is not None
-            and self.goal is not None
-            and t < traj.t_end
-            and _meets(traj, t, traj.t_end, newly, site)
-        )
-        stop = traj.insert_stop(t, self.model) if blocked else None
-        cost_before = start_cell = None
-        if stop is not None:
-            start_cell = _free_cell(site.forbidden, self._cell(stop.end_pose))
-        if start_cell is not None and self._dstar is not None:
+        hit = None
+        if traj is not None and self.goal is not None and t < traj.t_end:
+            hit = first_hit(traj, t, traj.t_end, newly, site)
+        if hit is None:
+            self._apply(site, old, newly, traj, t)
+            return ReplanResult(cells=int(newly.sum()))
+        assert traj is not None and self.goal is not None
+        lead = lead_at(traj, t, self.model, hit, site.terrain.resolution)
+        if isinstance(lead, Lead) and _chord_blocked(site, lead):
+            lead = NO_JOIN
+        stop = traj.insert_stop(t, self.model)
+        rest_cell = free_cell(site.forbidden, self._cell(stop.end_pose))
+        lead_cell = self._cell(lead.end) if isinstance(lead, Lead) else None
+        before = {c: self._cost_from(c) for c in (lead_cell, rest_cell) if c is not None}
+        prep = self._apply(site, old, newly, traj, t, moved=True)
+        goal_cell = self._cell(self.goal)
+        x0, y0 = traj.sample(t)[:2]
+        base = dict(cells=int(newly.sum()), stop_t=t, stop_xy=(x0, y0), goal_cell=goal_cell)
+        if isinstance(lead, Lead):
+            assert lead_cell is not None
+            tic = time.perf_counter()
             try:
-                cost_before = self._planner(start_cell, self._dstar.goal).plan().cost
-            except NoPath:
-                cost_before = math.inf
+                path = self._planner(lead_cell, goal_cell).plan()
+                self.trajectory = self._join(lead, path)
+                return ReplanResult(
+                    **base,
+                    start_cell=lead_cell,
+                    cost_before=before[lead_cell],
+                    cost_after=path.cost,
+                    seconds=prep + time.perf_counter() - tic,
+                    expanded=path.expanded,
+                    on_the_move=True,
+                )
+            except (NoPath, TooFast):
+                lead = NO_JOIN  # the stop path below replans (and says so if nothing reaches)
+        rest = stop.end_pose
+        result = dict(
+            **base,
+            stopped=True,
+            stopped_short=first_hit(stop, t, stop.t_end, newly, site) is not None,
+            rest_t=stop.t_end,
+            rest_xy=rest[:2],
+            start_cell=rest_cell,
+            cost_before=before[rest_cell],
+            reason=lead,
+        )
+        self.trajectory = stop
+        tic = time.perf_counter()
+        try:
+            path = self._planner(rest_cell, goal_cell).plan()
+        except NoPath as exc:
+            return ReplanResult(
+                **result,
+                seconds=prep + time.perf_counter() - tic,
+                unreachable=str(in_metres(exc, rest[:2], self.goal[:2])),
+            )
+        seconds = prep + time.perf_counter() - tic
+        self.trajectory = self._follow(
+            path, rest, stop.t_end, stop, via_first=rest_cell != self._cell(rest)
+        )
+        return ReplanResult(**result, cost_after=path.cost, seconds=seconds, expanded=path.expanded)
+
+    def _cost_from(self, cell: tuple[int, int]) -> float | None:
+        """Optimal cost from ``cell`` to the goal on the current map (inf if none reaches)."""
+        if self._dstar is None:
+            return None
+        try:
+            return self._planner(cell, self._dstar.goal).plan().cost
+        except NoPath:
+            return math.inf
+
+    def _apply(
+        self,
+        site: SiteMaps,
+        old: SiteMaps,
+        newly: np.ndarray,
+        traj: Trajectory | None,
+        t: float,
+        moved: bool = False,
+    ) -> float:
+        """Use ``site``; give D* Lite the changed edge costs in one update; its wall time.
+
+        Unless the caller moves the start itself (``moved``), it moves to the reference at t.
+        """
         self._use(site)
         tic = time.perf_counter()
         if self._cost is not None:
@@ -267,49 +283,24 @@ class Navigator:
                 fresh = site_edge_costs(site, self.model, self.weights).copy()
                 changed, self._cost = changed_cells(self._cost, fresh), fresh
             if self._dstar is not None:
-                if traj is not None and not blocked:
+                if traj is not None and not moved:
                     self._dstar.move_start(self._cell(traj.sample(t)[:2]))
                 self._dstar.update(self._cost, changed)
-        prep = time.perf_counter() - tic
-        if stop is None:
-            return ReplanResult(cells=int(newly.sum()))
-        assert traj is not None and self.goal is not None
-        x0, y0 = traj.sample(t)[:2]
-        rest = stop.end_pose
-        result = dict(
-            cells=int(newly.sum()),
-            stopped=True,
-            stopped_short=_meets(stop, t, stop.t_end, newly, site),
-            stop_t=t,
-            stop_xy=(x0, y0),
-            rest_t=stop.t_end,
-            rest_xy=rest[:2],
+        return time.perf_counter() - tic
+
+    def _join(self, lead: Lead, path: Path) -> Trajectory:
+        """The trajectory driven so far, then on at speed along the lead chord onto ``path``."""
+        assert self.goal is not None
+        xs, ys = self.site.terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1])
+        last = lead.rows[-1]
+        points = np.vstack(
+            [[last.x, last.y], lead.end, np.column_stack([xs, ys])[1:-1], self.goal[:2]]
         )
-        self.trajectory = stop
-        assert start_cell is not None
-        goal_cell = self._cell(self.goal)
-        result.update(start_cell=start_cell, goal_cell=goal_cell)
-        tic = time.perf_counter()
-        try:
-            path = self._planner(start_cell, goal_cell).plan()
-        except NoPath as exc:
-            return ReplanResult(
-                **result,
-                cost_before=cost_before,
-                seconds=prep + time.perf_counter() - tic,
-                unreachable=str(in_metres(exc, rest[:2], self.goal[:2])),
-            )
-        seconds = prep + time.perf_counter() - tic
-        self.trajectory = self._follow(
-            path, rest, stop.t_end, stop, via_first=start_cell != self._cell(rest)
+        new = trajectory_from_path(
+            points, self.model, start_theta=last.theta, lead=lead.rows, **self._options()
         )
-        return ReplanResult(
-            **result,
-            cost_before=cost_before,
-            cost_after=path.cost,
-            seconds=seconds,
-            expanded=path.expanded,
-        )
+        self.path = path
+        return new
 
     def step(self, t: float, measured_pose: Pose, dt: float) -> tuple[float, float]:
         """Wheel rates (ω_L, ω_R) for this control step: track the reference at time t.
@@ -385,7 +376,7 @@ class Navigator:
             )
             return
         cell = self._cell(pose)
-        start = _free_cell(self.site.forbidden, cell)
+        start = free_cell(self.site.forbidden, cell)
         path = self._planner(start, self._cell(self.goal)).plan()
         self.trajectory = self._follow(path, pose, t, None, via_first=start != cell)
 
@@ -396,24 +387,9 @@ class Navigator:
         return self.trajectory
 
 
-def _free_cell(forbidden: np.ndarray, cell: tuple[int, int]) -> tuple[int, int]:
-    """``cell`` if it is free, else the nearest free cell (to back out of a margin)."""
-    if not forbidden[cell] or forbidden.all():
-        return cell
-    _, (rows, cols) = ndimage.distance_transform_edt(forbidden, return_indices=True)
-    return int(rows[cell]), int(cols[cell])
-
-
-def _meets(traj: Trajectory, t0: float, t1: float, mask: np.ndarray, site: SiteMaps) -> bool:
-    """Whether the reference between t0 and t1 enters a cell of ``mask``.
-
-    Sampled every quarter cell at the robot's top speed, so no cell is skipped.
-    """
-    if not mask.any() or t1 <= t0:
-        return False
-    v = max(abs(r.v) for r in traj.table) or 1.0
-    step = 0.25 * site.terrain.resolution / v
-    times = np.append(np.arange(t0, t1, step), t1)
-    xy = traj.samples(times)[:, :2]
-    hit = grid_lookup(mask, site.terrain.resolution, site.terrain.origin)
-    return bool(hit(xy).any())
+def _chord_blocked(site: SiteMaps, lead: Lead) -> bool:
+    """Whether the lead chord, or the cell it ends in, meets forbidden space on ``site``."""
+    res, origin = site.terrain.resolution, site.terrain.origin
+    forbidden = grid_lookup(site.forbidden, res, origin, outside=True)
+    last = lead.rows[-1]
+    return chord_blocked(np.array([last.x, last.y]), np.array(lead.end), forbidden, res / 8.0)

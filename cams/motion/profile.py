@@ -9,7 +9,7 @@ point turns get their own trapezoid in ω.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -24,6 +24,25 @@ from cams.motion.segments import (
     piece_starts,
     samples_along,
 )
+
+
+class TooFast(ValueError):
+    """The profile cannot start at the speed asked: it would have to brake harder than a_max."""
+
+
+def with_headroom(model: RobotModel, headroom: float) -> RobotModel:
+    """``model`` with every limit of (3) scaled by ``headroom``: room for the feedback law."""
+    lim = model.limits
+    return replace(
+        model,
+        limits=replace(
+            lim,
+            v_max=headroom * lim.v_max,
+            omega_max=headroom * lim.omega_max,
+            a_max=headroom * lim.a_max,
+            gamma_max=headroom * lim.gamma_max,
+        ),
+    )
 
 
 @dataclass
@@ -88,10 +107,14 @@ def _intervals(
     return [_Interval(*iv) for iv in sorted(runs + spins, key=lambda iv: iv[0])], starts
 
 
-def _profile(intervals: list[_Interval]) -> list[tuple[int, float, float, float]]:
-    """Time-optimal phases (piece, s0, s1, v at s1) of a rest-to-rest run of move intervals."""
+def _profile(intervals: list[_Interval], v0: float = 0.0) -> list[tuple[int, float, float, float]]:
+    """Time-optimal phases (piece, s0, s1, v at s1) of a run of move intervals, from v0 to rest.
+
+    Raises :class:`TooFast` if v0 is above the first cap or cannot brake in time.
+    """
     n = len(intervals)
     w = [0.0] * (n + 1)
+    w[0] = v0
     for j, iv in enumerate(intervals[:-1]):  # node caps, then forward and backward passes
         w[j + 1] = min(iv.cap, intervals[j + 1].cap)
     for j, iv in enumerate(intervals):
@@ -99,6 +122,8 @@ def _profile(intervals: list[_Interval]) -> list[tuple[int, float, float, float]
     for j in range(n - 1, -1, -1):
         iv = intervals[j]
         w[j] = min(w[j], math.sqrt(w[j + 1] ** 2 + 2.0 * iv.acc * (iv.s1 - iv.s0)))
+    if v0 > 0.0 and (not intervals or w[0] < v0 * (1.0 - 1e-12) or v0 > intervals[0].cap):
+        raise TooFast(f"cannot go on at {v0:.3g} m/s: the path ahead asks for a harder brake")
     phases = []
     for j, iv in enumerate(intervals):
         ds, a = iv.s1 - iv.s0, iv.acc
@@ -136,14 +161,22 @@ def timed_rows(
     step: float,
     slow_zone_fn: PointTest | None,
     rough_fn: PointTest | None,
+    v0: float = 0.0,
 ) -> None:
-    """Append one row per constant-acceleration phase of ``pieces`` to ``rows``."""
+    """Append one row per constant-acceleration phase of ``pieces`` to ``rows``.
+
+    The first run of move pieces starts at speed ``v0`` (rows[-1]'s, when joining a
+    moving reference); :class:`TooFast` if it cannot.
+    """
     intervals, starts = _intervals(pose, pieces, model, step, slow_zone_fn, rough_fn)
     run: list[_Interval] = []
+    speed = [v0]  # the speed the next run starts at
 
     def flush() -> None:
-        v0 = 0.0
-        for piece_i, s0, s1, v in _profile(run):
+        v0, speed[0] = speed[0], 0.0
+        if not run and v0 > 0.0:
+            raise TooFast(f"cannot turn in place at {v0:.3g} m/s")
+        for piece_i, s0, s1, v in _profile(run, v0):
             p = pieces[piece_i]
             where = advance(*starts[piece_i], p.k0, p.sg, s0) if s0 > 0.0 else starts[piece_i]
             sub = Piece(p.k0 + p.sg * s0, p.sg, s1 - s0)

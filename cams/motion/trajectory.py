@@ -44,13 +44,12 @@ import json
 import math
 from bisect import bisect_right
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 
 from cams.config.robot_model import RobotModel
 from cams.motion.geometry import grid_lookup, pieces_along, waypoints
-from cams.motion.profile import timed_rows
+from cams.motion.profile import timed_rows, with_headroom
 from cams.motion.segments import (
     ARC,
     CLOTHOID,
@@ -435,6 +434,7 @@ def trajectory_from_path(
     forbidden_fn: PointTest | None = None,
     tolerance: float | None = None,
     headroom: float = 0.8,
+    lead: Sequence[Segment] = (),
 ) -> Trajectory:
     """Time-optimal smooth trajectory along a path, from rest at its start to rest at its end.
 
@@ -452,6 +452,10 @@ def trajectory_from_path(
             the median spacing of the path points.
         headroom: the reference uses this fraction of each limit of (3), leaving the
             feedback law room to catch up (a reference at v_max cannot be caught).
+        lead: rows of a moving reference to go on from (replanning on the move): the
+            path starts at the last row's pose and speed, its first chord (along that
+            heading) is kept, and :class:`~cams.motion.profile.TooFast` says when the
+            speed cannot be carried onto the new path.
     """
     pts = np.asarray(points_xy, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) == 0 or not np.isfinite(pts).all():
@@ -460,23 +464,15 @@ def trajectory_from_path(
         )
     if not 0.0 < headroom <= 1.0:
         raise ValueError(f"headroom must be in (0, 1]; found {headroom}")
-    lim = model.limits
-    model = replace(
-        model,
-        limits=replace(
-            lim,
-            v_max=headroom * lim.v_max,
-            omega_max=headroom * lim.omega_max,
-            a_max=headroom * lim.a_max,
-            gamma_max=headroom * lim.gamma_max,
-        ),
-    )
+    model = with_headroom(model, headroom)
     if tolerance is None:
         steps = np.hypot(*np.diff(pts, axis=0).T)
         steps = steps[steps > 0.0]
         tolerance = 0.5 * float(np.median(steps)) if len(steps) else 1.0
     step = tolerance / 4.0
-    wps = waypoints(pts, tolerance, forbidden_fn=forbidden_fn, step=step)
+    wps = waypoints(pts[1 if lead else 0 :], tolerance, forbidden_fn=forbidden_fn, step=step)
+    if lead:
+        wps = np.vstack([pts[:1], wps])
     pieces = (
         pieces_along(wps, start_theta, model, forbidden_fn=forbidden_fn, step=step)
         if len(wps) > 1
@@ -491,7 +487,10 @@ def trajectory_from_path(
         turn = wrap_angle(goal_theta - final)
         if abs(turn) > EPS:
             pieces.append(Piece(spin=turn))
-    rows = [Segment(0, LINE, "start", (0.0, 0.0, 0.0, 0.0), *pose, 0.0, 0.0, float(t0))]
+    rows = list(lead) or [
+        Segment(0, LINE, "start", (0.0, 0.0, 0.0, 0.0), *pose, 0.0, 0.0, float(t0))
+    ]
     if pieces:
-        timed_rows(rows, pose, pieces, model, step, slow_zone_fn, rough_fn)
+        v0 = rows[-1].v
+        timed_rows(rows, pose, pieces, model, step, slow_zone_fn, rough_fn, v0=v0)
     return Trajectory(rows)

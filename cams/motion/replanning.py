@@ -1,0 +1,182 @@
+"""Replanning in the loop (paper §IV, DESIGN §4): on the move, or stop and start up again.
+
+When the map changes and the trajectory still to be driven crosses newly
+forbidden space, PP has two ways on (:meth:`Navigator.update_map
+<cams.motion.navigation.Navigator.update_map>`):
+
+* **on the move** — the first forbidden point lies beyond the join's lead (the
+  stopping distance at the reference's speed plus a cell) and a further
+  :data:`JOIN_MARGIN`: D* Lite replans from the cell at the end of the lead, a
+  straight chord along the reference's heading, and the new trajectory goes on
+  from the reference at this instant at its speed, so position, heading and speed
+  stay continuous and the robot never slows for the plan;
+* **stop and startup** (the paper's path) — the obstacle is too near, the reference
+  is turning in place or at rest, the lead chord is blocked, or the new path cannot
+  take the speed (it would brake harder than a_max): a stop segment ramps down at
+  a_max, D* Lite replans from the rest cell and a startup leads onto the new path.
+
+The :class:`ReplanResult` says which happened, and its events report it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from cams.config.robot_model import RobotModel
+from cams.motion.geometry import grid_lookup
+from cams.motion.segments import Segment
+from cams.motion.trajectory import Trajectory
+from cams.world.site import SiteMaps
+
+JOIN_MARGIN = 1.0  # m beyond the lead that a replan on the move keeps from new obstacles
+HEADROOM = 0.8  # trajectory_from_path's default: the reference brakes at this share of a_max
+
+# why a stop segment was inserted (the stop_inserted event's "reason")
+WITHIN_REACH = "obstacle within the stopping distance plus margin"
+NOT_MOVING = "reference turning in place or at rest"
+NO_JOIN = "the new path cannot take the current speed in time"
+
+
+@dataclass(frozen=True)
+class Lead:
+    """Where a replan on the move starts: the reference at t, and a chord along its heading."""
+
+    rows: list[Segment]  # the trajectory driven up to t; the last row ends at the reference
+    end: tuple[float, float]  # the chord's end, whose cell D* Lite replans from
+
+
+def lead_at(
+    traj: Trajectory, t: float, model: RobotModel, hit: float, resolution: float
+) -> Lead | str:
+    """The lead for a replan on the move at time t, or the reason there is none.
+
+    ``hit`` is the distance along the reference to the first newly forbidden point.
+    """
+    rows = [r for r in traj.insert_stop(t, model).table if r.t <= t]
+    last = rows[-1]
+    if last.v <= 0.0:
+        return NOT_MOVING
+    length = last.v**2 / (2.0 * HEADROOM * model.limits.a_max) + resolution
+    if hit <= length + JOIN_MARGIN:
+        return WITHIN_REACH
+    end = (last.x + length * math.cos(last.theta), last.y + length * math.sin(last.theta))
+    return Lead(rows, end)
+
+
+@dataclass(frozen=True)
+class ReplanResult:
+    """What one map change did to PP (see :meth:`Navigator.update_map`).
+
+    Attributes:
+        cells: how many cells became forbidden.
+        stopped: the trajectory still to be driven crossed them, so a stop was inserted.
+        stopped_short: the obstacle lies within the stopping distance: the stop
+            ramp (at a_max, as fast as allowed) itself meets the new forbidden space.
+        stop_t, stop_xy: where the stop segment begins (the reference at the change).
+        rest_t, rest_xy: where the robot comes to rest; the startup begins there.
+        start_cell: the cell the replan started from (the rest cell, or the nearest
+            free cell when the robot comes to rest inside forbidden space; on the
+            move, the cell at the end of the lead).
+        goal_cell: the goal's cell.
+        cost_before: optimal cost from ``start_cell`` to the goal on the old map.
+        cost_after: the same on the updated map (equal to a fresh A*); None if unreachable.
+        seconds: wall time of the D* Lite update and replan.
+        expanded: cells the replan expanded.
+        unreachable: why the goal cannot be reached any more (the robot then stays
+            stopped), else None.
+        on_the_move: replanned without stopping: the new trajectory joins the
+            reference at ``stop_t``, ``stop_xy`` (then ``rest_*`` are None).
+        reason: why a stop was inserted (:data:`WITHIN_REACH`, :data:`NOT_MOVING`,
+            :data:`NO_JOIN`), else None.
+    """
+
+    cells: int
+    stopped: bool = False
+    stopped_short: bool = False
+    stop_t: float | None = None
+    stop_xy: tuple[float, float] | None = None
+    rest_t: float | None = None
+    rest_xy: tuple[float, float] | None = None
+    start_cell: tuple[int, int] | None = None
+    goal_cell: tuple[int, int] | None = None
+    cost_before: float | None = None
+    cost_after: float | None = None
+    seconds: float = 0.0
+    expanded: int = 0
+    unreachable: str | None = None
+    on_the_move: bool = False
+    reason: str | None = None
+
+    def _replanned(self) -> tuple[str, dict]:
+        return (
+            "replanned",
+            {
+                "cost_before": self.cost_before,
+                "cost_after": self.cost_after,
+                "seconds": self.seconds,
+                "expanded": self.expanded,
+                "from_cell": list(self.start_cell),
+                "to_cell": list(self.goal_cell),
+                "on_the_move": self.on_the_move,
+            },
+        )
+
+    def events(self) -> list[tuple[str, dict]]:
+        """The events this change calls for, (kind, fields), in the order they happen."""
+        if self.on_the_move:
+            kind, fields = self._replanned()
+            return [(kind, {**fields, "t_join": self.stop_t, "at": list(self.stop_xy)})]
+        if not self.stopped:
+            return []
+        out = [
+            (
+                "stop_inserted",
+                {
+                    "t_stop": self.stop_t,
+                    "at": list(self.stop_xy),
+                    "t_rest": self.rest_t,
+                    "rest": list(self.rest_xy),
+                    "stopped_short": self.stopped_short,
+                    "reason": self.reason,
+                },
+            )
+        ]
+        if self.unreachable is not None:
+            return [*out, ("unreachable", {"reason": self.unreachable})]
+        return [
+            *out,
+            self._replanned(),
+            ("startup", {"t_start": self.rest_t, "at": list(self.rest_xy)}),
+        ]
+
+
+def free_cell(forbidden: np.ndarray, cell: tuple[int, int]) -> tuple[int, int]:
+    """``cell`` if it is free, else the nearest free cell (to back out of a margin)."""
+    if not forbidden[cell] or forbidden.all():
+        return cell
+    _, (rows, cols) = ndimage.distance_transform_edt(forbidden, return_indices=True)
+    return int(rows[cell]), int(cols[cell])
+
+
+def first_hit(
+    traj: Trajectory, t0: float, t1: float, mask: np.ndarray, site: SiteMaps
+) -> float | None:
+    """Distance along the reference from t0 to where it first enters a cell of ``mask``.
+
+    Sampled every quarter cell at the robot's top speed, so no cell is skipped;
+    None if it does not enter one before t1.
+    """
+    if not mask.any() or t1 <= t0:
+        return None
+    v = max(abs(r.v) for r in traj.table) or 1.0
+    step = 0.25 * site.terrain.resolution / v
+    times = np.append(np.arange(t0, t1, step), t1)
+    xy = traj.samples(times)[:, :2]
+    hit = np.flatnonzero(grid_lookup(mask, site.terrain.resolution, site.terrain.origin)(xy))
+    if not len(hit):
+        return None
+    return float(np.hypot(*np.diff(xy[: hit[0] + 1], axis=0).T).sum())
