@@ -4,12 +4,13 @@
     python benchmarks/replanning.py --quick    # 256²
 
 A robot drives along its first plan; a hidden boulder appears on the path ahead
-and ``Navigator.update_map`` stops, replans with D* Lite from the rest cell and
-starts up again. The peer is what the Navigator did before issue 7: rebuild the
-edge costs of the updated map and run a fresh A* (``plan_on_site``) from the same
-cell; A* alone (costs already built) is shown too. Flat ground is the case with
-many tied keys; Mars-like ground the ordinary one. Every ratio is measured in
-this run, and the replanned cost is checked against the fresh A*.
+and ``Navigator.update_map`` replans with D* Lite (on the move, from the end of
+its lead chord, or after a stop from the rest cell). The peer is what the
+Navigator did before issue 7: rebuild the edge costs of the updated map and run
+a fresh A* (``plan_on_site``) from the same cell; A* alone (costs already built)
+is shown too. Flat ground is the case with many tied keys; Mars-like ground the
+ordinary one. Every ratio is measured in this run, and the replanned cost is
+checked against the fresh A*.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def case(name: str, terrain, repeat: int) -> list[tuple[str, str]]:
         hidden = zone_mask(terrain, [rock], weights.epsilon)
         site = replace(prior, forbidden=prior.forbidden | hidden)
         result = nav.update_map(site, t)
-        assert result.stopped and result.cost_after is not None, result
+        assert result.cost_after is not None, result
         rest_xy = terrain.cell_to_world(*result.start_cell)
         t_fresh, fresh = best_of(
             lambda site=site, xy=rest_xy: plan_on_site(site, model, weights, xy, goal), 1

@@ -1,4 +1,4 @@
-"""Replanning in the loop, in one process: sensor → map change → stop, D* Lite, startup.
+"""Replanning in the loop, in one process: sensor → map change → D* Lite, on the move or stopping.
 
 The robots are the real Navigator on a simulated Body, run on the test mission
 ``tests/missions/boulder-field.toml``: a boulder field the prior map lacks blocks
@@ -19,6 +19,7 @@ from conftest import our_processes, summary
 
 from cams.config.mission import Zone, load_mission
 from cams.motion.navigation import Navigator
+from cams.motion.replanning import WITHIN_REACH
 from cams.motion.segments import COLUMNS
 from cams.motion.trajectory import Trajectory
 from cams.net import messages
@@ -62,6 +63,7 @@ class Rover:
         self.start = tuple(mission.robot(robot_id).start)
         self.body = Body(self.model, self.start, seed=seed)
         self.changes = []  # (t, belief, ReplanResult)
+        self.references = []  # (t, trajectory before the change, trajectory after)
         self.sightings = []  # (t, cells seen by this robot's own sensor)
         self.poses = []
 
@@ -69,8 +71,10 @@ class Rover:
         """Forbid ``cells`` in the belief and tell PP the map changed."""
         self.known[cells[:, 0], cells[:, 1]] = True
         belief = replace(self.prior, forbidden=self.known.copy())
+        before = self.nav.trajectory
         result = self.nav.update_map(belief, t)
         self.changes.append((t, belief, result))
+        self.references.append((t, before, self.nav.trajectory))
         return result
 
     def sense(self, t, mates=()):
@@ -91,6 +95,26 @@ class Rover:
 
     def stops(self):
         return [(t, r) for t, _, r in self.changes if r.stopped]
+
+    def joins(self):
+        """(t, before, after) of every replan on the move."""
+        moving = [r.on_the_move for _, _, r in self.changes]
+        return [ref for ref, m in zip(self.references, moving, strict=True) if m]
+
+
+MAX_STOPS = 3  # per robot per obstacle field (issue 19)
+
+
+def assert_joined_at_speed(rover):
+    """Each replan on the move keeps the reference's position, heading and speed at the join."""
+    joins = rover.joins()
+    assert joins
+    for t, before, after in joins:
+        old, new = np.array(before.sample(t)), np.array(after.sample(t))
+        assert np.allclose(old[:4], new[:4], rtol=0, atol=1e-9)
+        assert old[3] > 0.0  # it did not stop for the plan
+        ahead = after.samples(np.arange(t, t + 1.0, 0.01))
+        assert ahead[:, 3].min() > 0.0  # nor right after it
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +156,7 @@ def assert_continuous(traj, model, t1):
     assert np.all(np.abs(np.diff(s[:, 2])) <= lim.omega_max * h + 1e-9)
 
 
-def test_scout_stops_before_the_field_replans_with_dstar_and_arrives(mission):
+def test_scout_replans_round_the_field_on_the_move_and_arrives(mission):
     scout = Rover(mission, "scout", seed=1)
     goal = mission.tasks[0].goal
     first = scout.nav.go_to(scout.start, goal, 0.0)
@@ -140,18 +164,12 @@ def test_scout_stops_before_the_field_replans_with_dstar_and_arrives(mission):
     assert scout.truth.at(scout.truth.hidden, ref[:, 0], ref[:, 1]).any()  # prior plan: blocked
     t_end = 80.0
     run([scout], 0.0, t_end)
-    stops = scout.stops()
-    assert stops, "the scout never stopped for the field"
-    t_stop, r = stops[0]
-    assert not r.stopped_short
-    # the stop ramps down at a_max from the reference speed and ends before the field
-    v = first.sample(t_stop)[3]
-    assert r.rest_t - r.stop_t == pytest.approx(v / mission.model_of("scout").limits.a_max)
-    assert not scout.truth.at(scout.truth.forbidden, *r.rest_xy)
-    assert r.rest_xy[0] < 18.0 - 0.6 - 0.5
+    assert len(scout.stops()) <= MAX_STOPS
     kinds = [kind for _, _, res in scout.changes for kind, _ in res.events()]
-    assert kinds[:3] == ["stop_inserted", "replanned", "startup"]
-    assert kinds.count("replanned") == len(stops) and "unreachable" not in kinds
+    assert kinds[0] == "replanned" and "unreachable" not in kinds
+    replanned = [fields for _, _, res in scout.changes for kind, fields in res.events()]
+    assert any(f.get("on_the_move") for f in replanned)
+    assert_joined_at_speed(scout)
     assert_fresh_astar(scout)
     # never on a boulder, not even with the footprint: the margin epsilon covers it
     assert min_gap(scout.poses, mission) > scout.model.geometry.footprint_radius
@@ -159,9 +177,11 @@ def test_scout_stops_before_the_field_replans_with_dstar_and_arrives(mission):
     cells = scout.truth.terrain.world_to_cell(*np.asarray(scout.poses)[:, :2].T)
     assert not raw[cells].any()
     traj = scout.nav.trajectory
-    assert [row.kind for row in traj.table].count("startup") >= 1
+    after = traj.samples(np.arange(0.0, traj.t_end, 0.01))
+    assert not scout.truth.at(scout.truth.forbidden, after[:, 0], after[:, 1]).any()
     assert_continuous(traj, scout.model, t_end)
     assert scout.nav.arrived(t_end, scout.body.pose)
+    assert scout.nav.arrival.status == "arrived"
 
 
 def test_an_obstacle_inside_the_stopping_distance_stops_at_a_max_and_is_never_crossed(mission):
@@ -183,11 +203,11 @@ def test_an_obstacle_inside_the_stopping_distance_stops_at_a_max_and_is_never_cr
         rover.prior.terrain, rover.model, rover.weights, hidden=[rock], include_hidden=True
     )
     r = rover.nav.update_map(sudden, t)
-    assert r.stopped and r.stopped_short
+    assert r.stopped and r.stopped_short and r.reason == WITHIN_REACH
     assert r.rest_t - r.stop_t == pytest.approx(v / a)  # as fast as a_max allows
     assert r.start_cell != sudden.terrain.world_to_cell(*r.rest_xy)  # backs out of the margin
     stop_event = dict(r.events())["stop_inserted"]
-    assert stop_event["stopped_short"] is True
+    assert stop_event["stopped_short"] is True and stop_event["reason"] == WITHIN_REACH
     assert not sudden.forbidden[r.start_cell]
     fresh = astar(
         site_edge_costs(sudden, rover.model, rover.weights),
@@ -214,10 +234,11 @@ def test_a_teammate_replans_round_the_shared_field_before_it_sees_it(mission):
     mate.nav.go_to(mate.start, tuple(mission.tasks[1].points[0]), 0.0)
     t_end = 90.0
     run([scout, mate], 0.0, t_end)
-    mate_stops = mate.stops()
-    assert mate_stops
+    assert len(mate.stops()) <= MAX_STOPS and len(scout.stops()) <= MAX_STOPS
+    replans = [t for t, _, r in mate.changes if r.cost_after is not None]
     own = [t for t, _ in mate.sightings]
-    assert not own or mate_stops[0][0] < own[0]  # replanned on shared cells before it saw any
+    assert replans and (not own or replans[0] < own[0])  # on shared cells before it saw any
+    assert_joined_at_speed(mate)
     assert_fresh_astar(mate)
     assert min_gap(mate.poses, mission) > mate.model.geometry.footprint_radius
     assert mate.nav.arrived(t_end, mate.body.pose)
@@ -287,7 +308,8 @@ def test_end_to_end_the_team_replans_round_the_field_over_zenoh(tmp_path, launch
         for e in evs:
             if "clearance" in e.detail:
                 assert e.detail["clearance"] >= robots[rid]["min_clearance"]
-        assert kinds.index("stop_inserted") < kinds.index("replanned") < kinds.index("startup")
+        assert kinds.count("stop_inserted") <= MAX_STOPS  # one obstacle field
+        assert any(e.detail["on_the_move"] for e in replanned)
         assert "unreachable" not in kinds
         # never on a boulder cell of the true map, and the body's path is continuous
         pose = np.array([s.pose for s in states[rid]])
@@ -300,11 +322,11 @@ def test_end_to_end_the_team_replans_round_the_field_over_zenoh(tmp_path, launch
         first = _trajectory(plans[rid][0])
         ref = first.samples(np.arange(first.t_start, first.t_end, 0.05))
         assert truth.at(truth.hidden, ref[:, 0], ref[:, 1]).any()
-        # the last plan holds the whole drive: stop and startup rows, continuous reference
+        # the last plan holds the whole drive, a continuous reference clear of the field
         last = _trajectory(plans[rid][-1])
-        kinds_rows = [row.kind for row in last.table]
-        assert "stop" in kinds_rows and "startup" in kinds_rows
         assert_continuous(last, model, last.t_end)
+        ref = last.samples(np.arange(last.t_start, last.t_end, 0.01))
+        assert not truth.at(truth.forbidden, ref[:, 0], ref[:, 1]).any()
         # every replanned cost equals a fresh A* on the map the robot had at that moment
         own = obstacles[rid]
         mates = [m for r, ms in obstacles.items() if r != rid for m in ms]
@@ -323,16 +345,14 @@ def test_end_to_end_the_team_replans_round_the_field_over_zenoh(tmp_path, launch
             )
             assert d["cost_after"] == pytest.approx(fresh.cost, rel=1e-9)
             assert d["seconds"] > 0.0
-    # the scout's first stop comes before the field: it rests outside the true obstacles
-    first_stop = next(e for e in events["scout"] if e.event == "stop_inserted")
-    assert not first_stop.detail["stopped_short"]
-    assert not truth.at(truth.forbidden, *first_stop.detail["rest"])
-    assert first_stop.detail["rest"][0] < 18.0 - 0.6 - mission.file.planner.epsilon
+    # the scout's first replan comes before the field, without a stop
+    first = next(e for e in events["scout"] if e.event == "replanned")
+    assert first.detail["on_the_move"] and first.detail["at"][0] < 18.0 - 0.6 - 0.5
     # the surveyor replans on the scout's shared cells before it sees the field itself
     seen = [e.t for e in events["surveyor"] if e.event == "obstacle_seen"]
-    mate_stop = next(e for e in events["surveyor"] if e.event == "stop_inserted")
-    assert not seen or mate_stop.t < seen[0]
-    assert obstacles["scout"] and obstacles["scout"][0].t <= mate_stop.t
+    mate_replan = next(e for e in events["surveyor"] if e.event == "replanned")
+    assert not seen or mate_replan.t < seen[0]
+    assert obstacles["scout"] and obstacles["scout"][0].t <= mate_replan.t
 
 
 def test_a_field_that_closes_every_route_stops_the_robot_and_says_why(mission):

@@ -40,7 +40,9 @@ from cams.motion.control import TrackingController, error_posture
 from cams.motion.geometry import chord_blocked, grid_lookup
 from cams.motion.profile import TooFast
 from cams.motion.replanning import (
+    BLOCKED_LEAD,
     NO_JOIN,
+    NO_WAY,
     Lead,
     ReplanResult,
     first_hit,
@@ -194,7 +196,7 @@ class Navigator:
         assert traj is not None and self.goal is not None
         lead = lead_at(traj, t, self.model, hit, site.terrain.resolution)
         if isinstance(lead, Lead) and _chord_blocked(site, lead):
-            lead = NO_JOIN
+            lead = BLOCKED_LEAD
         stop = traj.insert_stop(t, self.model)
         rest_cell = free_cell(site.forbidden, self._cell(stop.end_pose))
         lead_cell = self._cell(lead.end) if isinstance(lead, Lead) else None
@@ -218,8 +220,10 @@ class Navigator:
                     expanded=path.expanded,
                     on_the_move=True,
                 )
-            except (NoPath, TooFast):
-                lead = NO_JOIN  # the stop path below replans (and says so if nothing reaches)
+            except NoPath:
+                lead = NO_WAY  # the stop path below replans, and says so if nothing reaches
+            except TooFast:
+                lead = NO_JOIN
         rest = stop.end_pose
         result = dict(
             **base,

@@ -11,9 +11,10 @@ forbidden space, PP has two ways on (:meth:`Navigator.update_map
   from the reference at this instant at its speed, so position, heading and speed
   stay continuous and the robot never slows for the plan;
 * **stop and startup** (the paper's path) — the obstacle is too near, the reference
-  is turning in place or at rest, the lead chord is blocked, or the new path cannot
-  take the speed (it would brake harder than a_max): a stop segment ramps down at
-  a_max, D* Lite replans from the rest cell and a startup leads onto the new path.
+  is turning in place or at rest, the lead chord is blocked, no path leaves it, or
+  the new path cannot take the speed (it would brake harder than a_max): a stop
+  segment ramps down at a_max, D* Lite replans from the rest cell and a startup
+  leads onto the new path (or the robot stays stopped and says why).
 
 The :class:`ReplanResult` says which happened, and its events report it.
 """
@@ -39,6 +40,8 @@ HEADROOM = 0.8  # trajectory_from_path's default: the reference brakes at this s
 WITHIN_REACH = "obstacle within the stopping distance plus margin"
 NOT_MOVING = "reference turning in place or at rest"
 NO_JOIN = "the new path cannot take the current speed in time"
+BLOCKED_LEAD = "the lead chord along the heading is blocked"
+NO_WAY = "no path from the lead chord"
 
 
 @dataclass(frozen=True)
@@ -91,7 +94,7 @@ class ReplanResult:
         on_the_move: replanned without stopping: the new trajectory joins the
             reference at ``stop_t``, ``stop_xy`` (then ``rest_*`` are None).
         reason: why a stop was inserted (:data:`WITHIN_REACH`, :data:`NOT_MOVING`,
-            :data:`NO_JOIN`), else None.
+            :data:`BLOCKED_LEAD`, :data:`NO_JOIN`, :data:`NO_WAY`), else None.
     """
 
     cells: int
