@@ -240,11 +240,9 @@ class Navigator:
         try:
             path = self._planner(rest_cell, goal_cell).plan()
         except NoPath as exc:
-            return ReplanResult(
-                **result,
-                seconds=prep + time.perf_counter() - tic,
-                unreachable=str(in_metres(exc, rest[:2], self.goal[:2])),
-            )
+            why = str(in_metres(exc, rest[:2], self.goal[:2]))
+            self.arrival = Arrival("missed", t, *residual(self.goal, rest), self._attempts, why)
+            return ReplanResult(**result, seconds=prep + time.perf_counter() - tic, unreachable=why)
         seconds = prep + time.perf_counter() - tic
         self.trajectory = self._follow(
             path, rest, stop.t_end, stop, via_first=rest_cell != self._cell(rest)
