@@ -3,7 +3,9 @@
     python benchmarks/planning.py            # all figures, a Markdown table at the end
     python benchmarks/planning.py --quick    # 512² / 1024² instead of 1024² / 2048²
 
-Targets (issue 3): fresh A* <= 0.25 x scikit-image MCP_Geometric at equal cost;
+Targets (issue 3, issue 19): fresh A* <= 0.25 x scikit-image MCP_Geometric at
+equal cost on every kind of field (:data:`FIELDS`: fractal, uniform noise,
+smoothed noise, and costs from a real-looking terrain);
 D* Lite replan after a 20 x 20 block near the start <= 0.05 x a fresh A*; peak
 memory of a 2048² plan <= 1.5 GB; whole 2048² terrain cost <= 5 s.
 
@@ -23,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 from skimage.graph import MCP_Geometric
 
 from cams.config.mission import MarsParams, PlannerSpec, Zone
@@ -53,8 +56,35 @@ def smooth_costs(n: int, seed: int) -> np.ndarray:
     return 1.0 + 9.0 * fractal_relief((n, n), 0.8, seed)
 
 
-def fresh_plan(n: int, repeat: int) -> list[tuple[str, str, str]]:
-    node = smooth_costs(n, seed=n)
+def uniform_noise(n: int, seed: int) -> np.ndarray:
+    """Independent node costs, uniform in [1, 11]."""
+    return 1.0 + 10.0 * np.random.default_rng(seed).random((n, n))
+
+
+def smoothed_noise(n: int, seed: int, sigma: float = 2.0) -> np.ndarray:
+    """Uniform noise in [1, 11], Gaussian-filtered (sigma cells): a narrow band around 6."""
+    return ndimage.gaussian_filter(uniform_noise(n, seed), sigma)
+
+
+def terrain_costs(n: int, seed: int) -> np.ndarray:
+    """Node costs 1 + 10 x normalised slope of a Mars-like terrain (craters, boulders)."""
+    terrain = generate_mars((n, n), 0.5, MarsParams(relief=8.0, craters=40, boulders=2000), seed)
+    gy, gx = np.gradient(terrain.elevation, 0.5)
+    slope = np.hypot(gx, gy)
+    return 1.0 + 10.0 * slope / slope.max()
+
+
+FIELDS = {
+    "fractal": smooth_costs,
+    "uniform noise": uniform_noise,
+    "smoothed noise": smoothed_noise,
+    "terrain": terrain_costs,
+}
+
+
+def fresh_plan(kind: str, n: int, repeat: int) -> list[tuple[str, str, str]]:
+    """Fresh A* against MCP_Geometric corner to corner on one field of ``kind``."""
+    node = FIELDS[kind](n, n)
     goal = (n - 1, n - 1)
 
     def mcp():
@@ -66,14 +96,15 @@ def fresh_plan(n: int, repeat: int) -> list[tuple[str, str, str]]:
     t_astar, path = clock(lambda: astar(edges, (0, 0), goal), repeat)
     same = abs(path.cost - c_mcp) <= 1e-9 * c_mcp
     print(
-        f"{n}²: MCP_Geometric {t_mcp:.3f} s, edge costs {t_build:.3f} s, astar {t_astar:.3f} s "
+        f"{kind} {n}² (costs {node.min():.2f}-{node.max():.2f}): MCP_Geometric {t_mcp:.3f} s, "
+        f"edge costs {t_build:.3f} s, astar {t_astar:.3f} s "
         f"({path.expanded / n / n:.0%} of cells expanded), cost {path.cost:.6f} vs "
         f"{c_mcp:.6f} ({'equal' if same else 'DIFFERENT'})"
     )
     return [
-        (f"fresh A* {n}² / MCP_Geometric", f"{t_astar / t_mcp:.2f}", "<= 0.25"),
-        (f"edge costs + A* {n}² / MCP_Geometric", f"{(t_build + t_astar) / t_mcp:.2f}", "-"),
-        (f"A* cost = MCP cost {n}² (rel 1e-9)", "yes" if same else "NO", "yes"),
+        (f"fresh A* {kind} {n}² / MCP_Geometric", f"{t_astar / t_mcp:.2f}", "<= 0.25"),
+        (f"edge costs + A* {kind} {n}² / MCP_Geometric", f"{(t_build + t_astar) / t_mcp:.2f}", "-"),
+        (f"A* cost = MCP cost {kind} {n}² (rel 1e-9)", "yes" if same else "NO", "yes"),
     ]
 
 
@@ -177,7 +208,9 @@ def main() -> None:
     planner.plan()
     planner.update(warm, np.array([[3, 3]]))
     planner.plan()
-    rows = fresh_plan(small, args.repeat) + fresh_plan(large, args.repeat)
+    rows = [
+        row for n in (small, large) for kind in FIELDS for row in fresh_plan(kind, n, args.repeat)
+    ]
     rows += replan(small, args.repeat)
     rows += peak_memory(large)
     rows += terrain_cost(large, args.repeat)

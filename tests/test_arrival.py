@@ -5,7 +5,8 @@ the body started up to 1 m and 1 rad off, tracked in closed loop with the robot
 file's errors and noise until the Navigator decides. Some examples drop an
 obstacle onto the goal while the robot drives: then the goal cannot be reached,
 and PP must say `missed` and why. The oracle is the simulated body's true pose,
-which PP never sees.
+which PP never sees. Also: `cams plan` prints the outcome and exits on it, takes
+negative numbers in list options, and summary.json's final_pose heading is wrapped.
 """
 
 import math
@@ -16,11 +17,13 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from cams.cli import EXIT_MISSED, EXIT_OK, main
+from cams.cli import EXIT_INVALID, EXIT_MISSED, EXIT_OK, main
 from cams.config.mission import load_mission
 from cams.config.robot_model import available_models
 from cams.motion.arrival import ATTEMPTS
 from cams.motion.navigation import Navigator
+from cams.net.messages import State
+from cams.runtime.ledger import RobotEntry
 from cams.world.sim import Body
 from cams.world.site import site_maps
 
@@ -170,9 +173,32 @@ def test_cams_plan_takes_negative_numbers_and_exits_missed_when_outside(
     args = ["plan", "missions/quickstart.toml", "--robot", "scout1", "--out", str(tmp_path)]
     assert main([*args, "--to", "8,3,-1.5", "--initial-error", "-0.6,0.4,-2.5"]) == EXIT_OK
     assert "arrived" in capsys.readouterr().out
+    # a negative --to / --from is parsed as a number and then judged: off the terrain
+    for option, value in (("--to", "-1,3"), ("--from", "-1.5,2,0")):
+        extra = [] if option == "--to" else ["--to", "8,3"]
+        assert main([*args, option, value, *extra]) == EXIT_INVALID
+        err = capsys.readouterr().err
+        assert "off the terrain" in err and value.split(",")[0] in err
+        assert "expected one argument" not in err
     # no corrective attempt allowed: the 5 m path ends outside the tolerance, as before issue 19
     monkeypatch.setattr("cams.motion.navigation.ATTEMPTS", 0)
     code = main([*args, "--to", "8,3", "--initial-error", "1,-1,1.0"])
     out = capsys.readouterr().out
     assert code == EXIT_MISSED, out
     assert "missed: residual" in out and "corrective attempts" in out
+
+
+@pytest.mark.parametrize("theta", [15.7, -15.7, math.pi, -math.pi, 3 * math.pi, 0.5])
+def test_final_pose_heading_is_wrapped(theta):
+    """summary.json's final_pose carries θ in (−π, π] however far the body has turned."""
+    entry = RobotEntry("hauler-a")
+    fields = dict(v=0.0, omega=0.0, wheels=[0.0, 0.0], distance=1.0, energy=1.0, clearance=None)
+    counters = dict(task=None, replans=0, takeovers=0, team_sent=0, sent=0, received=0, dropped=0)
+    entry.update(
+        State(robot="hauler-a", tick=1, t=0.1, pose=[1.0, 2.0, theta], **fields, **counters)
+    )
+    x, y, th = entry.summary()["final_pose"]
+    assert (x, y) == (1.0, 2.0)
+    assert -math.pi < th <= math.pi
+    assert math.isclose(math.cos(th), math.cos(theta), abs_tol=1e-12)
+    assert math.isclose(math.sin(th), math.sin(theta), abs_tol=1e-12)
