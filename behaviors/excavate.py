@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Status, StepResult
+from cams.behavior import Status, StepResult, spec
 from cams.config.mission import TaskSpec
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExcavateParams:
+    """An excavate task's parameters (``[tasks.params]``)."""
+
+    rough_slowdown: float = spec(
+        1.0, min=0.0, doc="extra dig time at the robot's roughness limit, as a share"
+    )
 
 
 class Excavate(PathPlanner):
@@ -21,7 +31,7 @@ class Excavate(PathPlanner):
 
     name: ClassVar[str] = "excavate"
     requires: ClassVar[tuple[str, ...]] = ("site",)
-    rough_slowdown: ClassVar[float] = 1.0
+    Params: ClassVar[type] = ExcavateParams
 
     def start(self, task: TaskSpec, progress: float) -> None:
         """Head for the site; digging starts on arrival."""
@@ -37,7 +47,8 @@ class Excavate(PathPlanner):
         """Work-seconds dug per second at the site (1 on perfectly smooth ground)."""
         x, y = self.target()
         roughness = self.robot.roughness_at(x, y)
-        return 1.0 / (1.0 + self.rough_slowdown * roughness / self.robot.model.limits.max_roughness)
+        slowdown = self.params.rough_slowdown
+        return 1.0 / (1.0 + slowdown * roughness / self.robot.model.limits.max_roughness)
 
     def step(self, dt: float) -> StepResult:
         """Drive to the site, then dig standing still."""

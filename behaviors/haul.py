@@ -2,33 +2,49 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Status, StepResult
+from cams.behavior import POINT, SOURCE, Status, StepResult, spec
 from cams.config.mission import TaskSpec
 
 _EPS = 1e-9
 
 
-class Haul(PathPlanner):
-    """Move ``work`` units of spoil from ``site`` to ``dump``, ``capacity`` per trip.
+@dataclass(frozen=True, kw_only=True)
+class HaulParams:
+    """A haul task's parameters (``[tasks.params]``)."""
 
-    The spoil is what the ``source`` (excavate) task produced: its progress share
-    of ``work`` is what exists, so the haul's progress can never pass its
+    source: str = spec(kind=SOURCE, doc="the excavate task whose spoil is moved")
+    dump: tuple[float, ...] = spec(length=2, kind=POINT, doc="x, y where the spoil is unloaded")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Bucket:
+    """The hauler's ``bucket`` capability (robot file ``[capabilities]``)."""
+
+    capacity: float = spec(min=0.0, min_exclusive=True, doc="units of spoil (work units) per trip")
+
+
+class Haul(PathPlanner):
+    """Move ``work`` units of spoil from ``site`` to ``params.dump``, a bucketful per trip.
+
+    The spoil is what the ``params.source`` (excavate) task produced: its progress
+    share of ``work`` is what exists, so the haul's progress can never pass its
     source's. Progress counts only unloaded spoil: a hauler lost with a load
-    loses that load from the count and a teammate fetches it again.
+    loses that load from the count and a teammate fetches it again. A trip
+    carries at most the robot's ``bucket.capacity``.
     """
 
     name: ClassVar[str] = "haul"
-    requires: ClassVar[tuple[str, ...]] = ("site", "dump", "source")
-    #: Units of spoil (the task's ``work`` units) per trip.
-    capacity: ClassVar[float] = 10.0
+    requires: ClassVar[tuple[str, ...]] = ("site",)
+    Params: ClassVar[type] = HaulParams
+    capabilities: ClassVar[dict[str, type]] = {"bucket": Bucket}
 
     def available(self, task: TaskSpec) -> float:
         """Units dug but not yet unloaded (including what this robot carries)."""
-        assert task.source is not None  # guaranteed by ``requires`` on validation
-        dug = self.robot.task_progress(task.source) * task.work
+        dug = self.robot.task_progress(task.params.source) * task.work
         return dug - self.robot.task_progress(task.id) * task.work
 
     def applicable(self, task: TaskSpec) -> bool:
@@ -42,7 +58,7 @@ class Haul(PathPlanner):
 
     def target(self) -> tuple[float, ...]:
         """The dump when loaded, else the dig site."""
-        point = self.task.dump if self._load > 0 else self.task.site
+        point = self.params.dump if self._load > 0 else self.task.site
         assert point is not None  # guaranteed by ``requires`` on validation
         return point
 
@@ -61,7 +77,8 @@ class Haul(PathPlanner):
                 self._load = 0.0
                 self.robot.emit("unloaded", task=task.id, progress=self.progress)
             else:  # at the site: take what has been dug, up to capacity
-                self._load = min(self.capacity, max(0.0, self.available(task)))
+                capacity = self.capability("bucket").capacity
+                self._load = min(capacity, max(0.0, self.available(task)))
                 if self._load <= _EPS:  # nothing dug yet: stand and wait at the site
                     self._load = 0.0
                     self._goal = task.site  # the navigator's goal still; arrived stays true

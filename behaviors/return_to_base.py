@@ -12,6 +12,7 @@ class ReturnToBase(PathPlanner):
 
     name: ClassVar[str] = "return_to_base"
     requires: ClassVar[tuple[str, ...]] = ()
+    accepts: ClassVar[tuple[str, ...]] = ("goal",)
 
     def target(self) -> tuple[float, ...]:
         """The base pose."""

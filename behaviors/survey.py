@@ -3,22 +3,31 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Status, StepResult
+from cams.behavior import POINT, Status, StepResult, spec
 from cams.config.mission import TaskSpec
 
 
+@dataclass(frozen=True, kw_only=True)
+class SurveyParams:
+    """A survey task's parameters (``[tasks.params]``)."""
+
+    points: list[tuple[float, ...]] = spec(length=2, kind=POINT, doc="x, y to visit, in order")
+
+
 class Survey(PathPlanner):
-    """Visit ``points`` in order; progress is the share of points visited.
+    """Visit ``params.points`` in order; progress is the share of points visited.
 
     A takeover at progress p starts at point ``floor(p * n)``: the points a
     teammate already reported visited are not driven again.
     """
 
     name: ClassVar[str] = "survey"
-    requires: ClassVar[tuple[str, ...]] = ("points",)
+    requires: ClassVar[tuple[str, ...]] = ()
+    Params: ClassVar[type] = SurveyParams
 
     def start(self, task: TaskSpec, progress: float) -> None:
         """Skip the points the team has already visited."""
@@ -26,8 +35,8 @@ class Survey(PathPlanner):
         self._next = math.floor(progress * len(self._points()) + 1e-9)
 
     def _points(self) -> list[tuple[float, ...]]:
-        assert self.task.points is not None  # guaranteed by ``requires`` on validation
-        return self.task.points
+        points: list[tuple[float, ...]] = self.params.points
+        return points
 
     def target(self) -> tuple[float, ...]:
         """The next point to visit."""

@@ -21,6 +21,7 @@ from cams.behavior import Behavior, Status, StepResult
 
 class Dwell(Behavior):
     name = "dwell"
+    accepts = ("site",)
 
     def start(self, task, progress):
         super().start(task, progress)

@@ -33,10 +33,13 @@ def test_a_task_missing_what_its_behaviour_requires_is_reported(tmp_path):
     bad = tmp_path / "missions" / "bad.toml"
     bad.parent.mkdir()
     dump = next(line for line in text.splitlines(keepends=True) if line.startswith("dump ="))
-    bad.write_text(text.replace(dump, ""))
+    site = next(line for line in text.splitlines(keepends=True) if line.startswith("site ="))
+    bad.write_text(text.replace(dump, "").replace(site, ""))
     with pytest.raises(ValidationError) as err:
         load_mission(bad)
-    assert [p for p in err.value.problems if "tasks[2].dump" in p and "'haul' needs 'dump'" in p]
+    problems = err.value.problems
+    assert [p for p in problems if ": tasks[1].site: " in p and "'excavate' needs 'site'" in p]
+    assert [p for p in problems if ": tasks[2].params.dump: missing required key" in p], problems
 
 
 def _builds_offline():

@@ -10,7 +10,7 @@ from behaviors.excavate import Excavate
 from behaviors.haul import Haul
 from behaviors.path_planner import PathPlanner
 from behaviors.return_to_base import ReturnToBase
-from behaviors.survey import Survey
+from behaviors.survey import Survey, SurveyParams
 from cams.behavior import Navigation, RobotHandle, Status, installed_behaviors, load_behavior
 from cams.config.mission import TaskSpec, load_mission
 from cams.motion.navigation import Navigator
@@ -194,7 +194,7 @@ def test_dependencies_gate_the_sensory_feedback(mission):
 
 def test_survey_visits_every_point_in_order_and_a_takeover_skips_visited_ones(mission):
     points = [(8.0, 3.0), (8.0, 9.0), (2.0, 9.0)]
-    task = TaskSpec(id="s", behavior="survey", points=points)
+    task = TaskSpec(id="s", behavior="survey", params=SurveyParams(points=points))
     b, robot = make(Survey, mission)
     results = run(b, robot, task)
     assert results[-1][1].status is Status.SUCCESS
@@ -235,7 +235,7 @@ def test_excavate_takeover_digs_only_what_is_left(mission):
 def test_haul_moves_only_what_was_dug_in_capacity_loads(mission):
     task = mission.tasks[2]  # haul-spoil: 20 units from dig-pit
     b, robot = make(Haul, mission, "hauler1")
-    task = replace(task, site=(8.0, 27.0), dump=(4.0, 24.0))
+    task = replace(task, site=(8.0, 27.0), params=replace(task.params, dump=(4.0, 24.0)))
     assert not b.applicable(task)  # nothing dug yet
     robot.progress["dig-pit"] = 0.5  # 10 units exist
     assert b.applicable(task)
@@ -308,7 +308,9 @@ def test_goal_in_the_minefield_is_unreachable_and_reported(quickstart):
 def test_survey_and_excavate_on_the_real_site(quickstart):
     mission, site = quickstart
     survey, robot = _robot(quickstart, Survey)
-    task = TaskSpec(id="s", behavior="survey", points=[(8.0, 6.0), (12.0, 3.0)])
+    task = TaskSpec(
+        id="s", behavior="survey", params=SurveyParams(points=[(8.0, 6.0), (12.0, 3.0)])
+    )
     assert run(survey, robot, task, dt=PP_DT)[-1][1].status is Status.SUCCESS
     assert math.dist(robot.body.pose[:2], (12.0, 3.0)) < 0.3
     dig = Excavate()

@@ -41,7 +41,9 @@ def test_start_and_task_point_in_minefield_are_named(tmp_path):
         check_feasible(load_mission(mission_with(tmp_path, text)))
     problems = err.value.problems
     assert any(": robots[1].start: " in p and "prohibited zone" in p for p in problems), problems
-    assert any(": tasks[0].points[1]: " in p and "atrv-mini" in p for p in problems), problems
+    assert any(": tasks[0].params.points[1]: " in p and "atrv-mini" in p for p in problems), (
+        problems
+    )
     assert len(problems) == 2
 
 

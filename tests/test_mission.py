@@ -47,7 +47,7 @@ behaviors = ["haul"]
 [[tasks]]
 id = "look"
 behavior = "survey"
-points = [[5.0, 5.0], [20.0, 15.0]]
+params = { points = [[5.0, 5.0], [20.0, 15.0]] }
 
 [[tasks]]
 id = "dig"
@@ -59,8 +59,10 @@ depends_on = ["look"]
 [[tasks]]
 id = "carry"
 behavior = "haul"
-source = "dig"
 site = [25.0, 15.0]
+
+[tasks.params]
+source = "dig"
 dump = [2.0, 15.0]
 """
 
@@ -203,11 +205,8 @@ def test_task_behaviour_no_robot_offers(tmp_path):
 
 
 def test_dependency_cycle(tmp_path):
-    text = BASE.replace(
-        "points = [[5.0, 5.0], [20.0, 15.0]]",
-        'points = [[5.0, 5.0], [20.0, 15.0]]\ndepends_on = ["carry"]',
-    )
-    text = text.replace('source = "dig"', 'source = "dig"\ndepends_on = ["dig"]')
+    text = BASE.replace('behavior = "survey"\n', 'behavior = "survey"\ndepends_on = ["carry"]\n')
+    text = text.replace('behavior = "haul"\n', 'behavior = "haul"\ndepends_on = ["dig"]\n')
     problems = problems_of(tmp_path, text)
     assert_problem(problems, "tasks[0].depends_on", "cycle", "look -> carry -> dig -> look")
 
@@ -228,8 +227,8 @@ def test_start_pose_outside_terrain(tmp_path):
     ("old", "new", "key_path"),
     [
         ("site = [25.0, 15.0]\nwork", "site = [25.0, 50.0]\nwork", "tasks[1].site"),
-        ("dump = [2.0, 15.0]", "dump = [-2.0, 15.0]", "tasks[2].dump"),
-        ("[20.0, 15.0]]", "[20.0, 25.0]]", "tasks[0].points[1]"),
+        ("dump = [2.0, 15.0]", "dump = [-2.0, 15.0]", "tasks[2].params.dump"),
+        ("[20.0, 15.0]]", "[20.0, 25.0]]", "tasks[0].params.points[1]"),
     ],
 )
 def test_task_sites_outside_terrain(tmp_path, old, new, key_path):

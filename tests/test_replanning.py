@@ -211,7 +211,7 @@ def test_a_teammate_replans_round_the_shared_field_before_it_sees_it(mission):
     scout = Rover(mission, "scout", seed=3)
     mate = Rover(mission, "surveyor", seed=4)
     scout.nav.go_to(scout.start, mission.tasks[0].goal, 0.0)
-    mate.nav.go_to(mate.start, tuple(mission.tasks[1].points[0]), 0.0)
+    mate.nav.go_to(mate.start, tuple(mission.tasks[1].params.points[0]), 0.0)
     t_end = 90.0
     run([scout, mate], 0.0, t_end)
     mate_stops = mate.stops()
@@ -221,7 +221,7 @@ def test_a_teammate_replans_round_the_shared_field_before_it_sees_it(mission):
     assert_fresh_astar(mate)
     assert min_gap(mate.poses, mission) > mate.model.geometry.footprint_radius
     assert mate.nav.arrived(t_end, mate.body.pose)
-    assert math.dist(mate.body.pose[:2], mission.tasks[1].points[0]) < 0.1
+    assert math.dist(mate.body.pose[:2], mission.tasks[1].params.points[0]) < 0.1
 
 
 def _recording(out, mission_id):

@@ -20,9 +20,20 @@ from typing import Any
 
 import numpy as np
 
-from cams.config.registry import installed_behaviors, load_behavior
+from cams.config.params import capabilities_of, load_capabilities
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
 from cams.config.schema import Problems, ValidationError, load, load_field, read_toml, spec
+from cams.config.tasks import (
+    TaskSpec,
+    behavior_classes,
+    check_tasks,
+    check_unique,
+    lift_misplaced_params,
+    off_terrain,
+    unknown_behavior,
+)
+
+__all__ = ["Mission", "MissionFile", "RobotSpec", "TaskSpec", "load_mission"]
 
 NAME = r"[A-Za-z0-9_-]+"  # ids become zenoh key-expression chunks
 POSITIVE = {"min": 0.0, "min_exclusive": True}
@@ -118,21 +129,6 @@ class RobotSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
-class TaskSpec:
-    """One ``[[tasks]]`` entry."""
-
-    id: str = spec(pattern=NAME)
-    behavior: str = spec()
-    site: tuple[float, ...] | None = spec(None, length=2, doc="x, y where the work is")
-    goal: tuple[float, ...] | None = spec(None, length=3, doc="x, y, theta to reach")
-    points: list[tuple[float, ...]] | None = spec(None, length=2, doc="survey points")
-    dump: tuple[float, ...] | None = spec(None, length=2, doc="haul: where to unload")
-    source: str | None = spec(None, doc="haul: the excavate task whose spoil is moved")
-    work: float = spec(1.0, **NON_NEGATIVE, doc="amount of work, behaviour's units")
-    depends_on: list[str] = spec(factory=list)
-
-
-@dataclass(frozen=True, kw_only=True)
 class BusSpec:
     """The ``[bus]`` table: where mission control listens and robots connect (zenoh)."""
 
@@ -166,6 +162,8 @@ class Mission:
     models: dict[str, RobotModel]
     alliance: dict[str, dict[str, AllianceParams]] = field(repr=False)
     extent: tuple[float, float, float, float]
+    #: Robot id → capability name → its table, typed where a behaviour declares it.
+    capabilities: dict[str, dict[str, Any]] = field(default_factory=dict, repr=False)
 
     @property
     def id(self) -> str:
@@ -206,6 +204,9 @@ def load_mission(path: str | Path) -> Mission:
     table = read_toml(path, problems)
     if table is None:
         problems.raise_if_any()
+    classes = behavior_classes()
+    if isinstance(table, dict) and "tasks" in table:
+        table = {**table, "tasks": lift_misplaced_params(table["tasks"], classes, problems)}
     sections = _load_sections(table, problems)
     terrain, robots, tasks = sections.get("terrain"), sections.get("robots"), sections.get("tasks")
     extent = _check_terrain(terrain, path, problems) if terrain else None
@@ -214,16 +215,27 @@ def load_mission(path: str | Path) -> Mission:
         zones += [(f"{group}[{i}]", z) for i, z in enumerate(sections.get(group) or [])]
     for where, zone in zones:
         _check_zone(zone, where, problems)
-    _check_unique([z.id for _, z in zones], "zone", problems, [w for w, _ in zones])
-    models = _check_robots(robots, path, problems, extent) if robots is not None else {}
+    check_unique([z.id for _, z in zones], "zone", problems, [w for w, _ in zones])
+    models: dict[str, RobotModel] = {}
+    capabilities: dict[str, dict[str, Any]] = {}
+    if robots is not None:
+        models, capabilities = _check_robots(robots, path, classes, problems, extent)
     alliance = sections.get("alliance")
     resolved = _resolve_alliance(robots, alliance, problems) if robots and alliance else {}
     if tasks is not None:
-        _check_tasks(tasks, robots, problems, extent)
+        offered = {b for r in robots for b in r.behaviors} if robots is not None else None
+        sections["tasks"] = check_tasks(tasks, offered, classes, problems, extent)
     problems.raise_if_any()
     mf = MissionFile(**sections)
     assert extent is not None
-    return Mission(path=path, file=mf, models=models, alliance=resolved, extent=extent)
+    return Mission(
+        path=path,
+        file=mf,
+        models=models,
+        alliance=resolved,
+        extent=extent,
+        capabilities=capabilities,
+    )
 
 
 def _load_sections(table: dict[str, Any], problems: Problems) -> dict[str, Any]:
@@ -315,36 +327,22 @@ def _check_zone(zone: Zone, where: str, problems: Problems) -> None:
             problems.add(where, "a polygon takes 'points', not center/radius")
 
 
-def _check_unique(ids: list[str], what: str, problems: Problems, places: list[str]) -> None:
-    seen: dict[str, str] = {}
-    for ident, place in zip(ids, places, strict=True):
-        if ident in seen:
-            problems.add(f"{place}.id", f"duplicate {what} id {ident!r} (first at {seen[ident]})")
-        else:
-            seen[ident] = place
-
-
-def _inside(point: tuple[float, ...], extent: tuple[float, float, float, float] | None) -> bool:
-    if extent is None:
-        return True  # the terrain problem is already reported
-    x, y = point[0], point[1]
-    return extent[0] <= x <= extent[2] and extent[1] <= y <= extent[3]
-
-
-def _extent_text(extent: tuple[float, float, float, float]) -> str:
-    return f"x in [{extent[0]:g}, {extent[2]:g}], y in [{extent[1]:g}, {extent[3]:g}]"
-
-
 def _check_robots(
-    robots: list[RobotSpec], path: Path, problems: Problems, extent: Any
-) -> dict[str, RobotModel]:
+    robots: list[RobotSpec],
+    path: Path,
+    classes: dict[str, type | str],
+    problems: Problems,
+    extent: Any,
+) -> tuple[dict[str, RobotModel], dict[str, dict[str, Any]]]:
+    """The robot models by name, and each robot's capabilities its behaviours need."""
     places = [f"robots[{i}]" for i in range(len(robots))]
-    _check_unique([r.id for r in robots], "robot", problems, places)
+    check_unique([r.id for r in robots], "robot", problems, places)
     if not robots:
         problems.add("robots", "expected at least one robot")
     known_models = available_models(path)
-    behaviors = sorted(installed_behaviors())
+    behaviors = sorted(classes)
     models: dict[str, RobotModel] = {}
+    capabilities: dict[str, dict[str, Any]] = {}
     for place, robot in zip(places, robots, strict=True):
         if robot.model not in known_models:
             listing = ", ".join(sorted(known_models)) or "none"
@@ -357,22 +355,25 @@ def _check_robots(
             except ValidationError as exc:
                 for line in exc.problems:
                     problems.add(f"{place}.model", f"robot description is invalid: {line}")
-        if not _inside(robot.start, extent):
-            problems.add(
-                f"{place}.start",
-                f"expected a pose on the terrain "
-                f"({_extent_text(extent)}), found {list(robot.start)}",
-            )
+        text = off_terrain(robot.start, extent, "pose")
+        if text:
+            problems.add(f"{place}.start", text)
         if not robot.behaviors:
             problems.add(f"{place}.behaviors", "expected at least one behaviour set")
         for j, name in enumerate(robot.behaviors):
             if name not in behaviors:
-                problems.add(f"{place}.behaviors[{j}]", _unknown_behavior(name, behaviors))
-    return models
-
-
-def _unknown_behavior(name: str, installed: list[str]) -> str:
-    return f"unknown behaviour {name!r} (installed: {', '.join(installed) or 'none'})"
+                problems.add(f"{place}.behaviors[{j}]", unknown_behavior(name, behaviors))
+        model = models.get(robot.model)
+        if model is not None:
+            needs = [
+                (j, name, capabilities_of(cls))
+                for j, name in enumerate(robot.behaviors)
+                if isinstance(cls := classes.get(name), type)
+            ]
+            capabilities[robot.id] = load_capabilities(
+                robot.id, place, model, known_models[robot.model], needs, problems
+            )
+    return models, capabilities
 
 
 def _resolve_alliance(
@@ -403,97 +404,3 @@ def _resolve_alliance(
                 per_set[name] = params
         resolved[robot.id] = {b: per_set.get(b, defaults_) for b in robot.behaviors}
     return resolved
-
-
-def _check_tasks(
-    tasks: list[TaskSpec], robots: list[RobotSpec] | None, problems: Problems, extent: Any
-) -> None:
-    places = [f"tasks[{i}]" for i in range(len(tasks))]
-    _check_unique([t.id for t in tasks], "task", problems, places)
-    if not tasks:
-        problems.add("tasks", "expected at least one task")
-    behaviors = sorted(installed_behaviors())
-    offered = {b for r in robots or [] for b in r.behaviors}
-    ids = {t.id for t in tasks}
-    for place, task in zip(places, tasks, strict=True):
-        if task.behavior not in behaviors:
-            problems.add(f"{place}.behavior", _unknown_behavior(task.behavior, behaviors))
-        elif robots is not None and task.behavior not in offered:
-            problems.add(f"{place}.behavior", f"no robot lists behaviour {task.behavior!r}")
-        else:
-            _check_required(task, place, problems)
-        for key in ("site", "goal", "dump"):
-            point = getattr(task, key)
-            if point is not None and not _inside(point, extent):
-                problems.add(
-                    f"{place}.{key}",
-                    f"expected a point on the terrain "
-                    f"({_extent_text(extent)}), found {list(point)}",
-                )
-        for j, point in enumerate(task.points or []):
-            if not _inside(point, extent):
-                problems.add(
-                    f"{place}.points[{j}]",
-                    f"expected a point on the terrain "
-                    f"({_extent_text(extent)}), found {list(point)}",
-                )
-        for j, dep in enumerate(task.depends_on):
-            if dep not in ids:
-                problems.add(f"{place}.depends_on[{j}]", f"unknown task id {dep!r}")
-            elif dep == task.id:
-                problems.add(f"{place}.depends_on[{j}]", "a task cannot depend on itself")
-        if task.source is not None and task.source not in ids:
-            problems.add(f"{place}.source", f"unknown task id {task.source!r}")
-    cycle = _find_cycle({t.id: [d for d in t.depends_on if d in ids and d != t.id] for t in tasks})
-    if cycle:
-        first = next(i for i, t in enumerate(tasks) if t.id == cycle[0])
-        problems.add(
-            f"tasks[{first}].depends_on", f"dependency cycle: {' -> '.join(cycle + [cycle[0]])}"
-        )
-
-
-def _check_required(task: TaskSpec, place: str, problems: Problems) -> None:
-    """The task keys its behaviour's ``requires`` names (e.g. haul: site, dump, source)."""
-    try:
-        cls = load_behavior(task.behavior)
-    except Exception as exc:  # a broken plug-in is the mission's problem, not a crash
-        problems.add(
-            f"{place}.behavior",
-            f"behaviour {task.behavior!r} cannot be loaded: {type(exc).__name__}: {exc}",
-        )
-        return
-    for key in cls.requires:
-        if key not in TaskSpec.__dataclass_fields__:
-            problems.add(
-                f"{place}.behavior",
-                f"behaviour {task.behavior!r} requires {key!r}, which is no task key",
-            )
-        elif getattr(task, key) is None:
-            problems.add(f"{place}.{key}", f"behaviour {task.behavior!r} needs {key!r}")
-
-
-def _find_cycle(graph: dict[str, list[str]]) -> list[str] | None:
-    """One dependency cycle as a list of ids, or None (iterative DFS)."""
-    state: dict[str, int] = {}  # 1 = on the stack, 2 = done
-    for root in graph:
-        if state.get(root):
-            continue
-        stack: list[tuple[str, int]] = [(root, 0)]
-        trail: list[str] = []
-        while stack:
-            node, i = stack.pop()
-            if i == 0:
-                state[node] = 1
-                trail.append(node)
-            children = graph[node]
-            if i < len(children):
-                stack.append((node, i + 1))
-                child = children[i]
-                if state.get(child) == 1:
-                    return trail[trail.index(child) :]
-                if not state.get(child):
-                    stack.append((child, 0))
-            else:
-                state[node] = 2
-                trail.pop()
-    return None

@@ -1,6 +1,7 @@
 """Robot descriptions (``robots/<model>.toml``): geometry, limits, sensors, gains.
 
-A description says what a robot *is*; a mission says where it starts and what
+A description says what a robot *is* (including its ``[capabilities]``, the
+tools a behaviour may need: ``bucket = { capacity = 10 }``, ``drill = {}``); a mission says where it starts and what
 it may do. Descriptions are looked up by model name along a search path, so a
 user can add models without touching the installed package:
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from cams.config.data import shipped
 from cams.config.schema import Problems, load, read_toml, spec
@@ -103,6 +105,11 @@ class RobotModel:
     tracking: Tracking = spec()
     power: Power = spec()
     body: Body = spec(factory=Body)
+    capabilities: dict[str, dict[str, Any]] = spec(
+        factory=dict,
+        compare=False,  # no motion depends on it; models stay hashable for the planning caches
+        doc="what the robot can do: name → table, e.g. bucket = { capacity = 10 }",
+    )
 
 
 def load_robot_model(path: str | Path) -> RobotModel:

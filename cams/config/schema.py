@@ -8,8 +8,9 @@ raises one :class:`ValidationError` at the end.
 A field's constraints live in its dataclass metadata (see :func:`spec`):
 ``min``/``max`` bounds (``min_exclusive`` for strictly positive values),
 ``choices`` for enumerations, ``length`` for fixed-size tuples, ``pattern``
-(a regular expression) for names, and ``key`` where the TOML key differs from
-the Python name (``lambda`` is a keyword).
+(a regular expression) for names, ``key`` where the TOML key differs from
+the Python name (``lambda`` is a keyword), and ``kind`` for what a value means
+beyond its type (see :mod:`cams.config.params`: a point on the terrain, a task id).
 """
 
 from __future__ import annotations
@@ -65,11 +66,18 @@ def spec(
     length: int | None = None,
     pattern: str | None = None,
     key: str | None = None,
+    kind: str | None = None,
     doc: str = "",
     factory: Any = _MISSING,
+    compare: bool = True,
 ) -> Any:
-    """Declare a dataclass field with its validation constraints."""
+    """Declare a dataclass field with its validation constraints.
+
+    ``compare=False`` keeps a field out of equality and hashing (a table of
+    free-form values in a model that caches key on).
+    """
     meta = {
+        "kind": kind,
         "min": min,
         "max": max,
         "min_exclusive": min_exclusive,
@@ -80,8 +88,8 @@ def spec(
         "doc": doc,
     }
     if factory is not _MISSING:
-        return dataclasses.field(default_factory=factory, metadata=meta)
-    return dataclasses.field(default=default, metadata=meta)
+        return dataclasses.field(default_factory=factory, metadata=meta, compare=compare)
+    return dataclasses.field(default=default, metadata=meta, compare=compare)
 
 
 def read_toml(path: Path, problems: Problems) -> dict[str, Any] | None:
@@ -152,6 +160,71 @@ def load_field(cls: type, name: str, value: Any, problems: Problems) -> tuple[bo
     f = next(f for f in dataclasses.fields(cls) if f.name == name)
     key = f.metadata.get("key") or name
     return _convert(typing.get_type_hints(cls)[name], value, key, problems, f.metadata)
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldInfo:
+    """One declared field as a reader sees it: key, type, default, doc, constraints."""
+
+    key: str
+    type: str
+    default: str | None  # None: required
+    doc: str
+    constraints: str
+
+
+def field_table(cls: type) -> list[FieldInfo]:
+    """Describe every field of dataclass ``cls``, for listings (``cams behaviors``)."""
+    hints = typing.get_type_hints(cls)
+    rows = []
+    for f in dataclasses.fields(cls):
+        if f.default is not _MISSING:
+            default: str | None = _toml_text(f.default)
+        elif f.default_factory is not _MISSING:
+            default = _toml_text(f.default_factory())
+        else:
+            default = None
+        rows.append(
+            FieldInfo(
+                key=f.metadata.get("key") or f.name,
+                type=_type_name(hints[f.name]),
+                default=default,
+                doc=f.metadata.get("doc", ""),
+                constraints=_constraints(f.metadata),
+            )
+        )
+    return rows
+
+
+def _toml_text(value: Any) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_text(v) for v in value) + "]"
+    if dataclasses.is_dataclass(value) or isinstance(value, dict):
+        return "{}"
+    if isinstance(value, str):
+        return repr(value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _constraints(meta: Mapping[str, Any]) -> str:
+    parts = []
+    if meta.get("min") is not None:
+        parts.append(f"{'>' if meta.get('min_exclusive') else '>='} {meta['min']:g}")
+    if meta.get("max") is not None:
+        parts.append(f"<= {meta['max']:g}")
+    if meta.get("length") is not None:
+        parts.append(f"{meta['length']} values")
+    if meta.get("choices"):
+        parts.append("one of " + ", ".join(meta["choices"]))
+    if meta.get("pattern"):
+        parts.append(f"matching {meta['pattern']}")
+    if meta.get("kind"):
+        parts.append(f"kind {meta['kind']}")
+    return ", ".join(parts)
 
 
 def _join(path: str, key: str | int) -> str:

@@ -29,6 +29,12 @@ active at a time. Its lifecycle, in the order a robot node calls it:
     feedback gone) or after ``SUCCESS``/``FAILURE``. Leave the robot standing
     (``robot.drive(0, 0)``); ``step`` is not called again until a new ``start``.
 
+What a behaviour brings of its own configuration (:mod:`cams.config.params`):
+``requires``/``accepts`` pick the task's location keys (``site``, ``goal``),
+``Params`` is the dataclass of its task parameters (read typed as
+``task.params``, or ``self.params`` once started) and ``capabilities`` what its
+robot must have (read typed with :meth:`Behavior.capability`).
+
 Behaviours are found through the entry-point group ``cams.behaviors``
 (:mod:`cams.config.registry`); a mission names them by entry-point name, so a
 third-party package adds one with no change to CAMS. Plug-ins import these names
@@ -40,6 +46,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
+
+from cams.config.params import NoParams
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission, TaskSpec
@@ -141,11 +149,19 @@ class Behavior:
 
     #: The entry-point name missions use; set by subclasses for messages.
     name: ClassVar[str] = ""
-    #: TaskSpec fields a task of this behaviour must give ("goal", "site", ...);
+    #: Task locations ("site", "goal") a task of this behaviour must give;
     #: mission validation reports the missing ones.
     requires: ClassVar[tuple[str, ...]] = ()
+    #: Task locations it reads when given; any other location is refused.
+    accepts: ClassVar[tuple[str, ...]] = ()
+    #: Frozen dataclass of ``spec`` fields: this behaviour's task parameters.
+    Params: ClassVar[type] = NoParams
+    #: Capability name → frozen dataclass of its table: what the robot must have.
+    capabilities: ClassVar[dict[str, type]] = {}
 
     robot: RobotHandle
+    #: The active task's typed parameters (set by ``start``).
+    params: Any
 
     def setup(self, robot: RobotHandle) -> None:
         """Keep the robot handle; called once before any other method."""
@@ -159,7 +175,12 @@ class Behavior:
     def start(self, task: TaskSpec, progress: float) -> None:
         """Begin (or resume, at ``progress``) work on ``task``."""
         self.task = task
+        self.params = task.params
         self.progress = progress
+
+    def capability(self, name: str) -> Any:
+        """This robot's capability ``name``, typed by the dataclass in ``capabilities``."""
+        return self.robot.mission.capabilities[self.robot.id][name]
 
     def step(self, dt: float) -> StepResult:
         """Advance by ``dt`` seconds of simulated time."""

@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from cams.config.mission import AllianceParams, Mission
+from cams.config.params import task_points, task_sources
 from cams.team.alliance import Alliance, AllianceEvent, TeammateActivity
 
 
@@ -100,8 +101,10 @@ class TeamSim:
         """The mission's robots and tasks, each task's duration from :func:`nominal_duration`."""
         sets = {r.id: Alliance.from_mission(mission, r.id).sets for r in mission.robots}
         tasks = [
-            SimTask(t.id, nominal_duration(mission, t.id), tuple(t.depends_on), t.source)
+            # SimTask follows one source: the first parameter of kind source
+            SimTask(t.id, nominal_duration(mission, t.id), tuple(t.depends_on), source)
             for t in mission.tasks
+            for source in [(task_sources(t) or [None])[0]]
         ]
         return cls(
             sets, tasks, tick=mission.file.mission.tick, fail_at=fail_at, liveliness=liveliness
@@ -162,13 +165,14 @@ def nominal_duration(mission: Mission, task_id: str) -> float:
     """A rough time for one robot to do a task, for engine-only runs.
 
     The task's ``work`` (seconds of work for excavate and haul) plus the
-    distance of its points, site, goal and dump from the centroid of the robot
-    starts, walked at the slowest robot's top speed.
+    distance of its site, goal and parameters of kind point (a haul's dump, a
+    survey's points) from the centroid of the robot starts, walked at the
+    slowest robot's top speed.
     """
     task = next(t for t in mission.tasks if t.id == task_id)
     starts = [r.start[:2] for r in mission.robots]
     here = (sum(p[0] for p in starts) / len(starts), sum(p[1] for p in starts) / len(starts))
-    stops = list(task.points or []) + [p[:2] for p in (task.site, task.goal, task.dump) if p]
+    stops = [p[:2] for _, p in task_points(task)]
     length = 0.0
     for stop in stops:
         length += math.dist(here, stop)

@@ -12,12 +12,11 @@ mission.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 from scipy import ndimage
 
 from cams.config.mission import Mission
+from cams.config.params import task_points
 from cams.config.schema import Problems
 from cams.world.site import SiteMaps, site_maps
 from cams.world.terrain import terrain_from_mission
@@ -54,7 +53,7 @@ def check_feasible(mission: Mission) -> None:
     for i, task in enumerate(mission.tasks):
         capable = [r for r in mission.robots if task.behavior in r.behaviors]
         models = sorted({r.model for r in capable})
-        for key, point in _task_points(task):
+        for key, point in task_points(task):
             reasons = [_forbidden(sites[m], point) for m in models]
             if models and all(reasons):
                 problems.add(
@@ -77,7 +76,7 @@ def check_feasible(mission: Mission) -> None:
             f"{t.id} ({key})"
             for t in mission.tasks
             if t.behavior in robot.behaviors
-            for key, p in _task_points(t)  # forbidden points are reported above
+            for key, p in task_points(t)  # forbidden points are reported above
             if home and region(robot.model, p) not in (home, 0)
         ]
         if cut_off:
@@ -87,15 +86,6 @@ def check_feasible(mission: Mission) -> None:
                 f"{robot.model}: cannot reach {', '.join(cut_off)}",
             )
     problems.raise_if_any()
-
-
-def _task_points(task) -> Iterator[tuple[str, tuple[float, ...]]]:
-    for key in ("site", "goal", "dump"):
-        point = getattr(task, key)
-        if point is not None:
-            yield key, point
-    for j, point in enumerate(task.points or []):
-        yield f"points[{j}]", point
 
 
 def _forbidden(site: SiteMaps, point: tuple[float, ...]) -> str:
