@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import mission, tools
+from cams.cli import mission, plugins, tools
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -48,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     mission.add_robot(sub)
     mission.add_replay(sub)
     mission.add_report(sub)
+    plugins.add_behaviors(sub)
+    plugins.add_new_behavior(sub)
     return parser
 
 

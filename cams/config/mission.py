@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 
 from cams.config.params import capabilities_of, load_capabilities
+from cams.config.registry import behavior_classes
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
 from cams.config.schema import Problems, ValidationError, load, load_field, read_toml, spec
 from cams.config.tasks import (
     TaskSpec,
-    behavior_classes,
     check_tasks,
     check_unique,
     lift_misplaced_params,

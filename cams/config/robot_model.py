@@ -1,9 +1,10 @@
 """Robot descriptions (``robots/<model>.toml``): geometry, limits, sensors, gains.
 
-A description says what a robot *is* (including its ``[capabilities]``, the
-tools a behaviour may need: ``bucket = { capacity = 10 }``, ``drill = {}``); a mission says where it starts and what
-it may do. Descriptions are looked up by model name along a search path, so a
-user can add models without touching the installed package:
+A description says what a robot *is*, including its ``[capabilities]`` (the
+tools a behaviour may need: ``bucket = { capacity = 10 }``, ``drill = {}``); a
+mission says where it starts and what it may do. Descriptions are looked up by
+model name along a search path, so a user can add models without touching the
+installed package:
 
 1. the directories in ``CAMS_ROBOT_PATH`` (``os.pathsep``-separated);
 2. ``robots/`` beside the mission's folder (``missions/x.toml`` → ``robots/``);

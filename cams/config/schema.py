@@ -245,8 +245,9 @@ def _type_name(tp: Any) -> str:
         return "a boolean"
     if origin in (list, tuple):
         args = [a for a in typing.get_args(tp) if a is not Ellipsis]
-        inner = _type_name(args[0]) if args else "values"
-        return f"an array of {inner.removeprefix('a ').removeprefix('an ')}s"
+        inner = _type_name(args[0]).removeprefix("a ").removeprefix("an ") if args else "value"
+        head, _, rest = inner.partition(" of ")
+        return f"an array of {head}s" + (f" of {rest}" if rest else "")
     if origin is dict:
         return "a table"
     if origin in (typing.Union, types.UnionType):

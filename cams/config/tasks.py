@@ -21,7 +21,6 @@ from cams.config.params import (
     params_of,
     task_points,
 )
-from cams.config.registry import installed_behaviors, load_behavior
 from cams.config.schema import Problems, load, spec
 
 Extent = tuple[float, float, float, float]
@@ -38,17 +37,6 @@ class TaskSpec:
     work: float = spec(1.0, min=0.0, doc="amount of work, behaviour's units")
     depends_on: list[str] = spec(factory=list)
     params: Any = spec(factory=dict, doc="the behaviour's own parameters ([tasks.params])")
-
-
-def behavior_classes() -> dict[str, type | str]:
-    """Every installed behaviour: its class, or why it cannot be loaded (a one-line reason)."""
-    classes: dict[str, type | str] = {}
-    for name in sorted(installed_behaviors()):
-        try:
-            classes[name] = load_behavior(name)
-        except Exception as exc:  # a broken plug-in is a problem to report, not a crash
-            classes[name] = f"{type(exc).__name__}: {exc}"
-    return classes
 
 
 def lift_misplaced_params(tables: Any, classes: dict[str, type | str], problems: Problems) -> Any:
