@@ -1,12 +1,17 @@
 """Shared fixtures: a test behaviour installed as a real third-party plug-in, tiny missions,
 and `cams run` as a supervised child process."""
 
+import contextlib
+import importlib
+import importlib.util
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import textwrap
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -33,6 +38,48 @@ class Dwell(Behavior):
         return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING,
                           self.progress)
 '''
+
+
+def _builds_offline():
+    """Whether this interpreter's own setuptools can build a wheel (>= 70.1, or with wheel)."""
+    try:
+        version = metadata.version("setuptools")
+    except metadata.PackageNotFoundError:
+        return False
+    major, minor = (int(v) for v in version.split(".")[:2])
+    return (major, minor) >= (70, 1) or importlib.util.find_spec("wheel") is not None
+
+
+def pip(*args):
+    """``pip`` of the interpreter running the tests."""
+    return subprocess.run(
+        [sys.executable, "-m", "pip", *args], capture_output=True, text=True, check=False
+    )
+
+
+@contextlib.contextmanager
+def pip_installed(src: Path, dist: str, module: str, work: Path):
+    """Install the package at ``src`` (copied to ``work``) here; uninstall it after."""
+    copy = shutil.copytree(src, work)  # keep build litter out of the tree
+    # build with the interpreter's own setuptools when it can, else pip fetches a build backend
+    isolation = ["--no-build-isolation"] if _builds_offline() else []
+    try:
+        done = pip("install", "--quiet", "--no-deps", *isolation, str(copy))
+        assert done.returncode == 0, done.stderr
+        importlib.invalidate_caches()
+        yield copy
+    finally:
+        pip("uninstall", "--yes", "--quiet", dist)
+        sys.modules.pop(module, None)
+        importlib.invalidate_caches()
+
+
+@pytest.fixture(scope="module")
+def beacon_plugin(tmp_path_factory):
+    """Install tests/plugin (cams-beacon: parameters and a radio capability); remove it after."""
+    work = tmp_path_factory.mktemp("beacon") / "pkg"
+    with pip_installed(ROOT / "tests" / "plugin", "cams-beacon", "cams_beacon", work):
+        yield
 
 
 @pytest.fixture(scope="session")

@@ -1,11 +1,6 @@
 """The behaviour registry: shipped missions validate, and a real third-party plug-in installs."""
 
-import importlib
-import importlib.util
-import shutil
-import subprocess
 import sys
-from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -17,7 +12,7 @@ from cams.config.schema import ValidationError
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = Path(__file__).resolve().parent / "plugin"
-MISSION = PLUGIN / "beacon-mission.toml"
+MISSION = PLUGIN / "missions" / "beacon.toml"
 
 
 def test_shipped_missions_validate(capsys):
@@ -42,50 +37,22 @@ def test_a_task_missing_what_its_behaviour_requires_is_reported(tmp_path):
     assert [p for p in problems if ": tasks[2].params.dump: missing required key" in p], problems
 
 
-def _builds_offline():
-    """Whether this interpreter's own setuptools can build a wheel (>= 70.1, or with wheel)."""
-    try:
-        version = metadata.version("setuptools")
-    except metadata.PackageNotFoundError:
-        return False
-    major, minor = (int(v) for v in version.split(".")[:2])
-    return (major, minor) >= (70, 1) or importlib.util.find_spec("wheel") is not None
-
-
-def _pip(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "pip", *args], capture_output=True, text=True, check=False
-    )
-
-
-@pytest.fixture
-def beacon_plugin(tmp_path):
-    """Install tests/plugin (cams-beacon) into the interpreter running the tests; remove it."""
-    src = shutil.copytree(PLUGIN, tmp_path / "plugin")  # keep build litter out of the tree
-    # build with the interpreter's own setuptools when it can, else pip fetches a build backend
-    isolation = ["--no-build-isolation"] if _builds_offline() else []
-    done = _pip("install", "--quiet", "--no-deps", *isolation, str(src))
-    try:
-        assert done.returncode == 0, done.stderr
-        importlib.invalidate_caches()
-        yield
-    finally:
-        _pip("uninstall", "--yes", "--quiet", "cams-beacon")
-        sys.modules.pop("cams_beacon", None)
-        importlib.invalidate_caches()
-
-
 class _Standing:
     """Just enough of a RobotHandle for a behaviour that never moves."""
 
-    def __init__(self):
+    def __init__(self, mission, robot_id):
+        self.mission, self.id = mission, robot_id
         self.wheels = None
+        self.events = []
 
     def drive(self, wheel_left, wheel_right):
         self.wheels = (wheel_left, wheel_right)
 
     def task_progress(self, task_id):
         return 0.0
+
+    def emit(self, kind, **fields):
+        self.events.append((kind, fields))
 
 
 def test_third_party_plugin_registers_validates_and_runs(beacon_plugin):
@@ -95,7 +62,7 @@ def test_third_party_plugin_registers_validates_and_runs(beacon_plugin):
     assert issubclass(cls, Behavior) and cls.__module__ == "cams_beacon"
     assert Path(sys.modules["cams_beacon"].__file__).resolve().parent != PLUGIN / "cams_beacon"
     behavior = cls()
-    robot = _Standing()
+    robot = _Standing(mission, "scout1")
     behavior.setup(robot)
     task = mission.tasks[0]
     assert behavior.applicable(task)
@@ -103,6 +70,9 @@ def test_third_party_plugin_registers_validates_and_runs(beacon_plugin):
     results = [behavior.step(0.5) for _ in range(6)]
     assert [r.status for r in results] == [Status.RUNNING] * 5 + [Status.SUCCESS]
     assert results[2].progress == pytest.approx(0.5) and robot.wheels == (0.0, 0.0)
+    (kind, fields), *_ = robot.events
+    assert kind == "beacon_deployed" and fields["params"] == "BeaconParams"
+    assert (fields["channel"], fields["label"], fields["range"]) == (7, "beacon", 40.0 * 0.25)
 
 
 def test_without_the_plugin_the_mission_fails_listing_installed_behaviours():
