@@ -337,3 +337,24 @@ def test_site_prep_mission_meets_its_brief():
     assert len(mission.tasks) >= 6 and any(t.depends_on for t in mission.tasks)
     assert mission.file.prohibited and mission.file.hidden_obstacles
     assert min(mission.file.terrain.size) >= 512
+
+
+def test_old_task_keys_say_how_to_write_them_now(tmp_path):
+    # before plug-ins owned their parameters, points, dump and source were task keys
+    old = BASE.replace("params = { points = [[5.0, 5.0], [20.0, 15.0]] }", "points = [[5.0, 5.0]]")
+    old = old.replace('site = [25.0, 15.0]\n\n[tasks.params]\nsource = "dig"', 'source = "dig"')
+    old = old.replace('source = "dig"\n', 'source = "dig"\nsite = [25.0, 15.0]\n')
+    problems = problems_of(tmp_path, old)
+    for where, key, behavior in [
+        ("tasks[0].points", "points", "survey"),
+        ("tasks[2].source", "source", "haul"),
+        ("tasks[2].dump", "dump", "haul"),
+    ]:
+        assert_problem(
+            problems,
+            where,
+            f"{key!r} is a parameter of behaviour {behavior!r}",
+            f"params = {{ {key} = ... }}",
+            "[tasks.params]",
+        )
+    assert len(problems) == 6, problems  # the other three: then missing from params
