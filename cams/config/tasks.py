@@ -50,7 +50,7 @@ def lift_misplaced_params(tables: Any, classes: dict[str, type | str], problems:
     core = {f.name for f in dataclasses.fields(TaskSpec)}
     out = []
     for i, table in enumerate(tables):
-        cls = classes.get(table.get("behavior")) if isinstance(table, dict) else None
+        cls = classes.get(str(table.get("behavior"))) if isinstance(table, dict) else None
         if not isinstance(cls, type):
             out.append(table)
             continue

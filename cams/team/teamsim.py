@@ -100,12 +100,13 @@ class TeamSim:
     ) -> TeamSim:
         """The mission's robots and tasks, each task's duration from :func:`nominal_duration`."""
         sets = {r.id: Alliance.from_mission(mission, r.id).sets for r in mission.robots}
-        tasks = [
-            # SimTask follows one source: the first parameter of kind source
-            SimTask(t.id, nominal_duration(mission, t.id), tuple(t.depends_on), source)
-            for t in mission.tasks
-            for source in [(task_sources(t) or [None])[0]]
-        ]
+        tasks = []
+        for t in mission.tasks:
+            sources = task_sources(t)  # SimTask follows one: the first parameter of kind source
+            duration = nominal_duration(mission, t.id)
+            tasks.append(
+                SimTask(t.id, duration, tuple(t.depends_on), sources[0] if sources else None)
+            )
         return cls(
             sets, tasks, tick=mission.file.mission.tick, fail_at=fail_at, liveliness=liveliness
         )
