@@ -23,7 +23,7 @@ import numpy as np
 from cams.config.params import capabilities_of, load_capabilities
 from cams.config.registry import behavior_classes
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
-from cams.config.schema import Problems, ValidationError, load, load_field, read_toml, spec
+from cams.config.schema import Bounds, Problems, ValidationError, load, load_field, read_toml, spec
 from cams.config.tasks import (
     TaskSpec,
     check_tasks,
@@ -36,8 +36,8 @@ from cams.config.tasks import (
 __all__ = ["Mission", "MissionFile", "RobotSpec", "TaskSpec", "load_mission"]
 
 NAME = r"[A-Za-z0-9_-]+"  # ids become zenoh key-expression chunks
-POSITIVE = {"min": 0.0, "min_exclusive": True}
-NON_NEGATIVE = {"min": 0.0}
+POSITIVE: Bounds = {"min": 0.0, "min_exclusive": True}
+NON_NEGATIVE: Bounds = {"min": 0.0}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -202,10 +202,10 @@ def load_mission(path: str | Path) -> Mission:
     path = Path(path)
     problems = Problems(path)
     table = read_toml(path, problems)
-    if table is None:
-        problems.raise_if_any()
+    if table is None:  # read_toml recorded why
+        raise ValidationError(problems.lines)
     classes = behavior_classes()
-    if isinstance(table, dict) and "tasks" in table:
+    if "tasks" in table:
         table = {**table, "tasks": lift_misplaced_params(table["tasks"], classes, problems)}
     sections = _load_sections(table, problems)
     terrain, robots, tasks = sections.get("terrain"), sections.get("robots"), sections.get("tasks")

@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from cams.config.data import shipped
-from cams.config.schema import Problems, load, read_toml, spec
+from cams.config.schema import Bounds, Problems, load, read_toml, spec
 
-POSITIVE = {"min": 0.0, "min_exclusive": True}
+POSITIVE: Bounds = {"min": 0.0, "min_exclusive": True}
 
 
 @dataclass(frozen=True, kw_only=True)
