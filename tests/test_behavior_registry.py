@@ -37,6 +37,18 @@ def test_a_task_missing_what_its_behaviour_requires_is_reported(tmp_path):
     assert [p for p in problems if ": tasks[2].params.dump: missing required key" in p], problems
 
 
+# before the module-scoped beacon_plugin fixture installs it
+def test_without_the_plugin_the_mission_fails_listing_installed_behaviours():
+    if "deploy_beacon" in installed_behaviors():
+        pytest.skip("cams-beacon is installed in this environment")
+    with pytest.raises(ValidationError) as err:
+        load_mission(MISSION)
+    problems = [p for p in err.value.problems if "unknown behaviour 'deploy_beacon'" in p]
+    assert problems and "installed: excavate, haul, path_planner" in problems[0]
+    with pytest.raises(UnknownBehavior, match="deploy_beacon"):
+        load_behavior("deploy_beacon")
+
+
 class _Standing:
     """Just enough of a RobotHandle for a behaviour that never moves."""
 
@@ -73,14 +85,3 @@ def test_third_party_plugin_registers_validates_and_runs(beacon_plugin):
     (kind, fields), *_ = robot.events
     assert kind == "beacon_deployed" and fields["params"] == "BeaconParams"
     assert (fields["channel"], fields["label"], fields["range"]) == (7, "beacon", 40.0 * 0.25)
-
-
-def test_without_the_plugin_the_mission_fails_listing_installed_behaviours():
-    if "deploy_beacon" in installed_behaviors():
-        pytest.skip("cams-beacon is installed in this environment")
-    with pytest.raises(ValidationError) as err:
-        load_mission(MISSION)
-    problems = [p for p in err.value.problems if "unknown behaviour 'deploy_beacon'" in p]
-    assert problems and "installed: excavate, haul, path_planner" in problems[0]
-    with pytest.raises(UnknownBehavior, match="deploy_beacon"):
-        load_behavior("deploy_beacon")
