@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import foxglove, mission, tools
+from cams.cli import foxglove, mission, plugins, tools
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -52,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     mission.add_report(sub)
     foxglove.add_export(sub)
     foxglove.add_foxglove(sub)
+    plugins.add_behaviors(sub)
+    plugins.add_new_behavior(sub)
     return parser
 
 

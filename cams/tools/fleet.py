@@ -75,7 +75,13 @@ def fleet_mission(robots: int, *, seed: int = 1, time_limit: float = 900.0) -> s
         y0 = 4.0 + (k // side) * PLOT
         survey, dig_a, dig_b = f"survey-{k}", f"dig-{k}a", f"dig-{k}b"
         pts = [[x0 + 4.0, y0 + 16.0], [x0 + 16.0, y0 + 16.0], [x0 + 16.0, y0 + 8.0]]
-        out += ["[[tasks]]", f'id = "{survey}"', 'behavior = "survey"', f"points = {pts}", ""]
+        out += [
+            "[[tasks]]",
+            f'id = "{survey}"',
+            'behavior = "survey"',
+            f"params = {{ points = {pts} }}",
+            "",
+        ]
         for tid, site in ((dig_a, (x0 + 18.0, y0 + 3.0)), (dig_b, (x0 + 10.0, y0 + 12.0))):
             out += [
                 "[[tasks]]",
@@ -90,10 +96,9 @@ def fleet_mission(robots: int, *, seed: int = 1, time_limit: float = 900.0) -> s
             "[[tasks]]",
             f'id = "haul-{k}"',
             'behavior = "haul"',
-            f'source = "{dig_a}"',
             f"site = [{x0 + 18.0:g}, {y0 + 3.0:g}]",
-            f"dump = [{x0 + 8.0:g}, {y0 + 5.0:g}]",
             "work = 10.0",
+            f'params = {{ source = "{dig_a}", dump = [{x0 + 8.0:g}, {y0 + 5.0:g}] }}',
             "",
         ]
     return "\n".join(out)
