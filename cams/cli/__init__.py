@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import mission, tools
+from cams.cli import mission, secure, tools
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     mission.add_robot(sub)
     mission.add_replay(sub)
     mission.add_report(sub)
+    secure.add_secure(sub)
     return parser
 
 

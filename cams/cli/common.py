@@ -11,6 +11,7 @@ from pathlib import Path
 from cams.config.mission import Mission, load_mission
 from cams.config.schema import ValidationError
 from cams.net.bus import BusConfig
+from cams.net.credentials import SecurityError, open_dir
 
 EXIT_OK = 0
 EXIT_FAILED = 1  # the mission ran but did not succeed, or a runtime fault
@@ -115,32 +116,79 @@ def bus_options(p: argparse.ArgumentParser, mode: str) -> None:
         default=None,
         help="switch on zenoh multicast scouting (off unless asked)",
     )
+    zenoh_config_option(g)
+    g.add_argument(
+        "--secure",
+        type=Path,
+        metavar="DIR",
+        help="join with this process's credentials from DIR (cams secure init): "
+        "mutual TLS or user/password, and the mission's access-control list",
+    )
+
+
+def zenoh_config_option(g: argparse._ActionsContainer) -> None:
+    """``--zenoh-config FILE``."""
     g.add_argument(
         "--zenoh-config",
         type=Path,
         metavar="FILE",
-        help="a zenoh JSON5 configuration (TLS, authentication) to start from",
+        help="a zenoh JSON5 configuration (TLS, authentication, endpoints) to start from",
     )
 
 
-def bus_config(args: argparse.Namespace, mission: Mission, role: str) -> BusConfig:
-    """CLI endpoints, else the mission's ``[bus] control`` endpoint for this role."""
+def security_dir(args: argparse.Namespace, mission: Mission) -> Path | None:
+    """``--secure DIR``, else the mission's ``[bus] security`` (relative to the mission file)."""
+    if getattr(args, "secure", None):
+        return Path(args.secure)
+    if mission.file.bus.security:
+        return mission.path.parent / mission.file.bus.security
+    return None
+
+
+def check_security(directory: Path, mission_id: str, identity: str, endpoints: list[str]) -> None:
+    """The directory is for this mission, holds ``identity``, and fits the endpoints.
+
+    Raises:
+        ValueError: it does not, said in one line.
+    """
+    try:
+        sec = open_dir(directory, mission_id)
+        sec.identity(identity)
+    except SecurityError as exc:
+        raise ValueError(str(exc)) from None
+    plain = [ep for ep in endpoints if not ep.startswith("tls/")]
+    if sec.auth == "mtls" and plain:
+        raise ValueError(f"{directory}: mutual TLS needs tls/ endpoints, found {', '.join(plain)}")
+
+
+def bus_config(
+    args: argparse.Namespace, mission: Mission, role: str, identity: str | None = None
+) -> BusConfig:
+    """CLI endpoints, else the mission's ``[bus] control``, else the config file's; security."""
     listen, connect = list(args.listen), list(args.connect)
     if not listen and not connect and mission.file.bus.control:
         (listen if role == "control" else connect).append(mission.file.bus.control)
-    if not listen and not connect:
-        raise ValueError(
-            f"{role}: no zenoh endpoint: give --listen/--connect or set "
-            f"[bus] control in {mission.path}"
-        )
     multicast = mission.file.bus.multicast if args.multicast is None else args.multicast
-    return BusConfig(
+    security = security_dir(args, mission)
+    config = BusConfig(
         mode=args.mode,
         listen=tuple(listen),
         connect=tuple(connect),
         multicast=multicast,
         zenoh_config=args.zenoh_config,
+        security=security,
+        identity=(identity or role) if security else None,
+        connect_timeout=getattr(args, "join_timeout", None) if role == "robot" else None,
     )
+    endpoints = config.endpoints()
+    if not endpoints:
+        raise ValueError(
+            f"{role}: no zenoh endpoint: give --listen/--connect, set [bus] control in "
+            f"{mission.path} or endpoints in the --zenoh-config file"
+        )
+    if security is not None:
+        check_security(security, mission.id, config.identity or role, endpoints)
+    return config
 
 
 def setup_logging() -> None:

@@ -13,14 +13,17 @@ from cams.cli.common import (
     EXIT_OK,
     bus_config,
     bus_options,
+    check_security,
     command,
     load,
+    security_dir,
     setup_logging,
     speed,
     speed_options,
+    zenoh_config_option,
 )
 from cams.config.mission import Mission
-from cams.net.bus import BusConfig
+from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
 
 
@@ -78,14 +81,18 @@ def cmd_control(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     setup_logging()
     out = args.out or Path("runs") / f"{mission.id}-control"
-    result, reason = mission_control.main(
-        mission,
-        config,
-        out,
-        speed=args.speed,
-        ack_timeout=args.ack_timeout,
-        join_timeout=args.join_timeout,
-    )
+    try:
+        result, reason = mission_control.main(
+            mission,
+            config,
+            out,
+            speed=args.speed,
+            ack_timeout=args.ack_timeout,
+            join_timeout=args.join_timeout,
+        )
+    except BusRefused as exc:
+        print(f"cams control: {exc}", file=sys.stderr, flush=True)
+        return EXIT_FAILED
     if reason == mission_control.INTERRUPTED:
         return EXIT_INTERRUPTED
     return EXIT_OK if result == mission_control.SUCCEEDED else EXIT_FAILED
@@ -131,12 +138,16 @@ def cmd_robot(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     try:
         mission.robot(args.id)
-        config = bus_config(args, mission, "robot")
+        config = bus_config(args, mission, "robot", args.id)
     except (KeyError, ValueError) as exc:
         print(f"cams robot: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     setup_logging()
-    return EXIT_OK if robot_node.main(mission, args.id, config) else EXIT_FAILED
+    try:
+        return EXIT_OK if robot_node.main(mission, args.id, config) else EXIT_FAILED
+    except BusRefused as exc:
+        print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
+        return EXIT_FAILED
 
 
 def add_robot(sub: argparse._SubParsersAction) -> None:
@@ -150,6 +161,13 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--id", required=True, help="robot id from the mission")
+    p.add_argument(
+        "--join-timeout",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="wall seconds to reach mission control's endpoint before giving up, exit 1 (120)",
+    )
     bus_options(p, "client")
     p.set_defaults(handler=cmd_robot)
 
@@ -169,8 +187,25 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     run_dir = args.out or launch.default_run_dir(mission)
+    throwaway = args.secure == ""  # --secure without a directory
+    secure = None if throwaway else security_dir(args, mission)
+    try:
+        if args.zenoh_config is not None:
+            BusConfig(zenoh_config=args.zenoh_config).endpoints()  # a readable file
+        if secure is not None:
+            check_security(secure, mission.id, CONTROL_ID, [])
+    except ValueError as exc:
+        print(f"cams run: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     outcome = launch.run(
-        mission, speed=args.speed, run_dir=run_dir, faults=faults, quiet=args.quiet
+        mission,
+        speed=args.speed,
+        run_dir=run_dir,
+        faults=faults,
+        quiet=args.quiet,
+        secure=secure,
+        throwaway=throwaway,
+        zenoh_config=args.zenoh_config,
     )
     code = {"succeeded": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(outcome, EXIT_FAILED)
     if args.report:
@@ -210,6 +245,15 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--quiet", action="store_true", help="no live progress view while it runs")
+    p.add_argument(
+        "--secure",
+        nargs="?",
+        const="",
+        metavar="DIR",
+        help="mutual TLS and the access-control list with the credentials in DIR "
+        "(cams secure init); without DIR, throwaway ones made in the run directory",
+    )
+    zenoh_config_option(p)
     p.add_argument(
         "--report",
         action="store_true",
@@ -268,12 +312,20 @@ def cmd_replay(args: argparse.Namespace) -> int:
             connect=tuple(args.connect),
             multicast=bool(args.multicast),
             zenoh_config=args.zenoh_config,
+            security=args.secure,
+            identity=CONTROL_ID if args.secure else None,  # it stands in for the mission
         )
+        if args.secure:
+            check_security(args.secure, meta["mission"], CONTROL_ID, config.endpoints())
     except (OSError, ValueError, KeyError) as exc:
         print(f"cams replay: {args.dir}: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    with Bus(keys, config) as bus:
-        n = record.republish(args.dir, bus, args.speed or 1.0)
+    try:
+        with Bus(keys, config) as bus:
+            n = record.republish(args.dir, bus, args.speed or 1.0)
+    except BusRefused as exc:
+        print(f"cams replay: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     print(f"cams replay: republished {n} messages")
     return EXIT_OK
 

@@ -25,13 +25,17 @@ from typing import Any
 import zenoh
 
 from cams.net import messages
+from cams.net.access import zenoh_settings
+from cams.net.credentials import CONTROL_ID, OPERATOR_ID, open_dir
 from cams.net.messages import MalformedMessage, Message
+from cams.net.senders import SenderCheck
 
 log = logging.getLogger("cams.bus")
 
 MODES = ("peer", "client", "router")
 ROOT = "cams"
-CONTROL_ID = "control"  # mission control's id: alive/control and Control.sender
+ROBOT_KINDS = ("state", "activity", "plan", "event", "obstacles")  # robot/<id>/<kind>
+__all__ = ["CONTROL_ID", "OPERATOR_ID"]  # re-exported: the ids every process names
 #: Quality of service of every CAMS publisher (a raw peer in a benchmark uses the same);
 #: zenoh-python's own default reliability is best effort.
 PUBLISH_QOS: dict[str, Any] = {
@@ -77,13 +81,17 @@ class Keys:
         """``robot/<id>/event``: obstacle_seen, stop_inserted, replanned, startup, takeover."""
         return f"{self.prefix}/robot/{robot}/event"
 
-    def progress(self, task: str = "*") -> str:
-        """``task/<task-id>/progress``: progress 0..1 and who holds the task."""
-        return f"{self.prefix}/task/{task}/progress"
+    def progress(self, robot: str = "*", task: str = "*") -> str:
+        """``robot/<id>/progress/<task-id>``: progress 0..1 of a task, from its holder.
 
-    def obstacles(self) -> str:
-        """``map/obstacles``: obstacles any robot discovered."""
-        return f"{self.prefix}/map/obstacles"
+        Under the holder's own key space (schema 2) so that the access-control
+        list can let each robot write only its own.
+        """
+        return f"{self.prefix}/robot/{robot}/progress/{task}"
+
+    def obstacles(self, robot: str = "*") -> str:
+        """``robot/<id>/obstacles``: obstacles a robot discovered."""
+        return f"{self.prefix}/robot/{robot}/obstacles"
 
     def clock(self) -> str:
         """``clock``: simulated time ticks from mission control."""
@@ -105,12 +113,10 @@ class Keys:
         """
         rest = key[len(self.prefix) + 1 :].split("/") if key.startswith(self.prefix + "/") else []
         match rest:
-            case ["robot", ident, kind] if kind in ("state", "activity", "plan", "event"):
+            case ["robot", ident, kind] if kind in ROBOT_KINDS:
                 return kind, ident
-            case ["task", ident, "progress"]:
+            case ["robot", ident, "progress", _task]:
                 return "progress", ident
-            case ["map", "obstacles"]:
-                return "obstacles", None
             case ["clock"]:
                 return "clock", None
             case ["control", cmd]:
@@ -133,6 +139,9 @@ class BusConfig:
     connect: tuple[str, ...] = ()
     multicast: bool = False
     zenoh_config: Path | None = None  # a zenoh JSON5 file (TLS, auth), overlaid first
+    security: Path | None = None  # a `cams secure init` directory: who we are on the wire
+    identity: str | None = None  # whose credentials of ``security`` to use
+    connect_timeout: float | None = None  # seconds to reach a connect endpoint (None: forever)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -145,16 +154,60 @@ class BusConfig:
                 )
 
     def to_zenoh(self) -> zenoh.Config:
-        """The zenoh configuration: the file (if any), then mode, endpoints and scouting."""
+        """The zenoh configuration: the file (if any), security, then mode, endpoints, scouting.
+
+        Endpoints given here replace the file's; without any, the file's stay.
+
+        Raises:
+            SecurityError: the security directory is missing or lacks the identity.
+        """
         conf = zenoh.Config.from_file(str(self.zenoh_config)) if self.zenoh_config else None
         conf = conf or zenoh.Config()
+        if self.security is not None:
+            sec = open_dir(self.security)
+            robots = [i for i in sec.identities if i not in (CONTROL_ID, OPERATOR_ID)]
+            for key, value in zenoh_settings(sec, self.identity or "", robots).items():
+                conf.insert_json5(key, json.dumps(value))
         conf.insert_json5("mode", json.dumps(self.mode))
-        conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
-        conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        if self.listen or not self.zenoh_config:
+            conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        if self.connect or not self.zenoh_config:
+            conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast))
-        if self.connect:  # keep trying while the peer we connect to is starting
-            conf.insert_json5("connect/timeout_ms", "-1")
+        # keep trying while the peer we connect to is starting (up to connect_timeout)
+        wait = -1 if self.connect_timeout is None else round(1000 * self.connect_timeout)
+        conf.insert_json5("connect/timeout_ms", json.dumps(wait))
         return conf
+
+    def endpoints(self) -> list[str]:
+        """The endpoints this process will use: the command line's, else the file's."""
+        if self.listen or self.connect or self.zenoh_config is None:
+            return [*self.listen, *self.connect]
+        try:
+            conf, default = zenoh.Config.from_file(str(self.zenoh_config)), zenoh.Config()
+        except zenoh.ZError as exc:
+            raise ValueError(f"{self.zenoh_config}: not a zenoh configuration: {exc}") from None
+        found: list[str] = []
+        for way in ("listen", "connect"):
+            eps = conf.get_json(f"{way}/endpoints")
+            if eps != default.get_json(f"{way}/endpoints"):  # set in the file
+                eps = json.loads(eps)
+                found += eps.get(self.mode, []) if isinstance(eps, dict) else eps
+        return found
+
+
+class BusRefused(RuntimeError):
+    """Zenoh would not open the session: the router refused us, or nobody answered in time."""
+
+    def __init__(self, config: BusConfig, exc: Exception):
+        who = f" as {config.identity!r}" if config.identity else ""
+        eps = ", ".join(config.endpoints()) or "no endpoint"
+        within = f" within {config.connect_timeout:g} s" if config.connect_timeout else ""
+        detail = str(exc).split(" at /")[0].strip()
+        super().__init__(
+            f"could not join {eps}{who}{within}: refused (credentials) or nobody listening: "
+            f"{detail}"
+        )
 
 
 @dataclass(slots=True)
@@ -176,20 +229,29 @@ class Counters:
     sent: int = 0
     received: int = 0
     dropped_malformed: int = 0
-    warned: set[str] = field(default_factory=set)
+    dropped_unauthorized: int = 0  # well-formed, but the sender may not say it
+    warned: set[tuple[str, str]] = field(default_factory=set)
 
 
 class Bus:
-    """One zenoh session with CAMS keys, an inbound queue and message counters."""
+    """One zenoh session with CAMS keys, an inbound queue and message counters.
 
-    def __init__(self, keys: Keys, config: BusConfig):
+    With ``senders``, every decoded message must pass :class:`SenderCheck`;
+    what fails is dropped and counted as unauthorized.
+    """
+
+    def __init__(self, keys: Keys, config: BusConfig, senders: SenderCheck | None = None):
         self.keys = keys
         self.config = config
+        self.senders = senders
         self.counters = Counters()
         self._queue: queue.SimpleQueue[tuple[str, bytes | None, float, bool | None]] = (
             queue.SimpleQueue()
         )
-        self._session = zenoh.open(config.to_zenoh())
+        try:
+            self._session = zenoh.open(config.to_zenoh())
+        except zenoh.ZError as exc:
+            raise BusRefused(config, exc) from None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._declared: list[Any] = []
         self._kinds: dict[str, tuple[str, str | None, Callable[[bytes], Message]]] = {}
@@ -257,10 +319,15 @@ class Bus:
             return Inbound(key, kind, ident, None, received, alive)
         self.counters.received += 1
         try:
-            return Inbound(key, kind, ident, decode(payload), received)
+            message = decode(payload)
         except MalformedMessage as exc:
             self._drop(key, str(exc))
             return None
+        why = self.senders and self.senders.refusal(key, kind, ident, message)
+        if why:
+            self.refuse(key, why)
+            return None
+        return Inbound(key, kind, ident, message, received)
 
     def _classify(self, key: str) -> tuple[str, str | None, Callable[[bytes], Message]] | None:
         """Memoise a key's kind, id and decoder; a foreign key is dropped (None)."""
@@ -303,10 +370,19 @@ class Bus:
 
     def _drop(self, key: str, why: str) -> None:
         self.counters.dropped_malformed += 1
-        if key not in self.counters.warned:  # once per sender key, never a flood
-            self.counters.warned.add(key)
+        self._warn_once(key, "a malformed", why)
+
+    def refuse(self, key: str, why: str) -> None:
+        """Drop a message its sender may not send: count it, log once per key."""
+        self.counters.dropped_unauthorized += 1
+        self._warn_once(key, "an unauthorized", why)
+
+    def _warn_once(self, key: str, what: str, why: str) -> None:
+        if (what, key) not in self.counters.warned:  # once per sender key, never a flood
+            self.counters.warned.add((what, key))
             log.warning(
-                "dropped a malformed message on %s: %s (further drops there are only counted)",
+                "dropped %s message on %s: %s (further drops there are only counted)",
+                what,
                 key,
                 why,
             )

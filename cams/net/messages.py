@@ -25,7 +25,7 @@ from typing import Annotated, Any, ClassVar
 import msgspec
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: progress and obstacles under robot/<id>/; State.refused
 VERSION_KEY = "schema"
 
 #: A float field: integers widen to it; nan and ±inf fail the bounds.
@@ -89,6 +89,7 @@ class State(Message):
     sent: int  # this process's bus counters
     received: int
     dropped: int
+    refused: int  # messages dropped because their sender may not say them
 
 
 class Activity(Message):

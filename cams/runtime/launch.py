@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from cams.config.mission import Mission
-from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, Keys, free_endpoint
+from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock
 from cams.net.record import SUMMARY, read_meta
 from cams.runtime.faults import Fault
@@ -101,17 +102,29 @@ def run(
     faults: Sequence[Fault] = (),
     extra_env: dict[str, str] | None = None,
     quiet: bool = False,
+    secure: Path | None = None,
+    throwaway: bool = False,
+    zenoh_config: Path | None = None,
 ) -> str:
     """Run ``mission`` with one process per robot and print the summary.
 
     Returns ``"succeeded"``, ``"failed"`` (mission failed or timed out, or control
     faulted) or ``"interrupted"`` (Ctrl-C or SIGTERM to the launcher). Unless
     ``quiet``, a :class:`cams.runtime.live.LiveView` shows progress while it runs.
+    With ``secure`` (a ``cams secure init`` directory), or ``throwaway`` credentials
+    made in ``run_dir/security``, every process joins with its own identity;
+    ``zenoh_config`` is every process's base zenoh configuration.
     """
     for f in faults:
         mission.robot(f.robot)  # KeyError names an unknown robot before anything starts
     run_dir.mkdir(parents=True, exist_ok=True)
-    endpoint = free_endpoint()
+    if throwaway:
+        ids = [r.id for r in mission.robots] + [CONTROL_ID, OPERATOR_ID]
+        secure = issue(run_dir / "security", mission.id, ids).root
+    mtls = secure is not None and open_dir(secure).auth == "mtls"
+    endpoint = free_endpoint().replace("tcp/", "tls/" if mtls else "tcp/")
+    common = ["--secure", str(secure)] if secure is not None else []
+    common += ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
     env = {**os.environ, **(extra_env or {})}
     team = Team(run_dir)
     interrupted = False
@@ -137,22 +150,35 @@ def run(
                 "--out",
                 str(run_dir),
                 *speed_args,
+                *common,
             ],
             env,
         )
         for r in mission.robots:
             team.spawn(
-                r.id, ["robot", "--mission", mission_file, "--id", r.id, "--connect", endpoint], env
+                r.id,
+                ["robot", "--mission", mission_file, "--id", r.id, "--connect", endpoint, *common],
+                env,
             )
         print(
             f"cams run: {mission.id}: control and {len(mission.robots)} robot(s) on "
-            f"{endpoint}; recording to {run_dir}",
+            f"{endpoint}; recording to {run_dir}"
+            + (f"; identities from {secure}" if secure is not None else ""),
             flush=True,
         )
         pending = sorted(faults, key=lambda f: f.at)
         view = None if quiet else LiveView(mission)
         if pending or view is not None:
-            bus = Bus(Keys(mission.id), BusConfig(mode="client", connect=(endpoint,)))
+            bus = Bus(
+                Keys(mission.id),
+                BusConfig(
+                    mode="client",
+                    connect=(endpoint,),
+                    zenoh_config=zenoh_config,
+                    security=secure,
+                    identity=OPERATOR_ID if secure is not None else None,
+                ),
+            )
             if pending:
                 bus.subscribe(bus.keys.clock())
             if view is not None:
@@ -253,7 +279,8 @@ def report(run_dir: Path, wall: float) -> str:
     m = s["messages"]
     lines.append(
         f"  messages: {m['sent']} sent, {m['received']} received, "
-        f"{m['dropped_malformed']} malformed dropped"
+        f"{m['dropped_malformed']} malformed dropped, "
+        f"{m.get('dropped_unauthorized', 0)} unauthorized dropped"
     )
     lines.append(f"  run directory: {run_dir}")
     return "\n".join(lines)

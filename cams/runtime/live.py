@@ -91,7 +91,7 @@ class LiveView:
         k = bus.keys
         keys = [("state", k.state(r)) for r in self.robots]
         keys += [("activity", k.activity(r)) for r in self.robots]
-        keys += [("progress", k.progress(t)) for t in self.tasks]
+        keys += [("progress", k.progress("*", t)) for t in self.tasks]
         for kind, key in keys:
             ring = zenoh.handlers.RingChannel(1)
             self._newest.append((kind, bus.session.declare_subscriber(key, ring)))

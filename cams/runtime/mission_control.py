@@ -24,6 +24,7 @@ from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Keys
 from cams.net.messages import Clock, Control
 from cams.net.record import Recorder, write_summary
+from cams.net.senders import SenderCheck
 from cams.runtime.ledger import RobotEntry, TaskLedger
 
 log = logging.getLogger("cams.control")
@@ -96,8 +97,10 @@ class MissionControl:
                     log.warning("robot %s lost at t=%.2f s", robot.id, self.t)
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
-        elif inbound.kind == "progress":
-            self.ledger.update(msg)
+        elif inbound.kind in ("activity", "progress"):
+            why = self.ledger.take(msg)
+            if why:
+                self.bus.refuse(inbound.key, why)
         elif inbound.kind == "event":
             log.info(
                 "t=%.2f %s: %s %s %s", msg.t, msg.robot, msg.event, msg.task or "", msg.detail or ""
@@ -195,23 +198,31 @@ class MissionControl:
 
     def summary(self, result: str) -> dict[str, Any]:
         """summary.json: mission, result, sim_time, tasks, robots, messages."""
-        sent, received, dropped = (
-            self.bus.counters.sent,
-            self.bus.counters.received,
-            self.bus.counters.dropped_malformed,
+        c = self.bus.counters
+        sent, received, dropped, refused = (
+            c.sent,
+            c.received,
+            c.dropped_malformed,
+            c.dropped_unauthorized,
         )
         for r in self.robots.values():
             if r.last is not None:
                 sent += r.last.sent
                 received += r.last.received
                 dropped += r.last.dropped
+                refused += r.last.refused
         return {
             "mission": self.mission.id,
             "result": result,
             "sim_time": round(self.t, 9),
             "tasks": self.ledger.summary(),
             "robots": [r.summary() for r in self.robots.values()],
-            "messages": {"sent": sent, "received": received, "dropped_malformed": dropped},
+            "messages": {
+                "sent": sent,
+                "received": received,
+                "dropped_malformed": dropped,
+                "dropped_unauthorized": refused,
+            },
         }
 
 
@@ -225,7 +236,7 @@ def main(
     join_timeout: float = 60.0,
 ) -> tuple[str, str]:
     """``cams control``: open the bus, run the mission; (result, reason)."""
-    with Bus(Keys(mission.id), config) as bus:
+    with Bus(Keys(mission.id), config, SenderCheck(r.id for r in mission.robots)) as bus:
         control = MissionControl(
             mission, bus, run_dir, speed=speed, ack_timeout=ack_timeout, join_timeout=join_timeout
         )

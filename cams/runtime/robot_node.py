@@ -12,7 +12,7 @@ of ``dt`` simulated seconds) it:
    recorded progress);
 3. sub-steps the active behaviour (PP: navigator → wheel speeds) and the
    simulated body at the model's control rate inside the quantum;
-4. senses hidden obstacles near the true pose and shares them (``map/obstacles``);
+4. senses hidden obstacles near the true pose and shares them (``robot/<id>/obstacles``);
 5. publishes events, ``activity`` (when ALLIANCE's rate rho says so),
    ``progress``, and last ``state``, which acknowledges the tick — one bus round
    trip per quantum.
@@ -41,7 +41,9 @@ from cams.motion.navigation import Navigator
 from cams.motion.segments import COLUMNS
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
+from cams.net.senders import SenderCheck
 from cams.runtime.inbox import TeamInbox
+from cams.runtime.ledger import Holders
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
 from cams.world.sensing import RangeSensor
@@ -112,6 +114,9 @@ class RobotNode:
         self.control_seen = False
         self.team_sent = 0  # own activity, progress and obstacles messages
         self.inbox = TeamInbox(robot_id)
+        self.holders = Holders(mission)  # a teammate's progress counts only from the holder
+        self._finished: list[tuple[str, float]] = []  # ended tasks: progress after the activity
+        self.last_tick = 0
 
     # -- RobotHandle -------------------------------------------------------------------
     @property
@@ -191,6 +196,7 @@ class RobotNode:
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
         elif isinstance(msg, Activity) and msg.robot != self._id:
+            self.holders.hear(msg)
             self.alliance.hear(
                 TeammateActivity(
                     msg.robot,
@@ -201,6 +207,9 @@ class RobotNode:
                 )
             )
         elif isinstance(msg, Progress) and msg.robot != self._id:
+            if why := self.holders.refusal(msg):
+                self.bus.refuse(inbound.key, why)
+                return
             self.alliance.record_progress(msg.task, min(max(msg.progress, 0.0), 1.0))
             if msg.done:
                 self.done.add(msg.task)
@@ -286,7 +295,7 @@ class RobotNode:
         else:
             self.failed.add(task)
             self.emit("fault", task=task, reason="behaviour failed")
-        self._send_progress(task, self._time + h)  # as of the end of this control step
+        self._finished.append((task, self._time + h))  # sent after this tick's activity
         self.active = None
         self.drive(0.0, 0.0)
 
@@ -298,7 +307,8 @@ class RobotNode:
         x, y, _ = self.body.pose
         self.emit("obstacle_seen", cells=len(cells), at=[x, y], clearance=self.clearance(x, y))
         self._team_put(
-            self.keys.obstacles(), Obstacles(robot=self._id, t=self._time, cells=cells.tolist())
+            self.keys.obstacles(self._id),
+            Obstacles(robot=self._id, t=self._time, cells=cells.tolist()),
         )
         self._learn(cells)
 
@@ -346,7 +356,7 @@ class RobotNode:
         p = self.task_progress(task)
         self._published_progress = p
         self._team_put(
-            self.keys.progress(task),
+            self.keys.progress(self._id, task),
             Progress(
                 task=task,
                 t=self._time if t is None else t,
@@ -399,6 +409,9 @@ class RobotNode:
                 self._published_progress
             ):
                 self._send_progress(self.active)
+        for task, t in self._finished:  # as of the end of the control step it ended in
+            self._send_progress(task, t)
+        self._finished.clear()
         x, y, th = self.body.pose
         wl, wr = self._wheels
         self.bus.put(
@@ -421,6 +434,7 @@ class RobotNode:
                 sent=c.sent + 1,
                 received=c.received,
                 dropped=c.dropped_malformed,
+                refused=c.dropped_unauthorized,
             ),
         )
 
@@ -440,6 +454,10 @@ class RobotNode:
                     return f"no mission control within {JOIN_TIMEOUT:g} s"
                 continue
             if isinstance(got.message, Clock):
+                if got.message.tick != self.last_tick + 1:  # a tick control did not give now
+                    b.refuse(got.key, f"tick {got.message.tick} after tick {self.last_tick}")
+                    continue
+                self.last_tick = got.message.tick
                 self._hear_all(got.message)
                 self.tick(got.message)
             else:
@@ -474,7 +492,7 @@ class RobotNode:
 
 def main(mission: Mission, robot_id: str, config: BusConfig) -> bool:
     """``cams robot``: run one node until the mission ends; whether control ended it."""
-    with Bus(Keys(mission.id), config) as bus:
+    with Bus(Keys(mission.id), config, SenderCheck(r.id for r in mission.robots)) as bus:
         node = RobotNode(mission, robot_id, bus)
         reason = node.run()
     print(f"cams robot {robot_id}: {reason}", flush=True)

@@ -155,7 +155,7 @@ class Alliance:
         return self._progress.get(task_id, 0.0)
 
     def record_progress(self, task_id: str, progress: float) -> None:
-        """Note known progress of a task: own work, or a ``task/<id>/progress`` message.
+        """Note known progress of a task: own work, or a teammate's progress message.
 
         Progress never goes back: the best value is kept.
         """

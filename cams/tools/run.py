@@ -22,6 +22,7 @@ from cams.net import messages
 from cams.net.bus import Keys
 from cams.net.messages import Activity, Event, MalformedMessage, Obstacles, Plan, Progress, State
 from cams.net.record import SUMMARY, read_meta, read_recording
+from cams.net.senders import SenderCheck
 from cams.runtime.ledger import RobotEntry, TaskLedger
 
 
@@ -43,6 +44,7 @@ class Run:
     plans: dict[str, list[Plan]] = field(default_factory=lambda: defaultdict(list))
     events: list[Event] = field(default_factory=list)
     progress: list[Progress] = field(default_factory=list)
+    team: list[Activity | Progress] = field(default_factory=list)  # as recorded, for the ledger
     obstacles: list[Obstacles] = field(default_factory=list)
     alive: dict[str, bool] = field(default_factory=dict)  # liveliness per robot until the end
     malformed: int = 0
@@ -63,6 +65,7 @@ def load_run(run_dir: str | Path) -> Run:
     mission = _mission(run_dir, meta)
     keys = Keys(mission.id)
     run = Run(run_dir, meta, mission, {}, complete=False)
+    senders = SenderCheck(r.id for r in mission.robots)
     per_kind: dict[str, list[Any]] = {
         "activity": run.activities,
         "event": run.events,
@@ -93,6 +96,10 @@ def load_run(run_dir: str | Path) -> Run:
         except MalformedMessage:
             run.malformed += 1
             continue
+        if senders.refusal(rec.key, kind, ident, msg):
+            continue  # mission control dropped it too
+        if isinstance(msg, Activity | Progress):
+            run.team.append(msg)
         if isinstance(msg, State):
             run.states[msg.robot].append(msg)
         elif isinstance(msg, Plan):
@@ -130,8 +137,8 @@ def rebuilt_summary(run: Run) -> dict[str, Any]:
     (it left with the end, whichever of the two was recorded first).
     """
     ledger = TaskLedger(run.mission)
-    for p in run.progress:
-        ledger.update(p)
+    for message in run.team:
+        ledger.take(message)
     times = [s[-1].t for s in run.states.values() if s]
     end = max(times, default=0.0)
     robots = []
