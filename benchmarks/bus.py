@@ -53,6 +53,7 @@ def state(robot: str, t: float) -> State:
         replans=1,
         takeovers=0,
         team_sent=50,
+        refused=0,
         sent=100,
         received=200,
         dropped=0,

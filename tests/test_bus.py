@@ -35,7 +35,7 @@ def wait_for(bus, kind, timeout=10.0):
 
 def test_keys_round_trip():
     assert KEYS.kind_of(KEYS.state("r1")) == ("state", "r1")
-    assert KEYS.kind_of(KEYS.progress("dig")) == ("progress", "dig")
+    assert KEYS.kind_of(KEYS.progress("r1", "dig")) == ("progress", "r1")
     assert KEYS.kind_of(KEYS.clock()) == ("clock", None)
     assert KEYS.kind_of(KEYS.control("abort")) == ("control", "abort")
     assert KEYS.kind_of(KEYS.alive("control")) == ("alive", "control")
@@ -71,11 +71,13 @@ def test_publish_subscribe_and_malformed_drop(pair, caplog):
     for _ in node.drain():
         pass
     p1 = Progress(task="dig", t=0.1, robot="r1", progress=0.5, done=False)
-    node.put(KEYS.progress("dig"), p1)
+    node.put(KEYS.progress("r1", "dig"), p1)
     assert wait_for(hub, "progress").message == p1
     for garbage in (b"\xc1", msgpack.packb([1, 2]), msgpack.packb({"schema": 1, "robot": 3})):
-        node.put_raw(KEYS.progress("dig"), garbage)
-    node.put(KEYS.progress("dig"), Progress(task="dig", t=0.2, robot="r1", progress=1.0, done=True))
+        node.put_raw(KEYS.progress("r1", "dig"), garbage)
+    node.put(
+        KEYS.progress("r1", "dig"), Progress(task="dig", t=0.2, robot="r1", progress=1.0, done=True)
+    )
     with caplog.at_level("WARNING", logger="cams.bus"):
         assert wait_for(hub, "progress").message.done
     assert hub.counters.dropped_malformed == 3
@@ -134,8 +136,8 @@ def test_readme_documents_every_key_and_payload_field():
         k.activity("<id>"),
         k.plan("<id>"),
         k.event("<id>"),
-        k.progress("<task-id>"),
-        k.obstacles(),
+        k.progress("<id>", "<task-id>"),
+        k.obstacles("<id>"),
         k.clock(),
         k.control("<cmd>"),
         k.alive("<id>"),
@@ -153,7 +155,10 @@ def test_codec_requires_the_version_and_writes_the_documented_map():
     fields_only = {k: v for k, v in documented.items() if k != "schema"}
     for data, why in [
         (fields_only, "missing required field `schema`"),
-        ({**documented, "schema": 0}, "expected schema version 1, found 0"),
+        (
+            {**documented, "schema": 0},
+            f"expected schema version {messages.SCHEMA_VERSION}, found 0",
+        ),
         ({**documented, "schema": True}, "schema"),
         ({**documented, "t": float("-inf")}, "finite"),
         ({**documented, 7: 1}, "progress"),

@@ -28,6 +28,7 @@ def state(robot, t, v=0.5, task="job0"):
         replans=0,
         takeovers=0,
         team_sent=0,
+        refused=0,
         sent=0,
         received=0,
         dropped=0,

@@ -7,7 +7,7 @@ from conftest import dwell_mission
 
 from cams.config.mission import load_mission
 from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.net.messages import Clock, Control, Progress, State
+from cams.net.messages import Activity, Clock, Control, Progress, State
 from cams.net.record import read_recording
 from cams.runtime.mission_control import MissionControl
 
@@ -41,6 +41,7 @@ def state(robot, t, tick):
         replans=0,
         takeovers=0,
         team_sent=0,
+        refused=0,
         sent=1,
         received=2,
         dropped=0,
@@ -108,9 +109,16 @@ def test_lockstep_ledger_and_summary(tmp_path, control_run):
         assert all(not ticks or ticks[-1] >= clock.tick - 1 for ticks in seen.values())
         seen[r].append(clock.tick)
         if r == "r1":
+            if clock.tick == 1:  # the ledger credits only the holder, per its activity
+                bus.put(
+                    keys.activity(r),
+                    Activity(
+                        robot=r, t=0.0, task="job0", behavior="dwell", progress=0.0, motivation={}
+                    ),
+                )
             p = min(1.0, clock.tick / 10)
             bus.put(
-                keys.progress("job0"),
+                keys.progress(r, "job0"),
                 Progress(task="job0", t=clock.t, robot=r, progress=p, done=p >= 1.0),
             )
 
@@ -133,7 +141,12 @@ def test_lockstep_ledger_and_summary(tmp_path, control_run):
     assert s["messages"]["dropped_malformed"] == 0
     assert s["messages"]["sent"] >= 10 + 2  # control's ticks + the robots' reported counts
     keys_seen = {rec.key for rec in read_recording(tmp_path / "run")}
-    assert {keys.clock(), keys.state("r1"), keys.progress("job0"), keys.alive("r1")} <= keys_seen
+    assert {
+        keys.clock(),
+        keys.state("r1"),
+        keys.progress("r1", "job0"),
+        keys.alive("r1"),
+    } <= keys_seen
 
 
 def test_dead_and_hung_robot_do_not_stall(tmp_path, control_run):

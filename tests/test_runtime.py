@@ -70,9 +70,9 @@ def test_garbage_on_every_key_is_dropped_and_counted(tmp_path, launch, child_env
     targets += [
         keys.plan("r1"),
         keys.event("r2"),
-        keys.progress("job0"),
-        keys.progress("job1"),
-        keys.obstacles(),
+        keys.progress("r1", "job0"),
+        keys.progress("r2", "job1"),
+        keys.obstacles("r1"),
         keys.clock(),
         keys.control("abort"),
         keys.control("end"),
@@ -127,7 +127,7 @@ def test_sigkill_mid_task_teammate_resumes(tmp_path, launch, child_env):
     progress = [
         messages.decode("progress", r.payload)
         for r in read_recording(out)
-        if r.key == keys.progress("job0") and r.payload
+        if r.key in (keys.progress("r1", "job0"), keys.progress("r2", "job0")) and r.payload
     ]
     last_r1 = max(p.progress for p in progress if p.robot == "r1")
     first_r2 = next(p for p in progress if p.robot == "r2")

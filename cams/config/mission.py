@@ -140,9 +140,7 @@ class BusSpec:
         None, pattern=r"[a-z]+/.+", doc="endpoint, e.g. tcp/10.0.0.1:7500; cams run picks loopback"
     )
     multicast: bool = spec(False, doc="zenoh multicast scouting")
-    security: str | None = spec(
-        None, doc="a `cams secure init` directory, relative to the mission file: mutual TLS + ACL"
-    )
+    security: str | None = spec(None, doc="cams secure init directory, relative to the file")
 
 
 @dataclass(frozen=True, kw_only=True)
