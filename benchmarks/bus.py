@@ -12,11 +12,17 @@ Run: ``python benchmarks/bus.py`` (all three) or ``--only fanin|codec|mission``.
    one-way latency (target ≤ 1.5).
 3. mission: ``cams run missions/quickstart.toml --speed max``; simulated seconds
    per wall second (target ≥ 50).
+4. secure: the codec + bus ping-pong over mutual TLS (``cams secure init``
+   credentials, mission control's access-control list on the hub) against the same
+   over plain tcp, two echo processes side by side, alternating blocks; and the
+   quickstart with ``--secure`` against without, alternating. Ratios secure / plain
+   (target ≤ 1.3).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import queue
 import statistics
@@ -28,7 +34,8 @@ import time
 from pathlib import Path
 
 from cams.net import messages
-from cams.net.bus import PUBLISH_QOS, Bus, BusConfig, Keys, free_endpoint
+from cams.net.bus import CONTROL_ID, PUBLISH_QOS, Bus, BusConfig, Keys, free_endpoint
+from cams.net.credentials import issue
 from cams.net.messages import Activity, State
 from cams.net.record import read_recording
 
@@ -89,9 +96,15 @@ def child_publisher(robot: str, endpoint: str, seconds: float, rate: float) -> N
             bus.put(KEYS.activity(robot), activity(robot, now))
 
 
-def child_echo(endpoint: str) -> None:
+def child_echo(endpoint: str, security: str = "") -> None:
     """Echo both ways at once: raw bytes on a thread, cams messages on the main thread."""
-    with Bus(KEYS, BusConfig(mode="client", connect=(endpoint,))) as bus:
+    config = BusConfig(
+        mode="client",
+        connect=(endpoint,),
+        security=Path(security) if security else None,
+        identity="pong" if security else None,  # the ACL lets it write robot/pong/**
+    )
+    with Bus(KEYS, config) as bus:
         q: queue.SimpleQueue[bytes] = queue.SimpleQueue()
         sub = bus.session.declare_subscriber(RAW_PING, lambda s: q.put(s.payload.to_bytes()))
         pub = bus.session.declare_publisher(RAW_PONG, **PUBLISH_QOS)
@@ -104,7 +117,7 @@ def child_echo(endpoint: str) -> None:
         thread.start()
         bus.subscribe(KEYS.state("ping"))
         bus.subscribe(KEYS.control("stop"))
-        bus.token(KEYS.alive("echo"))
+        bus.token(KEYS.alive("pong"))
         pong = KEYS.state("pong")  # the raw echo's key is a constant too
         while (got := bus.poll()) is not None and got.kind == "state":
             bus.put(pong, got.message)
@@ -184,7 +197,7 @@ def codec(rounds: int, block: int = 25) -> dict[str, float]:
             sub = bus.session.declare_subscriber(RAW_PONG, lambda s: q.put(s.payload.to_bytes()))
             pub = bus.session.declare_publisher(RAW_PING, **PUBLISH_QOS)
             bus.subscribe(KEYS.state("pong"))
-            bus.watch_liveliness(KEYS.alive("echo"))
+            bus.watch_liveliness(KEYS.alive("pong"))
             while (got := bus.poll(60)) is None or got.kind != "alive":
                 pass
             ping = KEYS.state("ping")
@@ -222,6 +235,64 @@ def codec(rounds: int, block: int = 25) -> dict[str, float]:
     return out
 
 
+def secure_codec(rounds: int, block: int = 25) -> dict[str, float]:
+    """CAMS ping-pong over mutual TLS with the ACL vs over plain tcp, alternating blocks."""
+    msg = state("ping", 0.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        sec = issue(Path(tmp), KEYS.prefix.split("/")[1], ["pong", CONTROL_ID])
+        plain_ep, tls_ep = free_endpoint(), free_endpoint().replace("tcp/", "tls/")
+        procs = [spawn("--child-echo", plain_ep), spawn("--child-echo", tls_ep, str(sec.root))]
+        rtts: dict[str, list[float]] = {"plain": [], "mtls": []}
+        ratios: list[float] = []
+        try:
+            hubs = {
+                "plain": Bus(KEYS, BusConfig(mode="router", listen=(plain_ep,))),
+                "mtls": Bus(
+                    KEYS,
+                    BusConfig(
+                        mode="router", listen=(tls_ep,), security=sec.root, identity=CONTROL_ID
+                    ),
+                ),
+            }
+            ping = KEYS.state("ping")
+            ways = {}
+            for kind, hub in hubs.items():
+                hub.subscribe(KEYS.state("pong"))
+                hub.watch_liveliness(KEYS.alive("pong"))
+                while (got := hub.poll(60)) is None or got.kind != "alive":
+                    pass
+                ways[kind] = (
+                    functools.partial(hub.put, ping, msg),
+                    functools.partial(hub.poll, 10),
+                )
+                _warm(*ways[kind])
+            for i in range(max(1, rounds // block)):
+                medians = {}
+                for kind in ("plain", "mtls") if i % 2 else ("mtls", "plain"):
+                    send, receive = ways[kind]
+                    times = []
+                    for _ in range(block):
+                        t = time.perf_counter()
+                        send()
+                        receive()
+                        times.append(time.perf_counter() - t)
+                    rtts[kind] += times
+                    medians[kind] = statistics.median(times)
+                ratios.append(medians["mtls"] / medians["plain"])
+            for hub in hubs.values():
+                hub.put(KEYS.control("stop"), messages.Control(sender="bench", t=0.0, reason=""))
+            for hub in hubs.values():
+                hub.close()
+        finally:
+            stop_all(procs)
+    out: dict[str, float] = {}
+    for kind, values in rtts.items():
+        values.sort()
+        out[f"{kind}_p50_us"] = 1e6 * values[len(values) // 2] / 2
+    out["ratio_p50"] = statistics.median(ratios)
+    return out
+
+
 def _warm(send, receive) -> None:
     """Send until the echo answers (routes settle after a join), then 200 more."""
     got = None
@@ -236,11 +307,12 @@ def _warm(send, receive) -> None:
         receive()
 
 
-def mission(path: Path) -> dict[str, float]:
+def mission(path: Path, *extra: str) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         t = time.monotonic()
         code = subprocess.call(
-            [sys.executable, "-m", "cams.cli", "run", str(path), "--speed", "max", "--out", tmp],
+            [sys.executable, "-m", "cams.cli", "run", str(path), "--speed", "max", "--out", tmp]
+            + ["--quiet", *extra],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
         )
@@ -268,10 +340,11 @@ def main() -> None:
         child_publisher(sys.argv[2], sys.argv[3], float(sys.argv[4]), float(sys.argv[5]))
         return
     if len(sys.argv) > 1 and sys.argv[1] == "--child-echo":
-        child_echo(sys.argv[2])
+        child_echo(*sys.argv[2:4])
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("fanin", "codec", "mission"))
+    ap.add_argument("--only", choices=("fanin", "codec", "mission", "secure"))
+    ap.add_argument("--pairs", type=int, default=1, help="secure: quickstart pairs (0: none)")
     ap.add_argument("--robots", type=int, default=16)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=2000)
@@ -302,6 +375,31 @@ def main() -> None:
             f"{r['loop_speed']:.0f}x real time (target >= 50); whole run with process "
             f"start-up {r['wall_s']:.1f} s = {r['speed']:.0f}x"
         )
+
+    if args.only in (None, "secure"):
+        r = secure_codec(args.rounds)
+        print(
+            f"secure codec+bus (mutual TLS + ACL) vs plain tcp, one way = RTT/2, "
+            f"{args.rounds} rounds each: plain p50 {r['plain_p50_us']:.0f} us, mTLS p50 "
+            f"{r['mtls_p50_us']:.0f} us; ratio of medians per neighbouring blocks, median "
+            f"{r['ratio_p50']:.2f} (target <= 1.3)"
+        )
+        ratios = []
+        for i in range(args.pairs):
+            pair = {}
+            for kind in ("plain", "secure") if i % 2 == 0 else ("secure", "plain"):
+                pair[kind] = mission(args.mission, *(["--secure"] if kind == "secure" else []))
+            ratios.append(pair["plain"]["loop_speed"] / pair["secure"]["loop_speed"])
+            print(
+                f"quickstart clock loop: plain {pair['plain']['loop_speed']:.0f}x, secure "
+                f"{pair['secure']['loop_speed']:.0f}x real time ({pair['plain']['result']}, "
+                f"{pair['secure']['result']}); slow-down plain/secure {ratios[-1]:.2f}"
+            )
+        if ratios:
+            print(
+                f"quickstart slow-down secure vs plain, median {statistics.median(ratios):.2f} "
+                "(target <= 1.3)"
+            )
 
 
 if __name__ == "__main__":

@@ -70,7 +70,7 @@ def done(robot, task, t=0.5, progress=1.0):
 def attack(run, bus, forged):
     """Publish every forged (key, message) over and over until the run ends."""
     n = 0
-    while run.proc.poll() is None and n < 4000:
+    while run.proc.poll() is None:
         for key, message in forged:
             bus.put(key, message)
             n += 1
