@@ -190,7 +190,6 @@ def codec(rounds: int, block: int = 25) -> dict[str, float]:
     ep = free_endpoint()
     proc = spawn("--child-echo", ep)
     rtts: dict[str, list[float]] = {"raw": [], "cams": []}
-    ratios: list[float] = []
     try:
         with Bus(KEYS, BusConfig(mode="router", listen=(ep,))) as bus:
             q: queue.SimpleQueue[bytes] = queue.SimpleQueue()
@@ -207,19 +206,7 @@ def codec(rounds: int, block: int = 25) -> dict[str, float]:
             }
             for send, receive in ways.values():
                 _warm(send, receive)
-            for i in range(max(1, rounds // block)):
-                medians = {}
-                for kind in ("raw", "cams") if i % 2 else ("cams", "raw"):
-                    send, receive = ways[kind]
-                    times = []
-                    for _ in range(block):
-                        t = time.perf_counter()
-                        send()
-                        receive()
-                        times.append(time.perf_counter() - t)
-                    rtts[kind] += times
-                    medians[kind] = statistics.median(times)
-                ratios.append(medians["cams"] / medians["raw"])
+            ratios = alternate(ways, "cams", "raw", rounds // block, block, rtts)
             pub.put(b"stop")
             bus.put(KEYS.control("stop"), messages.Control(sender="bench", t=0.0, reason=""))
             sub.undeclare()
@@ -243,7 +230,6 @@ def secure_codec(rounds: int, block: int = 25) -> dict[str, float]:
         plain_ep, tls_ep = free_endpoint(), free_endpoint().replace("tcp/", "tls/")
         procs = [spawn("--child-echo", plain_ep), spawn("--child-echo", tls_ep, str(sec.root))]
         rtts: dict[str, list[float]] = {"plain": [], "mtls": []}
-        ratios: list[float] = []
         try:
             hubs = {
                 "plain": Bus(KEYS, BusConfig(mode="router", listen=(plain_ep,))),
@@ -266,19 +252,7 @@ def secure_codec(rounds: int, block: int = 25) -> dict[str, float]:
                     functools.partial(hub.poll, 10),
                 )
                 _warm(*ways[kind])
-            for i in range(max(1, rounds // block)):
-                medians = {}
-                for kind in ("plain", "mtls") if i % 2 else ("mtls", "plain"):
-                    send, receive = ways[kind]
-                    times = []
-                    for _ in range(block):
-                        t = time.perf_counter()
-                        send()
-                        receive()
-                        times.append(time.perf_counter() - t)
-                    rtts[kind] += times
-                    medians[kind] = statistics.median(times)
-                ratios.append(medians["mtls"] / medians["plain"])
+            ratios = alternate(ways, "mtls", "plain", rounds // block, block, rtts)
             for hub in hubs.values():
                 hub.put(KEYS.control("stop"), messages.Control(sender="bench", t=0.0, reason=""))
             for hub in hubs.values():
@@ -291,6 +265,25 @@ def secure_codec(rounds: int, block: int = 25) -> dict[str, float]:
         out[f"{kind}_p50_us"] = 1e6 * values[len(values) // 2] / 2
     out["ratio_p50"] = statistics.median(ratios)
     return out
+
+
+def alternate(ways, a: str, b: str, blocks: int, block: int, rtts) -> list[float]:
+    """Round trips of ``a`` and ``b`` in alternating blocks; per block pair, a's median / b's."""
+    ratios = []
+    for i in range(max(1, blocks)):
+        medians = {}
+        for kind in (b, a) if i % 2 else (a, b):
+            send, receive = ways[kind]
+            times = []
+            for _ in range(block):
+                t = time.perf_counter()
+                send()
+                receive()
+                times.append(time.perf_counter() - t)
+            rtts[kind] += times
+            medians[kind] = statistics.median(times)
+        ratios.append(medians[a] / medians[b])
+    return ratios
 
 
 def _warm(send, receive) -> None:

@@ -25,12 +25,21 @@ from cryptography.x509.oid import NameOID
 from cams.config.mission import load_mission
 from cams.net.bus import Bus, BusConfig, BusRefused, Keys, free_endpoint
 from cams.net.credentials import open_dir
-from cams.net.messages import Activity, Clock, Control, Progress
+from cams.net.messages import Activity, Clock, Control, Progress, encode
 from cams.net.record import read_recording
 from cams.runtime.ledger import TaskLedger
 
 WORK = (4.0, 2.0)
 SPEED = 10.0
+#: r2 less impatient: r1 claims job0 first and r2 then takes job1, with no tie at one instant
+PATIENT_R2 = {"r2": "[robots.alliance.dwell]\ndelta_fast = 1.0\n"}
+
+
+def fleet(directory, **kw):
+    """The mission every run here uses (and its undisturbed twin)."""
+    return dwell_mission(
+        directory, work=WORK, speed=SPEED, mission_id="fleet", robot_extra=PATIENT_R2, **kw
+    )
 
 
 def secure_init(directory, mission, *args):
@@ -63,7 +72,7 @@ def activity(robot, t, task):
     return Activity(robot=robot, t=t, task=task, behavior="dwell", progress=0.0, motivation={})
 
 
-def done(robot, task, t=0.5, progress=1.0):
+def done(robot, task, t=0.1, progress=1.0):
     return Progress(task=task, t=t, robot=robot, progress=progress, done=True)
 
 
@@ -82,7 +91,7 @@ def attack(run, bus, forged):
 def undisturbed(tmp_path_factory, plugin_path):
     """The same mission run once with nobody attacking: what every attacked run must equal."""
     root = tmp_path_factory.mktemp("undisturbed")
-    mission = dwell_mission(root, work=WORK, speed=SPEED, mission_id="fleet")
+    mission = fleet(root)
     out = root / "run"
     env = {
         **os.environ,
@@ -184,7 +193,7 @@ def test_ledger_credits_only_the_holder_never_backwards_never_a_stranger(tmp_pat
 @pytest.mark.slow
 def test_forgeries_on_a_plain_bus_are_dropped_and_counted(tmp_path, launch, child_env, undisturbed):
     """No credentials needed on a plain bus: CAMS's own checks must hold the line."""
-    mission = dwell_mission(tmp_path, work=WORK, speed=SPEED, mission_id="fleet")
+    mission = fleet(tmp_path)
     out = tmp_path / "run"
     run = launch(mission, out, "--quiet", env=child_env)
     keys = Keys("fleet")
@@ -218,7 +227,7 @@ def test_forgeries_on_a_plain_bus_are_dropped_and_counted(tmp_path, launch, chil
 def test_with_a_robots_credentials_only_its_own_keys_get_through(
     tmp_path, launch, child_env, undisturbed, auth
 ):
-    mission = dwell_mission(tmp_path, work=WORK, speed=SPEED, mission_id="fleet")
+    mission = fleet(tmp_path)
     sec_dir = tmp_path / "sec"
     secure_init(sec_dir, mission, "--auth", auth)
     out = tmp_path / "run"
@@ -239,14 +248,12 @@ def test_with_a_robots_credentials_only_its_own_keys_get_through(
         attack(run, bus, walled + own)
     assert run.wait() == 0, run.output
     same_as(out, undisturbed)
-    recorded = {r.key for r in read_recording(out)}
-    for key, _ in walled:
-        if key != keys.clock():  # control records its own clock ticks
-            assert key not in recorded, f"{key} got past the access-control list"
-    assert keys.progress("r1", "job1") in recorded  # allowed on the wire ...
+    # mission control records every sample it receives: none of the walled-off ones came
+    recorded = {(r.key, r.payload) for r in read_recording(out)}
+    for key, message in walled:
+        assert (key, encode(message)) not in recorded, f"{key} got past the access-control list"
+    assert (own[0][0], encode(own[0][1])) in recorded  # allowed on the wire ...
     assert summary(out)["messages"]["dropped_unauthorized"] > 0  # ... and refused by the ledger
-    clocks = [r for r in read_recording(out) if r.key == keys.clock()]
-    assert len(clocks) == len({r.payload for r in clocks})  # no forged duplicate tick
 
 
 @pytest.mark.slow
@@ -335,7 +342,7 @@ def test_a_refused_robot_says_so_in_one_line_and_exits_1(tmp_path, plugin_path, 
 def test_run_secure_without_a_directory_makes_throwaway_credentials(
     tmp_path, launch, child_env, undisturbed
 ):
-    mission = dwell_mission(tmp_path, work=WORK, speed=SPEED, mission_id="fleet")
+    mission = fleet(tmp_path)
     out = tmp_path / "run"
     run = launch(mission, out, "--quiet", "--secure", env=child_env)
     assert run.wait() == 0, run.output
@@ -346,49 +353,38 @@ def test_run_secure_without_a_directory_makes_throwaway_credentials(
 
 @pytest.mark.slow
 def test_endpoints_in_zenoh_config_files_are_honoured(tmp_path, child_env, undisturbed):
-    mission = dwell_mission(tmp_path, work=WORK, speed=SPEED, mission_id="fleet")
+    mission = fleet(tmp_path)
     endpoint = free_endpoint()
     listen, connect = tmp_path / "listen.json5", tmp_path / "connect.json5"
     listen.write_text(json.dumps({"listen": {"endpoints": [endpoint]}}))
     connect.write_text(json.dumps({"connect": {"endpoints": [endpoint]}}))
     env = {**os.environ, **child_env}
     out = tmp_path / "run"
-    procs = [
-        subprocess.Popen(
-            [
-                *CAMS,
-                "control",
-                "--mission",
-                str(mission),
-                "--zenoh-config",
-                str(listen),
-                "--out",
-                str(out),
-                "--speed",
-                str(SPEED),
-            ],
-            stdout=subprocess.PIPE,
+    wait = ["--join-timeout", "300"]  # the machine may be slow to start three processes
+    commands = {
+        "control": ["control", "--zenoh-config", str(listen), "--out", str(out), *wait],
+        **{r: ["robot", "--id", r, "--zenoh-config", str(connect), *wait] for r in ("r1", "r2")},
+    }
+    logs = {name: open(tmp_path / f"{name}.log", "w") for name in commands}  # noqa: SIM115
+    procs = {
+        name: subprocess.Popen(
+            [*CAMS, args[0], "--mission", str(mission), *args[1:]],
+            stdout=logs[name],
             stderr=subprocess.STDOUT,
-            text=True,
             env=env,
         )
-    ]
-    procs += [
-        subprocess.Popen(
-            [*CAMS, "robot", "--mission", str(mission), "--id", r, "--zenoh-config", str(connect)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            env=env,
-        )
-        for r in ("r1", "r2")
-    ]
+        for name, args in commands.items()
+    }
     try:
-        codes = [p.wait(180) for p in procs]
+        codes = {name: p.wait(600) for name, p in procs.items()}
     finally:
-        for p in procs:
+        for p in procs.values():
             if p.poll() is None:
                 p.kill()
                 p.wait()
-    assert codes == [0, 0, 0], [p.stdout.read() for p in procs]
+        for f in logs.values():
+            f.close()
+    printed = {name: (tmp_path / f"{name}.log").read_text() for name in commands}
+    assert codes == {"control": 0, "r1": 0, "r2": 0}, printed
+    assert "no zenoh endpoint" not in printed["control"]
     same_as(out, undisturbed)
