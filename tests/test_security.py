@@ -388,3 +388,22 @@ def test_endpoints_in_zenoh_config_files_are_honoured(tmp_path, child_env, undis
     assert codes == {"control": 0, "r1": 0, "r2": 0}, printed
     assert "no zenoh endpoint" not in printed["control"]
     same_as(out, undisturbed)
+
+
+def test_security_settings_that_cannot_work_are_refused_in_one_line(tmp_path, plugin_path):
+    """[bus] security is found beside the mission; a plain endpoint with mutual TLS is refused."""
+    extra = '\n[bus]\ncontrol = "tcp/127.0.0.1:7599"\nsecurity = "sec"\n'
+    mission = dwell_mission(tmp_path, mission_id="fleet", extra=extra)
+    secure_init(tmp_path / "sec", mission)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    for args, said in [
+        (["control", "--mission", str(mission)], "mutual TLS needs tls/ endpoints"),
+        (["robot", "--mission", str(mission), "--id", "r1"], "mutual TLS needs tls/ endpoints"),
+        (
+            ["robot", "--mission", str(mission), "--id", "r1", "--secure", str(tmp_path)],
+            "security.json: not found",
+        ),
+    ]:
+        done_ = subprocess.run([*CAMS, *args], capture_output=True, text=True, env=env)
+        assert done_.returncode == 2, done_.stderr
+        assert done_.stderr.count("\n") == 1 and said in done_.stderr
