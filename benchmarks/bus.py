@@ -368,7 +368,6 @@ def main() -> None:
             f"{r['loop_speed']:.0f}x real time (target >= 50); whole run with process "
             f"start-up {r['wall_s']:.1f} s = {r['speed']:.0f}x"
         )
-
     if args.only in (None, "secure"):
         r = secure_codec(args.rounds)
         print(
