@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import foxglove, mission, plugins, tools
+from cams.cli import foxglove, mission, plugins, secure, tools
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -54,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     foxglove.add_foxglove(sub)
     plugins.add_behaviors(sub)
     plugins.add_new_behavior(sub)
+    secure.add_secure(sub)
     return parser
 
 

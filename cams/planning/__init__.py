@@ -41,6 +41,7 @@ from cams.planning.search import (
     astar,
     in_metres,
     plan_on_site,
+    warm_up,
 )
 
 __all__ = [
@@ -58,4 +59,5 @@ __all__ = [
     "in_metres",
     "plan_on_site",
     "site_edge_costs",
+    "warm_up",
 ]

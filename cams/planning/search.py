@@ -311,3 +311,18 @@ def in_metres(exc: NoPath, start_xy: tuple[float, float], goal_xy: tuple[float, 
         f"({goal_xy[0]:g}, {goal_xy[1]:g}) m, cell {exc.goal}",
         exc.reason,
     )
+
+
+def warm_up() -> None:
+    """Run D* Lite once on a tiny grid: numba compiles or loads its kernels on first use.
+
+    That first use takes seconds (tens on a loaded machine, more with no numba
+    cache yet); done here, before the node joins, it is covered by control's join
+    timeout instead of looking like a hung robot in the middle of a tick.
+    """
+    cost = np.ones((8, 3, 3))
+    planner = DStarLite(cost, (0, 0), (2, 2))
+    planner.plan()
+    planner.update(cost, np.array([[1, 1]]))
+    planner.move_start((1, 0))
+    planner.plan()

@@ -12,7 +12,7 @@ of ``dt`` simulated seconds) it:
    recorded progress);
 3. sub-steps the active behaviour (PP: navigator → wheel speeds) and the
    simulated body at the model's control rate inside the quantum;
-4. senses hidden obstacles near the true pose and shares them (``map/obstacles``);
+4. senses hidden obstacles near the true pose and shares them (``robot/<id>/obstacles``);
 5. publishes events, ``activity`` (when ALLIANCE's rate rho says so),
    ``progress``, and last ``state``, which acknowledges the tick — one bus round
    trip per quantum.
@@ -34,7 +34,6 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy import spatial
 
 from cams.config.mission import Mission, TaskSpec
 from cams.config.registry import load_behavior
@@ -43,13 +42,15 @@ from cams.motion.navigation import Navigator
 from cams.motion.segments import COLUMNS
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
-from cams.planning import DStarLite
+from cams.net.senders import SenderCheck
+from cams.planning import warm_up
 from cams.runtime.inbox import TeamInbox
+from cams.runtime.ledger import Holders
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
 from cams.world.sensing import RangeSensor
 from cams.world.sim import Body
-from cams.world.site import SiteMaps, site_maps
+from cams.world.site import Clearance, SiteMaps, site_maps
 from cams.world.terrain import CellLookup, terrain_from_mission
 
 log = logging.getLogger("cams.robot")
@@ -76,14 +77,7 @@ class RobotNode:
             self.prior, include_hidden=True, forbidden=self.prior.forbidden | self.prior.hidden
         )
         self.grid = CellLookup(self.truth.terrain)
-        # forbidden space of the true world: its samples, each standing for a disc of
-        # radius res/2; clearance = distance to the nearest one minus res/2, floored at 0
-        blocked = np.argwhere(self.truth.forbidden)
-        self._forbidden_tree = (
-            spatial.cKDTree(np.column_stack(terrain.cell_to_world(blocked[:, 0], blocked[:, 1])))
-            if len(blocked)
-            else None
-        )
+        self._clearance = Clearance(self.truth)
         self.sensor = RangeSensor(self._model.sensor, self.prior, self.truth)
         self.body = Body(
             self._model, tuple(self.spec.start), seed=mission.file.mission.seed * 1009 + index
@@ -115,6 +109,9 @@ class RobotNode:
         self.control_seen = False
         self.team_sent = 0  # own activity, progress and obstacles messages
         self.inbox = TeamInbox(robot_id)
+        self.holders = Holders(mission)  # a teammate's progress counts only from the holder
+        self._finished: list[tuple[str, float]] = []  # ended tasks: progress after the activity
+        self.last_tick = 0
 
     # -- RobotHandle -------------------------------------------------------------------
     @property
@@ -194,6 +191,7 @@ class RobotNode:
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
         elif isinstance(msg, Activity) and msg.robot != self._id:
+            self.holders.hear(msg)
             self.alliance.hear(
                 TeammateActivity(
                     msg.robot,
@@ -204,6 +202,9 @@ class RobotNode:
                 )
             )
         elif isinstance(msg, Progress) and msg.robot != self._id:
+            if why := self.holders.refusal(msg):
+                self.bus.refuse(inbound.key, why)
+                return
             self.alliance.record_progress(msg.task, min(max(msg.progress, 0.0), 1.0))
             if msg.done:
                 self.done.add(msg.task)
@@ -289,7 +290,7 @@ class RobotNode:
         else:
             self.failed.add(task)
             self.emit("fault", task=task, reason="behaviour failed")
-        self._send_progress(task, self._time + h)  # as of the end of this control step
+        self._finished.append((task, self._time + h))  # sent after this tick's activity
         self.active = None
         self.drive(0.0, 0.0)
 
@@ -301,7 +302,8 @@ class RobotNode:
         x, y, _ = self.body.pose
         self.emit("obstacle_seen", cells=len(cells), at=[x, y], clearance=self.clearance(x, y))
         self._team_put(
-            self.keys.obstacles(), Obstacles(robot=self._id, t=self._time, cells=cells.tolist())
+            self.keys.obstacles(self._id),
+            Obstacles(robot=self._id, t=self._time, cells=cells.tolist()),
         )
         self._learn(cells)
 
@@ -338,10 +340,7 @@ class RobotNode:
 
     def clearance(self, x: float, y: float) -> float | None:
         """Metres from (x, y) to forbidden space on the true map (None if there is none)."""
-        if self._forbidden_tree is None:
-            return None
-        d, _ = self._forbidden_tree.query((x, y))
-        return max(0.0, float(d) - 0.5 * self.grid.res)
+        return self._clearance.at(x, y)
 
     # -- bus output --------------------------------------------------------------------
     def _send_progress(self, task: str, t: float | None = None) -> None:
@@ -349,7 +348,7 @@ class RobotNode:
         p = self.task_progress(task)
         self._published_progress = p
         self._team_put(
-            self.keys.progress(task),
+            self.keys.progress(self._id, task),
             Progress(
                 task=task,
                 t=self._time if t is None else t,
@@ -402,6 +401,9 @@ class RobotNode:
                 self._published_progress
             ):
                 self._send_progress(self.active)
+        for task, t in self._finished:  # as of the end of the control step it ended in
+            self._send_progress(task, t)
+        self._finished.clear()
         x, y, th = self.body.pose
         wl, wr = self._wheels
         self.bus.put(
@@ -424,6 +426,7 @@ class RobotNode:
                 sent=c.sent + 1,
                 received=c.received,
                 dropped=c.dropped_malformed,
+                refused=c.dropped_unauthorized,
             ),
         )
 
@@ -434,7 +437,7 @@ class RobotNode:
         for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
             b.subscribe(key)
         b.watch_liveliness(k.alive())
-        _load_planner()
+        warm_up()  # before joining: covered by the join timeout, not a tick's
         b.token(k.alive(self._id))
         joined = time.monotonic()
         while self.ended is None:
@@ -444,6 +447,10 @@ class RobotNode:
                     return f"no mission control within {JOIN_TIMEOUT:g} s"
                 continue
             if isinstance(got.message, Clock):
+                if got.message.tick != self.last_tick + 1:  # a tick control did not give now
+                    b.refuse(got.key, f"tick {got.message.tick} after tick {self.last_tick}")
+                    continue
+                self.last_tick = got.message.tick
                 self._hear_all(got.message)
                 self.tick(got.message)
             else:
@@ -476,24 +483,9 @@ class RobotNode:
             self._take_in(inbound)
 
 
-def _load_planner() -> None:
-    """Run D* Lite once on a tiny grid: numba compiles or loads its kernels on first use.
-
-    That first use takes seconds (tens on a loaded machine, more with no numba
-    cache yet); done here, before the node joins, it is covered by control's join
-    timeout instead of looking like a hung robot in the middle of a tick.
-    """
-    cost = np.ones((8, 3, 3))
-    planner = DStarLite(cost, (0, 0), (2, 2))
-    planner.plan()
-    planner.update(cost, np.array([[1, 1]]))
-    planner.move_start((1, 0))
-    planner.plan()
-
-
 def main(mission: Mission, robot_id: str, config: BusConfig) -> bool:
     """``cams robot``: run one node until the mission ends; whether control ended it."""
-    with Bus(Keys(mission.id), config) as bus:
+    with Bus(Keys(mission.id), config, SenderCheck(r.id for r in mission.robots)) as bus:
         node = RobotNode(mission, robot_id, bus)
         reason = node.run()
     print(f"cams robot {robot_id}: {reason}", flush=True)

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage, signal
+from scipy import ndimage, signal, spatial
 
 from cams.config.mission import Mission, PlannerSpec, Zone
 from cams.config.robot_model import RobotModel
@@ -321,3 +321,29 @@ def make_site_maps(
         rough_patch=rough,
         include_hidden=include_hidden,
     )
+
+
+class Clearance:
+    """Metres from a point to the forbidden space of a site (its samples' discs of radius res/2).
+
+    Clearance is the distance to the nearest forbidden sample minus half a cell,
+    floored at 0, or None when the site has no forbidden space.
+    """
+
+    def __init__(self, site: SiteMaps):
+        blocked = np.argwhere(site.forbidden)
+        self._half = 0.5 * site.terrain.resolution
+        self._tree = (
+            spatial.cKDTree(
+                np.column_stack(site.terrain.cell_to_world(blocked[:, 0], blocked[:, 1]))
+            )
+            if len(blocked)
+            else None
+        )
+
+    def at(self, x: float, y: float) -> float | None:
+        """Clearance of the point (x, y)."""
+        if self._tree is None:
+            return None
+        d, _ = self._tree.query((x, y))
+        return max(0.0, float(d) - self._half)
