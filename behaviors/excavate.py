@@ -5,8 +5,10 @@ from __future__ import annotations
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Status, StepResult
+from cams.behavior import Pose, Status, StepResult
 from cams.config.mission import TaskSpec
+from cams.config.robot_model import RobotModel
+from cams.team.estimate import travel_time
 
 
 class Excavate(PathPlanner):
@@ -38,6 +40,14 @@ class Excavate(PathPlanner):
         x, y = self.target()
         roughness = self.robot.roughness_at(x, y)
         return 1.0 / (1.0 + self.rough_slowdown * roughness / self.robot.model.limits.max_roughness)
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Travel to the site along the planned path, then dig the work not yet dug."""
+        assert task.site is not None  # guaranteed by ``requires`` on validation
+        slowdown = self.robot.roughness_at(*task.site) / model.limits.max_roughness
+        rate = 1.0 / (1.0 + self.rough_slowdown * slowdown)  # dig_rate, for ``model``
+        left = task.work * (1.0 - self.robot.task_progress(task.id))
+        return travel_time(self.robot, model, pose, task.site) + left / rate
 
     def step(self, dt: float) -> StepResult:
         """Drive to the site, then dig standing still."""

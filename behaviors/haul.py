@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Status, StepResult
+from cams.behavior import Pose, Status, StepResult
 from cams.config.mission import TaskSpec
+from cams.config.robot_model import RobotModel
+from cams.team.estimate import travel_time
 
 _EPS = 1e-9
 
@@ -34,6 +37,23 @@ class Haul(PathPlanner):
     def applicable(self, task: TaskSpec) -> bool:
         """Also needs spoil to move: dug and not yet hauled."""
         return super().applicable(task) and self.available(task) > _EPS
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """The trips still needed along the planned paths, and no sooner than the dig allows.
+
+        Trips of ``capacity`` each: to the site, then dump and back until the last
+        load; the last load cannot leave before the source's remaining work is dug.
+        """
+        assert task.site is not None and task.dump is not None and task.source is not None
+        trips = math.ceil(task.work * (1.0 - self.robot.task_progress(task.id)) / self.capacity)
+        if trips <= 0:
+            return 0.0
+        there = travel_time(self.robot, model, task.site, task.dump)
+        back = travel_time(self.robot, model, task.dump, task.site)
+        drive = travel_time(self.robot, model, pose, task.site) + trips * there + (trips - 1) * back
+        source = next(t for t in self.robot.mission.tasks if t.id == task.source)
+        dig_left = source.work * (1.0 - self.robot.task_progress(source.id))
+        return max(drive, dig_left + there)
 
     def start(self, task: TaskSpec, progress: float) -> None:
         """Start empty, heading for the dig site."""

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from cams.behavior import Behavior, Status, StepResult
+from cams.behavior import Behavior, Pose, Status, StepResult
 from cams.config.mission import TaskSpec
+from cams.config.robot_model import RobotModel
+from cams.team.estimate import travel_time
 
 
 class PathPlanner(Behavior):
@@ -37,6 +39,11 @@ class PathPlanner(Behavior):
         """Goal of the current leg; subclasses pick theirs."""
         assert self.task.goal is not None  # guaranteed by ``requires`` on validation
         return self.task.goal
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Travel along the planned path to the goal at the model's speeds."""
+        assert task.goal is not None  # guaranteed by ``requires`` on validation
+        return travel_time(self.robot, model, pose, task.goal)
 
     def head_to(self, goal: tuple[float, ...]) -> bool:
         """Plan a leg to ``goal`` from here; False (and an event) if no path reaches it."""

@@ -5,6 +5,10 @@ from __future__ import annotations
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
+from cams.behavior import Pose
+from cams.config.mission import TaskSpec
+from cams.config.robot_model import RobotModel
+from cams.team.estimate import travel_time
 
 
 class ReturnToBase(PathPlanner):
@@ -18,3 +22,8 @@ class ReturnToBase(PathPlanner):
         if self.task.goal is not None:
             return self.task.goal
         return self.robot.mission.robot(self.robot.id).start
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Travel home; without a ``goal``, to this robot's start (a teammate's is unknown)."""
+        base = task.goal if task.goal is not None else self.robot.mission.robot(self.robot.id).start
+        return travel_time(self.robot, model, pose, base)

@@ -6,8 +6,10 @@ import math
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Status, StepResult
+from cams.behavior import Pose, Status, StepResult
 from cams.config.mission import TaskSpec
+from cams.config.robot_model import RobotModel
+from cams.team.estimate import tour_time
 
 
 class Survey(PathPlanner):
@@ -24,6 +26,12 @@ class Survey(PathPlanner):
         """Skip the points the team has already visited."""
         super().start(task, progress)
         self._next = math.floor(progress * len(self._points()) + 1e-9)
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Travel along the planned legs through the points not yet visited."""
+        points = task.points or []
+        left = math.floor(self.robot.task_progress(task.id) * len(points) + 1e-9)
+        return tour_time(self.robot, model, pose, points[left:])
 
     def _points(self) -> list[tuple[float, ...]]:
         assert self.task.points is not None  # guaranteed by ``requires`` on validation

@@ -22,6 +22,7 @@ from cams.cli.common import (
 from cams.config.mission import Mission
 from cams.net.bus import BusConfig
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
+from cams.team.learning import Performance
 
 
 def _summary(mission: Mission) -> str:
@@ -135,8 +136,13 @@ def cmd_robot(args: argparse.Namespace) -> int:
     except (KeyError, ValueError) as exc:
         print(f"cams robot: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
+    try:
+        performance = Performance.load(args.learn) if args.learn else None
+    except ValueError as exc:
+        print(f"cams robot: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     setup_logging()
-    return EXIT_OK if robot_node.main(mission, args.id, config) else EXIT_FAILED
+    return EXIT_OK if robot_node.main(mission, args.id, config, performance) else EXIT_FAILED
 
 
 def add_robot(sub: argparse._SubParsersAction) -> None:
@@ -150,6 +156,7 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--id", required=True, help="robot id from the mission")
+    p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
     bus_options(p, "client")
     p.set_defaults(handler=cmd_robot)
 
@@ -165,12 +172,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         faults = [parse_kill(k) for k in args.kill] + [parse_fault(f) for f in args.fault]
         for f in faults:
             mission.robot(f.robot)
+        if args.learn:
+            Performance.load(args.learn)  # a bad file is refused before anything starts
     except (KeyError, ValueError) as exc:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     run_dir = args.out or launch.default_run_dir(mission)
     outcome = launch.run(
-        mission, speed=args.speed, run_dir=run_dir, faults=faults, quiet=args.quiet
+        mission,
+        speed=args.speed,
+        run_dir=run_dir,
+        faults=faults,
+        quiet=args.quiet,
+        learn=args.learn,
     )
     code = {"succeeded": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(outcome, EXIT_FAILED)
     if args.report:
@@ -210,6 +224,12 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--quiet", action="store_true", help="no live progress view while it runs")
+    p.add_argument(
+        "--learn",
+        type=Path,
+        metavar="FILE",
+        help="L-ALLIANCE learning file (JSON): start from its task-time ratios, add this run's",
+    )
     p.add_argument(
         "--report",
         action="store_true",

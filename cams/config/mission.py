@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from cams.config.alliance import AllianceParams, resolve_alliance
 from cams.config.registry import installed_behaviors, load_behavior
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
-from cams.config.schema import Problems, ValidationError, load, load_field, read_toml, spec
+from cams.config.schema import Problems, ValidationError, load_field, read_toml, spec
 
 NAME = r"[A-Za-z0-9_-]+"  # ids become zenoh key-expression chunks
 POSITIVE = {"min": 0.0, "min_exclusive": True}
@@ -90,20 +91,6 @@ class PlannerSpec:
     delta: float = spec(1.0, **NON_NEGATIVE, doc="slow zone (v <= v_I) around prohibited space")
     roughness: str = spec("plane_residual", choices=("plane_residual", "variance"))
     corner_cutting: bool = spec(True)
-
-
-@dataclass(frozen=True, kw_only=True)
-class AllianceParams:
-    """ALLIANCE parameters of one behaviour set (Parker 1998); times in seconds."""
-
-    theta: float = spec(10.0, **POSITIVE, doc="activation threshold")
-    delta_slow: float = spec(0.1, **NON_NEGATIVE, doc="impatience rate while a teammate works")
-    delta_fast: float = spec(2.0, **POSITIVE, doc="impatience rate otherwise")
-    phi: float = spec(60.0, **POSITIVE, doc="time a teammate is allowed on the task")
-    psi: float = spec(30.0, **POSITIVE, doc="active time before yielding to a teammate")
-    lambda_: float = spec(300.0, **POSITIVE, key="lambda", doc="active time before giving up")
-    rho: float = spec(2.0, **POSITIVE, doc="activity broadcast rate, Hz")
-    tau: float = spec(3.0, **POSITIVE, doc="silence after which a teammate counts as failed")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -217,7 +204,7 @@ def load_mission(path: str | Path) -> Mission:
     _check_unique([z.id for _, z in zones], "zone", problems, [w for w, _ in zones])
     models = _check_robots(robots, path, problems, extent) if robots is not None else {}
     alliance = sections.get("alliance")
-    resolved = _resolve_alliance(robots, alliance, problems) if robots and alliance else {}
+    resolved = resolve_alliance(robots, alliance, problems) if robots and alliance else {}
     if tasks is not None:
         _check_tasks(tasks, robots, problems, extent)
     problems.raise_if_any()
@@ -373,36 +360,6 @@ def _check_robots(
 
 def _unknown_behavior(name: str, installed: list[str]) -> str:
     return f"unknown behaviour {name!r} (installed: {', '.join(installed) or 'none'})"
-
-
-def _resolve_alliance(
-    robots: list[RobotSpec], defaults_: AllianceParams, problems: Problems
-) -> dict[str, dict[str, AllianceParams]]:
-    """Per robot, per behaviour set: mission defaults overlaid with the robot's overrides."""
-    defaults = {
-        (f.metadata.get("key") or f.name): getattr(defaults_, f.name)
-        for f in dataclasses.fields(AllianceParams)
-    }
-    resolved: dict[str, dict[str, AllianceParams]] = {}
-    for i, robot in enumerate(robots):
-        per_set: dict[str, AllianceParams] = {}
-        for name, override in robot.alliance.items():
-            where = f"robots[{i}].alliance.{name}"
-            if name not in robot.behaviors:
-                problems.add(
-                    where,
-                    f"overrides a behaviour set the robot does not list "
-                    f"(its sets: {', '.join(robot.behaviors)})",
-                )
-                continue
-            if not isinstance(override, dict):
-                problems.add(where, "expected a table of ALLIANCE parameters")
-                continue
-            params = load(AllianceParams, {**defaults, **override}, where, problems)
-            if params is not None:
-                per_set[name] = params
-        resolved[robot.id] = {b: per_set.get(b, defaults_) for b in robot.behaviors}
-    return resolved
 
 
 def _check_tasks(

@@ -24,8 +24,15 @@ class FaultKind:
 
 
 KINDS: dict[str, FaultKind] = {
-    k.name: k for k in (FaultKind("kill", None, "SIGKILL the robot's process"),)
+    k.name: k
+    for k in (
+        FaultKind("kill", None, "SIGKILL the robot's process"),
+        FaultKind("stall", None, "wheels stop; the node stays alive and keeps broadcasting"),
+        FaultKind("slow", "FACTOR", "wheel speeds scaled by FACTOR", (0.0, 1.0)),
+    )
 }
+#: Kinds the robot node carries out itself on ``control/fault``: their wheel-speed factor.
+WHEEL_KINDS = {"stall": lambda arg: 0.0, "slow": lambda arg: arg}
 
 
 @dataclass(frozen=True)
@@ -88,3 +95,17 @@ def _number(text: str) -> float:
         return float(text)
     except ValueError:
         return math.nan
+
+
+def wheel_scale(reason: str, robot_id: str, current: float) -> float:
+    """The wheel-speed factor a ``control/fault`` message (``reason`` = the fault) leaves.
+
+    ``current`` unless the fault is a wheel kind aimed at ``robot_id``.
+    """
+    try:
+        fault = parse_fault(reason)
+    except ValueError:
+        return current
+    if fault.robot != robot_id or fault.kind not in WHEEL_KINDS:
+        return current
+    return float(WHEEL_KINDS[fault.kind](fault.arg))

@@ -20,16 +20,17 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
 from cams.config.mission import Mission
 from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.net.messages import Clock
-from cams.net.record import SUMMARY, read_meta
+from cams.net.messages import Clock, Control, Event, decode
+from cams.net.record import SUMMARY, read_meta, read_recording
 from cams.runtime.faults import Fault
 from cams.runtime.live import LiveView
+from cams.team.learning import Performance
 
 GRACE = 10.0  # wall seconds a process gets to end by itself before SIGTERM, then SIGKILL
 
@@ -101,12 +102,15 @@ def run(
     faults: Sequence[Fault] = (),
     extra_env: dict[str, str] | None = None,
     quiet: bool = False,
+    learn: Path | None = None,
 ) -> str:
     """Run ``mission`` with one process per robot and print the summary.
 
     Returns ``"succeeded"``, ``"failed"`` (mission failed or timed out, or control
     faulted) or ``"interrupted"`` (Ctrl-C or SIGTERM to the launcher). Unless
     ``quiet``, a :class:`cams.runtime.live.LiveView` shows progress while it runs.
+    With ``learn`` (a learning file, :mod:`cams.team.learning`) the robots start
+    from its experience and the run's performance samples are added to it.
     """
     for f in faults:
         mission.robot(f.robot)  # KeyError names an unknown robot before anything starts
@@ -140,9 +144,13 @@ def run(
             ],
             env,
         )
+        learn_args = ["--learn", str(learn)] if learn is not None else []
         for r in mission.robots:
             team.spawn(
-                r.id, ["robot", "--mission", mission_file, "--id", r.id, "--connect", endpoint], env
+                r.id,
+                ["robot", "--mission", mission_file, "--id", r.id, "--connect", endpoint]
+                + learn_args,
+                env,
             )
         print(
             f"cams run: {mission.id}: control and {len(mission.robots)} robot(s) on "
@@ -175,7 +183,7 @@ def run(
             if got is not None and isinstance(got.message, Clock):
                 while pending and got.message.t >= pending[0].at:
                     fault = pending.pop(0)
-                    done = inject(team, fault)
+                    done = inject(team, fault, bus)
                     note = f"cams run: fault injected: {done} at t={got.message.t:.2f} s"
                     if view is not None:
                         view.say(note)  # above the live view, not into it
@@ -197,18 +205,60 @@ def run(
         for s, handler in old.items():
             signal.signal(s, handler)
     print(report(run_dir, wall))
+    if learn is not None:
+        print(f"cams run: {learned(run_dir, mission, learn)}", flush=True)
     if interrupted:
         return "interrupted"
     return "succeeded" if code == 0 else "failed"
 
 
-def inject(team: Team, fault: Fault) -> str:
-    """Carry out one fault on its robot's process; returns what was done, for the console."""
-    proc = team.procs[fault.robot]
-    if fault.kind == "kill":
-        proc.send_signal(signal.SIGKILL)
-        return f"SIGKILL to {fault.robot}"
-    raise AssertionError(f"fault kind {fault.kind!r} is in KINDS but not carried out")
+def _kill(team: Team, fault: Fault, bus: Bus) -> str:
+    team.procs[fault.robot].send_signal(signal.SIGKILL)
+    return f"SIGKILL to {fault.robot}"
+
+
+def _tell_robot(team: Team, fault: Fault, bus: Bus) -> str:
+    """The node carries out wheel faults itself: ``control/fault`` names robot and kind."""
+    bus.put(bus.keys.control("fault"), Control(sender="launcher", t=fault.at, reason=str(fault)))
+    return f"{fault} told to {fault.robot}"
+
+
+#: How each kind of :data:`cams.runtime.faults.KINDS` is carried out.
+CARRY_OUT: dict[str, Callable[[Team, Fault, Bus], str]] = {
+    "kill": _kill,
+    "stall": _tell_robot,
+    "slow": _tell_robot,
+}
+
+
+def inject(team: Team, fault: Fault, bus: Bus) -> str:
+    """Carry out one fault on its robot; returns what was done, for the console."""
+    carry_out = CARRY_OUT.get(fault.kind)
+    if carry_out is None:
+        raise AssertionError(f"fault kind {fault.kind!r} is in KINDS but not carried out")
+    return carry_out(team, fault, bus)
+
+
+def learned(run_dir: Path, mission: Mission, path: Path) -> str:
+    """Add the run's ``performance`` events to the learning file; what was learnt."""
+    performance = Performance.load(path)
+    keys, n = Keys(mission.id), 0
+    for rec in read_recording(run_dir):
+        with contextlib.suppress(ValueError):  # not an event, or malformed: not a sample
+            if rec.payload is None or keys.kind_of(rec.key)[0] != "event":
+                continue
+            ev = decode("event", rec.payload)
+            detail = (ev.detail if isinstance(ev, Event) else None) or {}
+            ratio, kind = detail.get("ratio"), detail.get("key")
+            if (
+                getattr(ev, "event", "") == "performance"
+                and isinstance(kind, str)
+                and (isinstance(ratio, int | float))
+            ):
+                performance.sample(kind, ratio)
+                n += 1
+    performance.save(path)
+    return f"learnt {n} sample(s); {path} now holds {len(performance.ratios)} kind(s)"
 
 
 def report(run_dir: Path, wall: float) -> str:

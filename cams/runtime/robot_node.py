@@ -41,9 +41,12 @@ from cams.motion.navigation import Navigator
 from cams.motion.segments import COLUMNS
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
+from cams.runtime.estimates import TeamEstimator
+from cams.runtime.faults import wheel_scale
 from cams.runtime.inbox import TeamInbox
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
+from cams.team.learning import Performance
 from cams.world.sensing import RangeSensor
 from cams.world.sim import Body
 from cams.world.site import SiteMaps, site_maps
@@ -58,7 +61,9 @@ HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by
 class RobotNode:
     """One robot: body, navigator, behaviours (one per behaviour set) and ALLIANCE."""
 
-    def __init__(self, mission: Mission, robot_id: str, bus: Bus):
+    def __init__(
+        self, mission: Mission, robot_id: str, bus: Bus, performance: Performance | None = None
+    ):
         self._mission = mission
         self._id = robot_id
         self.bus = bus
@@ -87,11 +92,12 @@ class RobotNode:
         )
         self.known = self.prior.forbidden.copy()  # prior map plus obstacles learnt so far
         self._navigator = Navigator(self._model, self._belief(), mission.file.planner)
-        self.alliance = Alliance.from_mission(mission, robot_id)
+        self.behaviors: dict[str, Behavior] = {}
+        self.estimates = TeamEstimator(self)  # reads the behaviours and tasks when asked
+        self.alliance = Alliance.from_mission(mission, robot_id, self.estimates, performance)
         self.tasks: dict[str, TaskSpec] = {
             t.id: t for t in mission.tasks if t.id in self.alliance.sets
         }
-        self.behaviors: dict[str, Behavior] = {}
         for tid, task in self.tasks.items():
             behavior = load_behavior(task.behavior)()
             behavior.setup(self)
@@ -102,6 +108,7 @@ class RobotNode:
         self._time = 0.0
         self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
         self._wheels = (0.0, 0.0)
+        self.wheel_scale = 1.0  # a stall (0) or slow:FACTOR fault on the wheels
         self._events: list[Event] = []
         self._blocked: str | None = None  # task whose goal a replan found unreachable
         self._published_progress: float | None = None
@@ -149,8 +156,8 @@ class RobotNode:
         return dataclasses.replace(self.prior, forbidden=self.known.copy())
 
     def drive(self, wheel_left: float, wheel_right: float) -> None:
-        """Wheel speeds (rad/s) held until the next call."""
-        self._wheels = (float(wheel_left), float(wheel_right))
+        """Wheel speeds (rad/s) held until the next call; a stall or slow fault scales them."""
+        self._wheels = (float(self.wheel_scale * wheel_left), float(self.wheel_scale * wheel_right))
 
     def task_progress(self, task_id: str) -> float:
         """Best-known progress of a task: own work, teammates' broadcasts and progress."""
@@ -204,10 +211,15 @@ class RobotNode:
             self.alliance.record_progress(msg.task, min(max(msg.progress, 0.0), 1.0))
             if msg.done:
                 self.done.add(msg.task)
+                self.alliance.completed(msg.task, msg.robot, msg.t)
+        elif isinstance(msg, State) and msg.robot != self._id:
+            self.estimates.saw(msg)
         elif isinstance(msg, Obstacles) and msg.robot != self._id:
             self._learn(msg.cells)
         elif inbound.kind == "control" and inbound.ident in ("end", "abort"):
             self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
+        elif inbound.kind == "control" and inbound.ident == "fault":  # cams run --fault
+            self.wheel_scale = wheel_scale(msg.reason, self._id, self.wheel_scale)
 
     # -- one quantum -------------------------------------------------------------------
     def tick(self, clock: Clock) -> None:
@@ -283,6 +295,11 @@ class RobotNode:
         if result.status is Status.SUCCESS:
             self.done.add(task)
             self.emit("finished", task=task)
+            ratio = self.alliance.completed(task, self._id, self._time + h)
+            if ratio is not None:  # cams run --learn collects these
+                self.emit(
+                    "performance", task=task, key=self.estimates.kind(self._id, task), ratio=ratio
+                )
         else:
             self.failed.add(task)
             self.emit("fault", task=task, reason="behaviour failed")
@@ -428,7 +445,7 @@ class RobotNode:
     def run(self) -> str:
         """Serve ticks until mission control ends the mission; the reason it ended."""
         b, k = self.bus, self.keys
-        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
+        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles(), k.state()):
             b.subscribe(key)
         b.watch_liveliness(k.alive())
         b.token(k.alive(self._id))
@@ -472,10 +489,12 @@ class RobotNode:
             self._take_in(inbound)
 
 
-def main(mission: Mission, robot_id: str, config: BusConfig) -> bool:
+def main(
+    mission: Mission, robot_id: str, config: BusConfig, performance: Performance | None = None
+) -> bool:
     """``cams robot``: run one node until the mission ends; whether control ended it."""
     with Bus(Keys(mission.id), config) as bus:
-        node = RobotNode(mission, robot_id, bus)
+        node = RobotNode(mission, robot_id, bus, performance)
         reason = node.run()
     print(f"cams robot {robot_id}: {reason}", flush=True)
     return reason.startswith("control/end")

@@ -40,6 +40,17 @@ arrive less than ``tau`` apart; a change of task, a silence longer than ``tau``
 or :meth:`Alliance.lost` (liveliness) ends it. Broadcasts carry the claimed
 task's progress, and every robot keeps the best progress heard per task, so a
 robot taking a task over resumes it.
+
+L-ALLIANCE (``adaptive = true``, the default, with an :class:`Estimator`): a
+teammate's claim of ``j`` earns ``phi_j = max(phi, tolerance * estimate)``,
+where the estimate is this robot's own of the *teammate's* time (its model, its
+pose when the claim began), scaled by the learned ratio of actual to estimated
+time (:mod:`cams.team.learning`); a claim whose progress has not moved for
+``stall_time`` (default ``phi_j / 2``) loses that benefit. The robot's own
+``lambda = max(lambda, tolerance * own estimate)``. When several sets are ready
+at once the one with the shortest own estimate wins. Every completed claim
+(:meth:`Alliance.completed`) adds a learning sample. Without an estimator or
+with ``adaptive = false`` the factors are Parker's as written above.
 """
 
 from __future__ import annotations
@@ -47,7 +58,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
+
+from cams.team.learning import Performance
 
 if TYPE_CHECKING:
     from cams.config.mission import AllianceParams, Mission
@@ -104,6 +117,18 @@ class _Claim:
     task: str | None
     since: float  # start of its current continuous claim
     heard: float  # time of its last message
+    progress: float = 0.0  # the claim's progress last heard
+    moved: float = 0.0  # when that progress last rose (the claim's start at first)
+
+
+class Estimator(Protocol):
+    """What the engine asks about task times (the robot node answers from behaviours)."""
+
+    def estimate(self, robot: str, task: str, since: float) -> float | None:
+        """Seconds ``robot`` should take to finish ``task`` from where it was at ``since``."""
+
+    def kind(self, robot: str, task: str) -> str:
+        """The learning key of that pair: ``"<model>/<behaviour>"``."""
 
 
 class Alliance:
@@ -114,7 +139,13 @@ class Alliance:
         sets: behaviour sets, task id → parameters, in priority order for ties.
     """
 
-    def __init__(self, robot_id: str, sets: Mapping[str, AllianceParams]):
+    def __init__(
+        self,
+        robot_id: str,
+        sets: Mapping[str, AllianceParams],
+        estimator: Estimator | None = None,
+        performance: Performance | None = None,
+    ):
         if not sets:
             raise ValueError(f"robot {robot_id!r}: ALLIANCE needs at least one behaviour set")
         self.robot_id = robot_id
@@ -131,9 +162,19 @@ class Alliance:
         self._last_broadcast: float | None = None
         self._broadcast_task: str | None = None
         self._events: list[AllianceEvent] = []
+        self.estimator = estimator
+        self.performance = performance if performance is not None else Performance()
+        self._estimates: dict[tuple[str, str, float], float | None] = {}
+        self._completed: set[str] = set()
 
     @classmethod
-    def from_mission(cls, mission: Mission, robot_id: str) -> Alliance:
+    def from_mission(
+        cls,
+        mission: Mission,
+        robot_id: str,
+        estimator: Estimator | None = None,
+        performance: Performance | None = None,
+    ) -> Alliance:
         """The engine of one mission robot: a set per task whose behaviour it lists."""
         robot = mission.robot(robot_id)
         params = mission.alliance[robot_id]
@@ -143,7 +184,7 @@ class Alliance:
                 f"mission {mission.id}: robot {robot_id!r} can do none of the tasks "
                 f"(its behaviours: {', '.join(robot.behaviors)})"
             )
-        return cls(robot_id, sets)
+        return cls(robot_id, sets, estimator, performance)
 
     @property
     def motivation(self) -> dict[str, float]:
@@ -181,8 +222,12 @@ class Alliance:
             and claim.task == task
             and activity.time - claim.heard <= tau
         )
-        since = claim.since if continuing and claim is not None else activity.time
-        self._teammates[k] = _Claim(task, since, activity.time)
+        if continuing and claim is not None:
+            moved = claim.moved if activity.progress <= claim.progress else activity.time
+            since, progress = claim.since, max(claim.progress, activity.progress)
+        else:
+            since, moved, progress = activity.time, activity.time, activity.progress
+        self._teammates[k] = _Claim(task, since, activity.time, progress, moved)
         if task is not None and (k, task) not in self._first_heard:
             self._first_heard.add((k, task))
             if task in self.sets:
@@ -239,10 +284,59 @@ class Alliance:
     def impatience(self, task_id: str, now: float) -> float:
         """Impatience rate of one set: delta_slow while a teammate is fairly on it."""
         p = self.sets[task_id]
-        for claim in self._teammates.values():
-            if claim.task == task_id and now - claim.heard <= p.tau and now - claim.since < p.phi:
+        for k, claim in self._teammates.items():
+            if claim.task != task_id or now - claim.heard > p.tau:
+                continue
+            if now - claim.since < self.patience(k, task_id, now):
                 return p.delta_slow
         return p.delta_fast
+
+    def patience(self, robot: str, task_id: str, now: float) -> float:
+        """Phi for ``robot``'s current claim of ``task_id`` (0 once it has stalled)."""
+        p = self.sets[task_id]
+        claim = self._teammates[robot]
+        estimate = self.expected(robot, task_id, claim.since) if p.adaptive else None
+        if estimate is None:
+            return p.phi
+        phi = max(p.phi, p.tolerance * estimate)
+        stall = p.stall_time if p.stall_time is not None else phi / 2.0
+        return 0.0 if now - claim.moved > stall else phi
+
+    def expected(self, robot: str, task_id: str, since: float) -> float | None:
+        """The estimate of ``robot``'s claim begun at ``since``, scaled by what was learnt.
+
+        Asked once per claim: a claim's estimate is fixed when it begins.
+        """
+        if self.estimator is None:
+            return None
+        key = (robot, task_id, since)
+        if key not in self._estimates:
+            self._estimates[key] = self.estimator.estimate(robot, task_id, since)
+        raw = self._estimates[key]
+        if raw is None:
+            return None
+        return raw * self.performance.factor(self.estimator.kind(robot, task_id))
+
+    def completed(self, task_id: str, robot: str, t: float) -> float | None:
+        """``robot`` finished ``task_id`` at ``t``: one learning sample from its claim.
+
+        Returns the ratio recorded (actual / estimated time), or None when there is
+        no claim to learn from, or it was already learnt.
+        """
+        if self.estimator is None or task_id in self._completed:
+            return None
+        self._completed.add(task_id)
+        if robot == self.robot_id:
+            since = self.active_since if self.active == task_id else None
+        else:
+            claim = self._teammates.get(robot)
+            since = claim.since if claim is not None and claim.task == task_id else None
+        if since is None:
+            return None
+        raw = self._estimates.get((robot, task_id, since))
+        if raw is None:
+            return None
+        return self.performance.add(self.estimator.kind(robot, task_id), t - since, raw)
 
     def claimants(self, task_id: str, now: float) -> list[str]:
         """Teammates heard claiming ``task_id`` within its silence timeout tau."""
@@ -302,7 +396,8 @@ class Alliance:
         p = self.sets[j]
         assert self.active_since is not None
         active_for = now - self.active_since
-        if active_for > p.lambda_:
+        own = self.expected(self.robot_id, j, self.active_since) if p.adaptive else None
+        if active_for > (p.lambda_ if own is None else max(p.lambda_, p.tolerance * own)):
             return GIVE_UP
         tied = {
             k
@@ -338,11 +433,18 @@ class Alliance:
         self.active_since = None
 
     def _select(self, now: float) -> None:
-        """Activate the set furthest over its threshold, if any (first set wins ties)."""
+        """Activate the set furthest over its threshold, if any (first set wins ties).
+
+        L-ALLIANCE: among several ready sets, the shortest own estimate wins.
+        """
         ready = [j for j in self.sets if self._m[j] >= self.sets[j].theta]
         if not ready:
             return
-        best = max(ready, key=lambda j: self._m[j] / self.sets[j].theta)
+        own = {j: self.expected(self.robot_id, j, now) for j in ready if self.sets[j].adaptive}
+        if len(ready) > 1 and len(own) == len(ready) and None not in own.values():
+            best = min(ready, key=lambda j: own[j] or 0.0)
+        else:
+            best = max(ready, key=lambda j: self._m[j] / self.sets[j].theta)
         self.active, self.active_since = best, now
         done = self.progress(best)
         if done > 0.0:

@@ -24,6 +24,13 @@ active at a time. Its lifecycle, in the order a robot node calls it:
     ``SUCCESS`` means the task is done (progress 1); ``FAILURE`` means this
     robot cannot go on with it (for instance no path) — the behaviour then
     reports ``applicable() == False`` so ALLIANCE lets a teammate have it.
+``estimate(task, pose, model) -> seconds``
+    Any time, for any robot model: how long a robot of ``model`` standing at
+    ``pose`` would take to finish ``task`` from the team's best-known progress.
+    L-ALLIANCE (:mod:`cams.team.alliance`) sets a claimant's patience (phi) and
+    its own (lambda) from it, and picks among ready sets by it. Must not move
+    the robot or change the behaviour's state. The default (below) suits
+    behaviours that drive to their task's places and work ``work`` seconds.
 ``stop()``
     When ALLIANCE deactivates the set (acquiescence, give-up, another set won,
     feedback gone) or after ``SUCCESS``/``FAILURE``. Leave the robot standing
@@ -40,6 +47,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
+
+from cams.team.estimate import straight_time
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission, TaskSpec
@@ -164,6 +173,23 @@ class Behavior:
     def step(self, dt: float) -> StepResult:
         """Advance by ``dt`` seconds of simulated time."""
         raise NotImplementedError(f"behaviour {self.name or type(self).__name__} has no step()")
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Seconds for a robot of ``model`` at ``pose`` to finish ``task``.
+
+        The default for third-party behaviours: the straight line from ``pose``
+        through the task's ``points``, ``site``, ``goal`` and ``dump`` (in that
+        order) at the model's top speed, plus the share of ``work`` seconds not yet
+        done. Override it when the behaviour's time is made otherwise (the stock
+        behaviours plan the path, see :mod:`cams.team.estimate`).
+        """
+        stops = list(task.points or []) + [p for p in (task.site, task.goal, task.dump) if p]
+        here: tuple[float, ...] = pose
+        travel = 0.0
+        for stop in stops:
+            travel += straight_time(model, here, stop)
+            here = tuple(stop)
+        return travel + task.work * (1.0 - self.robot.task_progress(task.id))
 
     def stop(self) -> None:
         """Stop working on the task; the robot must be left standing."""

@@ -64,6 +64,12 @@ class TeamSim:
         liveliness: also tell teammates through :meth:`Alliance.lost` when a
             robot fails (the zenoh liveliness signal), one tick later.
         stalled: (robot, task) pairs on which that robot makes no progress.
+        durations: (robot, task) → seconds that robot needs for the whole task,
+            instead of the task's ``duration`` (a mixed team).
+        pace: robot → its actual speed against ``durations`` (0.5: takes twice
+            as long as expected).
+        estimates: give every engine an :class:`Estimator` that knows the
+            durations, for L-ALLIANCE (``adaptive`` sets); off, Parker's factors.
     """
 
     def __init__(
@@ -75,6 +81,9 @@ class TeamSim:
         fail_at: Mapping[str, float] | None = None,
         liveliness: bool = False,
         stalled: set[tuple[str, str]] | frozenset[tuple[str, str]] = frozenset(),
+        durations: Mapping[tuple[str, str], float] | None = None,
+        pace: Mapping[str, float] | None = None,
+        estimates: bool = False,
     ):
         self.tasks = {t.id: t for t in tasks}
         for robot, robot_sets in sets.items():
@@ -83,7 +92,12 @@ class TeamSim:
                 raise ValueError(f"robot {robot!r} has behaviour sets for unknown tasks {unknown}")
         if not tick > 0:
             raise ValueError(f"tick must be > 0 s, got {tick!r}")
-        self.engines = {r: Alliance(r, s) for r, s in sets.items()}
+        self.durations = dict(durations or {})
+        self.pace = dict(pace or {})
+        self.engines = {
+            r: Alliance(r, s, _SimEstimator(self, r) if estimates else None)
+            for r, s in sets.items()
+        }
         self.tick = tick
         self.fail_at = dict(fail_at or {})
         self.liveliness = liveliness
@@ -141,7 +155,7 @@ class TeamSim:
                 task = e.update(now, self.feedback(e))
                 out.events[r].extend(e.pop_events())
                 if task is not None and (r, task) not in self.stalled:
-                    self._work(e, task)
+                    self._work(e, task, now)
                 out.trace.append(e.activity(now))
                 if e.due_broadcast(now):
                     msg = e.broadcast(now)
@@ -149,13 +163,35 @@ class TeamSim:
                     out.broadcasts.append(msg)
         return out
 
-    def _work(self, engine: Alliance, task_id: str) -> None:
+    def duration(self, robot: str, task_id: str) -> float:
+        """Seconds ``robot`` is expected to need for the whole task."""
+        return self.durations.get((robot, task_id), self.tasks[task_id].duration)
+
+    def _work(self, engine: Alliance, task_id: str, now: float) -> None:
         """One tick of work on the active task, from the best-known progress."""
         task = self.tasks[task_id]
-        p = engine.progress(task_id) + (self.tick / task.duration if task.duration > 0 else 1.0)
+        duration = self.duration(engine.robot_id, task_id) / self.pace.get(engine.robot_id, 1.0)
+        p = engine.progress(task_id) + (self.tick / duration if duration > 0 else 1.0)
         if task.source is not None:
             p = min(p, engine.progress(task.source))
         engine.record_progress(task_id, min(1.0, p))
+        if p >= 1.0:
+            engine.completed(task_id, engine.robot_id, now)
+
+
+class _SimEstimator:
+    """Estimates for one engine of a :class:`TeamSim`: the expected duration of what is left."""
+
+    def __init__(self, sim: TeamSim, robot: str):
+        self.sim, self.robot = sim, robot
+
+    def estimate(self, robot: str, task: str, since: float) -> float | None:
+        """The rest of ``robot``'s duration, from this engine's view of the progress."""
+        return self.sim.duration(robot, task) * (1.0 - self.sim.engines[self.robot].progress(task))
+
+    def kind(self, robot: str, task: str) -> str:
+        """Robot and task: the abstract team has no models or behaviours."""
+        return f"{robot}/{task}"
 
 
 def nominal_duration(mission: Mission, task_id: str) -> float:

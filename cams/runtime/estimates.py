@@ -1,0 +1,66 @@
+"""A robot's estimates of task times for L-ALLIANCE: its behaviours, teammates' states.
+
+The engine (:class:`cams.team.alliance.Alliance`) asks how long a claim should
+take. This robot answers with its own behaviour of that task, for the
+claimant's model and the claimant's pose when the claim began, taken from the
+teammate's ``robot/<id>/state`` (the state acknowledging the tick before the
+claim, whose time is the claim's start). It does not take the claimant's word.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import TYPE_CHECKING
+
+from cams.net.messages import State
+
+if TYPE_CHECKING:
+    from cams.runtime.robot_node import RobotNode
+    from cams.team.behavior import Pose
+
+POSES_KEPT = 64  # states kept per teammate: claims are estimated within a few ticks
+
+
+class TeamEstimator:
+    """The :class:`cams.team.alliance.Estimator` of one robot node.
+
+    Args:
+        node: the robot node: its mission, id, pose now (for its own claims), and
+            its behaviour and task spec per behaviour set (filled in after this).
+    """
+
+    def __init__(self, node: RobotNode):
+        self.node = node
+        self.mission = node.mission
+        self.robot_id = node.id
+        self.poses: dict[str, deque[tuple[float, Pose]]] = {}
+
+    def saw(self, state: State) -> None:
+        """Keep a teammate's pose at the state's time."""
+        pose: Pose = (float(state.pose[0]), float(state.pose[1]), float(state.pose[2]))
+        self.poses.setdefault(state.robot, deque(maxlen=POSES_KEPT)).append((state.t, pose))
+
+    def pose_at(self, robot: str, t: float) -> Pose:
+        """``robot``'s pose at time ``t``: its latest state at or before ``t``, else its start."""
+        if robot == self.robot_id:
+            return self.node.pose
+        best: Pose = tuple(self.mission.robot(robot).start)  # type: ignore[assignment]
+        for when, pose in self.poses.get(robot, ()):
+            if when <= t + 1e-6:
+                best = pose
+        return best
+
+    def estimate(self, robot: str, task: str, since: float) -> float | None:
+        """Seconds ``robot`` should need for ``task`` from where it stood at ``since``."""
+        behavior = self.node.behaviors.get(task)
+        if behavior is None:
+            return None
+        seconds = behavior.estimate(
+            self.node.tasks[task], self.pose_at(robot, since), self.mission.model_of(robot)
+        )
+        return float(seconds) if math.isfinite(seconds) and seconds >= 0 else None
+
+    def kind(self, robot: str, task: str) -> str:
+        """``<model>/<behaviour>``: what learning files the sample under."""
+        return f"{self.mission.robot(robot).model}/{self.node.tasks[task].behavior}"
