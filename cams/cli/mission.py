@@ -23,6 +23,7 @@ from cams.config.mission import Mission
 from cams.net.bus import BusConfig
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
 from cams.team.learning import Performance
+from cams.team.offline import phi_warnings
 
 
 def _summary(mission: Mission) -> str:
@@ -62,6 +63,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
         else:
             print(f"{path}: valid")
             print(_summary(mission))
+            for line in phi_warnings(mission):
+                print(f"{path}: {line}")
     return status
 
 

@@ -36,7 +36,9 @@ class AllianceParams:
     adaptive: bool = spec(True, doc="L-ALLIANCE: phi and lambda from estimated task times")
     tolerance: float = spec(1.5, min=1.0, doc="phi, lambda >= tolerance x estimated time")
     stall_time: float | None = spec(
-        None, **POSITIVE, doc="s without progress before a claim loses phi (default phi / 2)"
+        None,
+        **POSITIVE,
+        doc="s without progress before a claim loses phi (default tolerance x estimate)",
     )
 
 

@@ -26,14 +26,26 @@ class TaskEntry:
     started: float | None = None
     finished: float | None = None
     holders: list[str] = field(default_factory=list)
+    handovers: int = 0
 
 
 class TaskLedger:
-    """Task state from ``task/<id>/progress`` messages: progress, holders, start and finish."""
+    """Task state from ``task/<id>/progress`` and ``robot/<id>/state``: progress, holders, ends.
+
+    A holder is a robot that held the task for more than one tick: its states
+    show the task at two ticks or more in a row, or (a robot reporting no
+    active task in its state) it reported progress at two different times. A
+    robot that claimed the task at the same instant as another and lost the tie
+    is seen for one tick only and is no holder. ``handovers`` counts the times a
+    holding stint began after a different robot's.
+    """
 
     def __init__(self, mission: Mission):
         self.tasks = {t.id: TaskEntry(t.id, t.behavior) for t in mission.tasks}
         self._first: dict[str, dict[str, float]] = {}  # task → robot → first report time
+        self._reports: dict[tuple[str, str], set[float]] = {}  # (task, robot) → report times
+        self._on: dict[str, list[Any]] = {}  # robot → [task, first, last state time]
+        self._stints: dict[str, list[tuple[float, float, str]]] = {}  # task → closed stints
 
     def update(self, p: Progress) -> bool:
         """Apply one progress message; False if it names no task of the mission."""
@@ -44,12 +56,43 @@ class TaskLedger:
         # each holder once, ordered by when it first reported (ties by id, not by arrival)
         first = self._first.setdefault(p.task, {})
         first[p.robot] = min(first.get(p.robot, p.t), p.t)
-        entry.holders = sorted(first, key=lambda r: (first[r], r))
+        self._reports.setdefault((p.task, p.robot), set()).add(p.t)
         entry.progress = max(entry.progress, min(max(p.progress, 0.0), 1.0))
         if p.done and (not entry.done or (p.t, p.robot) < (entry.finished, entry.done_by)):
             entry.done, entry.done_by, entry.finished = True, p.robot, p.t
             entry.progress = 1.0
         return True
+
+    def held(self, s: State) -> None:
+        """Follow one robot's active task through its states (in that robot's order)."""
+        on = self._on.get(s.robot)
+        if on is not None and on[0] == s.task:
+            on[2] = s.t
+            return
+        if on is not None:
+            self._stints.setdefault(on[0], []).append((on[1], on[2], s.robot))
+            del self._on[s.robot]
+        if s.task in self.tasks:
+            self._on[s.robot] = [s.task, s.t, s.t]
+
+    def _holding(self, task: str) -> list[tuple[float, str]]:
+        """(start, robot) of every stint longer than one tick, in time order."""
+        stints = list(self._stints.get(task, []))
+        stints += [(on[1], on[2], r) for r, on in self._on.items() if on[0] == task]
+        return sorted((a, r) for a, b, r in stints if b - a > 1e-9)
+
+    def _settle(self, entry: TaskEntry) -> None:
+        """Holders and handovers of one task from its stints and reports."""
+        stints = self._holding(entry.id)
+        first = dict(self._first.get(entry.id, {}))
+        for start, robot in stints:
+            first[robot] = min(first.get(robot, start), start)
+        held = {r for _, r in stints} | {
+            r for r in first if len(self._reports.get((entry.id, r), ())) > 1
+        }
+        entry.holders = sorted(held, key=lambda r: (first[r], r))
+        changes = sum(a[1] != b[1] for a, b in zip(stints, stints[1:], strict=False))
+        entry.handovers = changes if stints else max(0, len(entry.holders) - 1)
 
     def all_done(self) -> bool:
         """Whether every task is finished."""
@@ -57,6 +100,8 @@ class TaskLedger:
 
     def summary(self) -> list[dict[str, Any]]:
         """The ``tasks`` list of summary.json."""
+        for e in self.tasks.values():
+            self._settle(e)
         return [e.__dict__ | {"holders": list(e.holders)} for e in self.tasks.values()]
 
 

@@ -96,6 +96,7 @@ class MissionControl:
                     log.warning("robot %s lost at t=%.2f s", robot.id, self.t)
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
+            self.ledger.held(msg)
         elif inbound.kind == "progress":
             self.ledger.update(msg)
         elif inbound.kind == "event":

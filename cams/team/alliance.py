@@ -46,7 +46,10 @@ teammate's claim of ``j`` earns ``phi_j = max(phi, tolerance * estimate)``,
 where the estimate is this robot's own of the *teammate's* time (its model, its
 pose when the claim began), scaled by the learned ratio of actual to estimated
 time (:mod:`cams.team.learning`); a claim whose progress has not moved for
-``stall_time`` (default ``phi_j / 2``) loses that benefit. The robot's own
+``stall_time`` (default ``tolerance * estimate``, so that a task whose progress
+only moves at its end is never cut short) loses that benefit: where the
+mission's constant ``phi`` is the larger, a stalled claimant is taken over at
+its estimate's tolerance instead of at ``phi``. The robot's own
 ``lambda = max(lambda, tolerance * own estimate)``. When several sets are ready
 at once the one with the shortest own estimate wins. Every completed claim
 (:meth:`Alliance.completed`) adds a learning sample. Without an estimator or
@@ -298,9 +301,9 @@ class Alliance:
         estimate = self.expected(robot, task_id, claim.since) if p.adaptive else None
         if estimate is None:
             return p.phi
-        phi = max(p.phi, p.tolerance * estimate)
-        stall = p.stall_time if p.stall_time is not None else phi / 2.0
-        return 0.0 if now - claim.moved > stall else phi
+        allowed = p.tolerance * estimate
+        stall = p.stall_time if p.stall_time is not None else allowed
+        return 0.0 if now - claim.moved > stall else max(p.phi, allowed)
 
     def expected(self, robot: str, task_id: str, since: float) -> float | None:
         """The estimate of ``robot``'s claim begun at ``since``, scaled by what was learnt.

@@ -141,6 +141,7 @@ def rebuilt_summary(run: Run) -> dict[str, Any]:
         entry = RobotEntry(r.id, alive=alive)
         for s in states:
             entry.update(s)
+            ledger.held(s)
         robots.append(entry.summary())
     return {
         "mission": run.mission.id,
