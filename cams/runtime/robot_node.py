@@ -261,7 +261,7 @@ class RobotNode:
                     t=ev.time,
                     event=ev.kind,
                     task=ev.task,
-                    detail={"detail": ev.detail} if ev.detail else {},
+                    detail=ev.data | ({"detail": ev.detail} if ev.detail else {}),
                 )
             )
         if active != self.active:

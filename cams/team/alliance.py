@@ -69,13 +69,14 @@ if TYPE_CHECKING:
     from cams.config.mission import AllianceParams, Mission
 
 #: Event kinds of :class:`AllianceEvent`, for the robot node's ``robot/<id>/event``.
-ACTIVATE, TAKEOVER, RELEASED, YIELD, GIVE_UP, RESET = (
+ACTIVATE, TAKEOVER, RELEASED, YIELD, GIVE_UP, RESET, ESTIMATE = (
     "activate",
     "takeover",
     "released",
     "yield",
     "give_up",
     "reset",
+    "estimate",  # L-ALLIANCE: a claim's estimate and the phi (or own lambda) it earns
 )
 _SAME_TIME = 1e-9  # s; claims this close count as simultaneous
 
@@ -105,12 +106,18 @@ class TeammateActivity:
 
 @dataclass(frozen=True)
 class AllianceEvent:
-    """A change of the active set: ``kind`` is one of the event kinds above."""
+    """A change of the active set, or an estimate: ``kind`` is one of the event kinds above.
+
+    ``data`` carries an ``estimate`` event's numbers: the claimant ``robot``,
+    ``estimate`` (s, as made), learned ``factor`` and the ``phi`` (a teammate's
+    claim) or ``lambda`` (own) it gives.
+    """
 
     time: float
     kind: str
     task: str
     detail: str = ""
+    data: dict[str, float | str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -313,12 +320,20 @@ class Alliance:
         if self.estimator is None:
             return None
         key = (robot, task_id, since)
-        if key not in self._estimates:
+        first = key not in self._estimates
+        if first:
             self._estimates[key] = self.estimator.estimate(robot, task_id, since)
         raw = self._estimates[key]
         if raw is None:
             return None
-        return raw * self.performance.factor(self.estimator.kind(robot, task_id))
+        factor = self.performance.factor(self.estimator.kind(robot, task_id))
+        if first:
+            p = self.sets[task_id]
+            name, limit = ("lambda", p.lambda_) if robot == self.robot_id else ("phi", p.phi)
+            data = {"robot": robot, "estimate": raw, "factor": factor}
+            data[name] = max(limit, p.tolerance * raw * factor)
+            self._events.append(AllianceEvent(self._now or since, ESTIMATE, task_id, "", data))
+        return raw * factor
 
     def completed(self, task_id: str, robot: str, t: float) -> float | None:
         """``robot`` finished ``task_id`` at ``t``: one learning sample from its claim.

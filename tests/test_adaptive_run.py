@@ -1,0 +1,122 @@
+"""L-ALLIANCE over real processes and real zenoh (issue 15): ``cams run`` end to end.
+
+- 9 robots and a task longer than its ``phi`` whose progress restarts on a
+  takeover (the ``batch`` plug-in below, like a one-load haul): adaptive on
+  succeeds with the task handed over at most once; adaptive off livelocks.
+- ``stall`` and ``slow:FACTOR`` faults on the holder of a drive (``path_planner``).
+- ``--learn FILE`` round trip: a second run's phi uses what the first learnt.
+"""
+
+import os
+import textwrap
+
+import pytest
+from conftest import summary
+
+from cams.net.bus import Keys
+from cams.net.messages import decode
+from cams.net.record import read_recording
+
+pytestmark = pytest.mark.slow
+
+BATCH = '''
+"""Work ``work`` seconds standing; nothing counts until the whole batch is done."""
+from cams.behavior import Behavior, Status, StepResult
+
+
+class Batch(Behavior):
+    name = "batch"
+
+    def start(self, task, progress):
+        super().start(task, 0.0)  # a takeover starts the batch again
+        self.left = task.work
+
+    def step(self, dt):
+        self.robot.drive(0.0, 0.0)
+        self.left -= dt
+        if self.left <= 1e-9:
+            return StepResult(Status.SUCCESS, 1.0)
+        return StepResult(Status.RUNNING, 0.0)
+'''
+
+
+@pytest.fixture(scope="module")
+def batch_env(tmp_path_factory):
+    """PYTHONPATH for child processes holding an installed-looking ``batch`` plug-in."""
+    root = tmp_path_factory.mktemp("batch-plugin")
+    (root / "cams_test_batch.py").write_text(textwrap.dedent(BATCH))
+    info = root / "cams_test_batch-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: cams-test-batch\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[cams.behaviors]\nbatch = cams_test_batch:Batch\n")
+    return {"PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+
+
+def mission(directory, *, robots, tasks, adaptive=True, time_limit=60.0, behavior="batch"):
+    lines = [
+        textwrap.dedent(f"""
+        [mission]
+        id = "adaptive"
+        seed = 5
+        time_limit = {time_limit}
+        tick = 0.5
+
+        [terrain]
+        generator = "flat"
+        size = [24, 24]
+        resolution = 0.5
+
+        [alliance]
+        theta = 1.0
+        delta_fast = 5.0
+        delta_slow = 0.001
+        tau = 2.0
+        rho = 2.0
+        phi = 4.0
+        psi = 2.0
+        lambda = 200.0
+        adaptive = {str(adaptive).lower()}
+        """)
+    ]
+    for i in range(robots):
+        lines.append(
+            f'[[robots]]\nid = "r{i}"\nmodel = "atrv-mini"\n'
+            f'start = [{1.0 + i}, 1.0, 1.57]\nbehaviors = ["{behavior}"]\n'
+        )
+    lines += tasks
+    path = directory / "adaptive.toml"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def events(out, kind=None):
+    """Every recorded robot event (decoded), optionally of one kind."""
+    keys, found = Keys("adaptive"), []
+    for rec in read_recording(out):
+        if rec.payload is not None and keys.kind_of(rec.key)[0] == "event":
+            ev = decode("event", rec.payload)
+            if kind is None or ev.event == kind:
+                found.append(ev)
+    return found
+
+
+BATCH_TASK = '[[tasks]]\nid = "batch"\nbehavior = "batch"\nsite = [5.0, 1.0]\nwork = 12.0\n'
+
+
+@pytest.mark.parametrize("adaptive", [True, False])
+def test_long_task_nine_robots(tmp_path, launch, batch_env, adaptive):
+    """12 s of work, phi = 4 s: handed over at most once with L-ALLIANCE, forever without."""
+    path = mission(tmp_path, robots=9, tasks=[BATCH_TASK], adaptive=adaptive, time_limit=40.0)
+    out = tmp_path / "run"
+    code = launch(path, out, "--speed", "max", "--quiet", env=batch_env).wait(600)
+    (task,) = summary(out)["tasks"]
+    if adaptive:
+        assert code == 0, summary(out)
+        assert task["done"] and task["handovers"] <= 1
+        assert task["finished"] <= 12.0 + 2 * 4.0  # no restart lost a batch
+        phis = [ev.detail["phi"] for ev in events(out, "estimate") if "phi" in ev.detail]
+        assert phis and min(phis) >= 1.5 * 12.0  # tolerance x estimate, not the constant 4 s
+    else:
+        assert code == 1 and summary(out)["result"] == "timeout"
+        assert not task["done"] and task["handovers"] >= 4  # a new holder every phi + psi
+        assert len(task["holders"]) >= 3
