@@ -7,7 +7,10 @@
 - ``--learn FILE`` round trip: a second run's phi uses what the first learnt.
 """
 
+import json
 import os
+import subprocess
+import sys
 import textwrap
 
 import pytest
@@ -120,3 +123,87 @@ def test_long_task_nine_robots(tmp_path, launch, batch_env, adaptive):
         assert code == 1 and summary(out)["result"] == "timeout"
         assert not task["done"] and task["handovers"] >= 4  # a new holder every phi + psi
         assert len(task["holders"]) >= 3
+
+
+DRIVE = '[[tasks]]\nid = "drive"\nbehavior = "path_planner"\ngoal = [9.0, 9.0, 0.0]\n'
+
+
+def drive_run(tmp_path, launch, *args, name="run"):
+    """3 robots, one 11 m drive; r0 wins the tie for it (lowest id) and is the holder."""
+    path = mission(tmp_path, robots=3, tasks=[DRIVE], behavior="path_planner", time_limit=150.0)
+    out = tmp_path / name
+    code = launch(path, out, "--speed", "max", "--quiet", *args).wait(600)
+    return code, out
+
+
+def first_claim(out, robot):
+    """(time, estimate, phi) of the first estimate a teammate made of ``robot``'s claim."""
+    return min(
+        (ev.t, ev.detail["estimate"], ev.detail["phi"])
+        for ev in events(out, "estimate")
+        if ev.detail.get("robot") == robot and "phi" in ev.detail
+    )
+
+
+@pytest.mark.parametrize("fault", ["stall", "slow:0.3"])
+def test_stuck_or_slow_holder_taken_over_within_tolerance(tmp_path, launch, fault):
+    """Liveliness never sees these: impatience at tolerance x estimate does."""
+    code, out = drive_run(tmp_path, launch, "--fault", f"r0@3:{fault}")
+    s = summary(out)
+    (task,) = s["tasks"]
+    assert code == 0 and task["done"], s
+    assert task["holders"][0] == "r0" and task["done_by"] != "r0"
+    assert task["handovers"] == 1
+    assert all(r["alive"] for r in s["robots"])  # the node kept broadcasting
+    _, estimate, phi = first_claim(out, "r0")
+    assert phi == pytest.approx(1.5 * estimate)
+    claimed = min(ev.t for ev in events(out, "activate") if ev.robot == "r0")
+    takeover = min(ev.t for ev in events(out, "takeover") if ev.task == "drive")
+    period = 1.0 / 2.0 + 0.5  # one broadcast period and one tick
+    assert takeover <= claimed + phi + 1.0 / 5.0 + period  # + theta / delta_fast
+    assert takeover >= claimed + phi  # and not before its phi ran out
+    assert any(ev.robot == "r0" and ev.event == "yield" for ev in events(out))
+
+
+def test_slower_but_within_tolerance_is_left_alone(tmp_path, launch):
+    code, out = drive_run(tmp_path, launch, "--fault", "r0@3:slow:0.8")
+    (task,) = summary(out)["tasks"]
+    assert code == 0 and task["done_by"] == "r0" and task["handovers"] == 0
+    assert task["holders"] == ["r0"]
+    _, estimate, _ = first_claim(out, "r0")
+    assert task["finished"] - 1.0 > 1.1 * estimate  # it was slower than expected
+
+
+def test_learning_file_round_trip_changes_phi(tmp_path, launch):
+    """Run 1 writes the file; run 2 starts from it: phi = tolerance x estimate x factor."""
+    learn = tmp_path / "site.json"
+    code, first = drive_run(tmp_path, launch, "--learn", str(learn), "--fault", "r0@3:slow:0.8")
+    assert code == 0
+    stored = json.loads(learn.read_text())
+    ratio = stored["ratios"]["atrv-mini/path_planner"]
+    assert ratio["n"] == 1 and ratio["mean"] > 1.1 and ratio["spread"] == 0.0
+    _, estimate1, phi1 = first_claim(first, "r0")
+    assert phi1 == pytest.approx(1.5 * estimate1)  # no experience yet
+    code, second = drive_run(tmp_path, launch, "--learn", str(learn), name="again")
+    assert code == 0
+    _, estimate2, phi2 = first_claim(second, "r0")
+    assert estimate2 == pytest.approx(estimate1)  # same start, same plan
+    assert phi2 == pytest.approx(1.5 * estimate2 * ratio["mean"])  # mean + 2 x spread (0)
+    stored = json.loads(learn.read_text())
+    assert stored["ratios"]["atrv-mini/path_planner"]["n"] == 2
+
+
+def test_bad_learning_file_refused_before_start(tmp_path):
+    path = mission(tmp_path, robots=1, tasks=[DRIVE], behavior="path_planner")
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"version": 1, "ratios": {"m/b": {"n": 1, "mean": -2, "spread": 0}}}')
+    proc = subprocess.run(
+        [sys.executable, "-m", "cams.cli", "run", str(path), "--learn", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0
+    assert f"{bad}: ratios.m/b.mean: expected a finite number >= 0, found -2" in proc.stderr
+    assert not (tmp_path / "runs").exists()

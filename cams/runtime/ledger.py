@@ -29,6 +29,9 @@ class TaskEntry:
     handovers: int = 0
 
 
+_SAME = 1e-6  # s: state times this close are the same tick
+
+
 class TaskLedger:
     """Task state from ``task/<id>/progress`` and ``robot/<id>/state``: progress, holders, ends.
 
@@ -36,7 +39,7 @@ class TaskLedger:
     show the task at two ticks or more in a row, or (a robot reporting no
     active task in its state) it reported progress at two different times. A
     robot that claimed the task at the same instant as another and lost the tie
-    is seen for one tick only and is no holder. ``handovers`` counts the times a
+    (let go of it first) is no holder. ``handovers`` counts the times a
     holding stint began after a different robot's.
     """
 
@@ -76,10 +79,19 @@ class TaskLedger:
             self._on[s.robot] = [s.task, s.t, s.t]
 
     def _holding(self, task: str) -> list[tuple[float, str]]:
-        """(start, robot) of every stint longer than one tick, in time order."""
+        """(start, robot) of every stint that held the task, in time order.
+
+        A stint holds if it lasted more than one tick and did not lose a tie: a
+        stint begun at the same instant as another robot's that outlasted it.
+        """
         stints = list(self._stints.get(task, []))
         stints += [(on[1], on[2], r) for r, on in self._on.items() if on[0] == task]
-        return sorted((a, r) for a, b, r in stints if b - a > 1e-9)
+        return sorted(
+            (a, r)
+            for a, b, r in stints
+            if b - a > _SAME
+            and not any(abs(a2 - a) <= _SAME and b2 > b for a2, b2, r2 in stints if r2 != r)
+        )
 
     def _settle(self, entry: TaskEntry) -> None:
         """Holders and handovers of one task from its stints and reports."""
@@ -87,8 +99,10 @@ class TaskLedger:
         first = dict(self._first.get(entry.id, {}))
         for start, robot in stints:
             first[robot] = min(first.get(robot, start), start)
-        held = {r for _, r in stints} | {
-            r for r in first if len(self._reports.get((entry.id, r), ())) > 1
+        seen = {r for _, _, r in self._stints.get(entry.id, [])}
+        seen |= {r for r, on in self._on.items() if on[0] == entry.id}
+        held = {r for _, r in stints} | {  # robots whose states never showed the task
+            r for r in first if r not in seen and len(self._reports.get((entry.id, r), ())) > 1
         }
         entry.holders = sorted(held, key=lambda r: (first[r], r))
         changes = sum(a[1] != b[1] for a, b in zip(stints, stints[1:], strict=False))

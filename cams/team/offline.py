@@ -82,6 +82,7 @@ def start_estimates(mission: Mission) -> dict[tuple[str, str], float]:
     itself with its behaviours' ``estimate``.
     """
     terrain = terrain_from_mission(mission)
+    classes = {t.behavior: load_behavior(t.behavior) for t in mission.tasks}
     out: dict[tuple[str, str], float] = {}
     for r in mission.robots:
         tasks = [t for t in mission.tasks if t.behavior in r.behaviors]
@@ -89,7 +90,7 @@ def start_estimates(mission: Mission) -> dict[tuple[str, str], float]:
             continue
         robot = StandingRobot(mission, r.id, terrain)
         for task in tasks:
-            behavior = load_behavior(task.behavior)()
+            behavior = classes[task.behavior]()
             behavior.setup(robot)
             out[(r.id, task.id)] = float(behavior.estimate(task, robot.pose, robot.model))
     return out

@@ -43,6 +43,7 @@ class TeamRun:
     broadcasts: list[TeammateActivity] = field(default_factory=list)
     trace: list[TeammateActivity] = field(default_factory=list)
     events: dict[str, list[AllianceEvent]] = field(default_factory=dict)
+    done_at: float | None = None  # first tick after which some engine knew every task done
 
     def active(self, robot: str) -> list[tuple[float, str | None]]:
         """(time, active task) of one robot at every tick."""
@@ -134,8 +135,12 @@ class TeamSim:
             )
         return fb
 
-    def run(self, until: float) -> TeamRun:
-        """Step every engine from time 0 to ``until``; return what happened."""
+    def run(self, until: float, *, stop_when_done: bool = False) -> TeamRun:
+        """Step every engine from time 0 to ``until``; return what happened.
+
+        With ``stop_when_done`` the run ends at the first tick after which some
+        engine knows every task done (``TeamRun.done_at`` is then that time).
+        """
         out = TeamRun(events={r: [] for r in self.engines})
         inbox: list[TeammateActivity] = []
         told_lost: set[str] = set()
@@ -161,6 +166,12 @@ class TeamSim:
                     msg = e.broadcast(now)
                     inbox.append(msg)
                     out.broadcasts.append(msg)
+            if out.done_at is None and any(
+                all(e.progress(j) >= 1.0 for j in self.tasks) for e in live.values()
+            ):
+                out.done_at = now
+            if stop_when_done and out.done_at is not None:
+                break
         return out
 
     def duration(self, robot: str, task_id: str) -> float:
