@@ -11,6 +11,7 @@ import math
 import pytest
 
 from cams.config.mission import AllianceParams
+from cams.runtime.faults import Fault
 from cams.team.alliance import YIELD, Alliance, TeammateActivity
 from cams.team.learning import Performance
 from cams.team.teamsim import SimTask, TeamSim
@@ -231,3 +232,123 @@ def test_missing_learning_file_is_no_experience(tmp_path):
     perf = Performance.load(tmp_path / "none.json")
     assert perf.factor("any/thing") == 1.0
     assert not math.isnan(perf.factor("x"))
+
+
+# --- faults, summary and validation --------------------------------------------------------
+
+
+def test_stall_and_slow_fault_kinds():
+    from cams.runtime.faults import parse_fault, wheel_scale  # noqa: I001
+
+    assert parse_fault("r1@5:stall") == Fault("r1", 5.0, "stall")
+    assert parse_fault("r1@5:slow:0.3") == Fault("r1", 5.0, "slow", 0.3)
+    for bad, words in (("r1@5:slow:0", "slow needs FACTOR"), ("r1@5:slow:1.5", "slow needs")):
+        with pytest.raises(ValueError, match=words):
+            parse_fault(bad)
+    with pytest.raises(ValueError, match="stall takes no argument"):
+        parse_fault("r1@5:stall:2")
+    assert wheel_scale("r1@5:stall", "r1", 1.0) == 0.0
+    assert wheel_scale("r1@5:slow:0.3", "r1", 1.0) == pytest.approx(0.3)
+    assert wheel_scale("r1@5:slow:0.3", "r2", 1.0) == 1.0  # aimed at another robot
+    assert wheel_scale("r1@5:kill", "r1", 0.7) == 0.7  # not a wheel fault
+    assert wheel_scale("garbage", "r1", 0.7) == 0.7
+
+
+def test_every_fault_kind_is_carried_out():
+    from cams.runtime.faults import KINDS
+    from cams.runtime.launch import CARRY_OUT
+
+    assert set(KINDS) <= set(CARRY_OUT)
+
+
+def state(robot, t, task):
+    from cams.net.messages import State
+
+    return State(
+        robot=robot,
+        tick=round(t * 10),
+        t=t,
+        pose=[0.0, 0.0, 0.0],
+        v=0.0,
+        omega=0.0,
+        wheels=[0.0, 0.0],
+        distance=0.0,
+        energy=0.0,
+        clearance=None,
+        task=task,
+        replans=0,
+        takeovers=0,
+        team_sent=0,
+        sent=0,
+        received=0,
+        dropped=0,
+    )
+
+
+def test_ledger_holders_skip_tie_losers_and_count_handovers(tmp_path, plugin_path):
+    """a and b claim at 0.1; b lets go first (tie lost). a holds, then c takes over."""
+    from conftest import dwell_mission
+
+    from cams.config.mission import load_mission
+    from cams.runtime.ledger import TaskLedger
+
+    ledger = TaskLedger(load_mission(dwell_mission(tmp_path, robots=("a", "b", "c"))))
+    timeline = {
+        "a": ["job0"] * 30 + [None] * 10,
+        "b": ["job0"] * 3 + [None] * 37,  # held 3 ticks but lost the same-instant tie
+        "c": [None] * 20 + ["job0"] * 20,
+        "d": [None] * 40,
+    }
+    for k in range(40):
+        for robot, tasks in timeline.items():
+            if robot in ("a", "b", "c"):
+                ledger.held(state(robot, round(0.1 * (k + 1), 6), tasks[k]))
+    (task,) = ledger.summary()
+    assert task["holders"] == ["a", "c"] and task["handovers"] == 1
+
+
+def test_validate_warns_when_fixed_phi_is_shorter_than_a_task(tmp_path):
+    """adaptive = false, phi = 4 s, an 11 m drive: one warning line for it, exit 0."""
+    import subprocess
+    import sys
+
+    text = """
+[mission]
+id = "warn"
+[terrain]
+generator = "flat"
+size = [24, 24]
+resolution = 0.5
+[alliance]
+phi = {phi}
+adaptive = {adaptive}
+[[robots]]
+id = "r0"
+model = "atrv-mini"
+start = [1.0, 1.0, 0.0]
+behaviors = ["path_planner"]
+[[tasks]]
+id = "far"
+behavior = "path_planner"
+goal = [9.0, 9.0, 0.0]
+[[tasks]]
+id = "near"
+behavior = "path_planner"
+goal = [1.5, 1.0, 0.0]
+"""
+    outputs = {}
+    for name, phi, adaptive in (("fixed", 4.0, "false"), ("adaptive", 4.0, "true")):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text.format(phi=phi, adaptive=adaptive))
+        proc = subprocess.run(
+            [sys.executable, "-m", "cams.cli", "validate", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert proc.returncode == 0, proc.stderr
+        outputs[name] = [line for line in proc.stdout.splitlines() if "warning" in line]
+    (line,) = outputs["fixed"]
+    assert line.startswith(f"{tmp_path / 'fixed.toml'}: warning: task far: estimated ")
+    assert "exceeds phi 4 s" in line and "for r0" in line
+    assert outputs["adaptive"] == []

@@ -12,7 +12,17 @@ from cams.net.record import read_recording
 from cams.runtime.mission_control import MissionControl
 
 SUMMARY_KEYS = {"mission", "result", "sim_time", "tasks", "robots", "messages"}
-TASK_KEYS = {"id", "behavior", "done", "progress", "done_by", "started", "finished", "holders"}
+TASK_KEYS = {
+    "id",
+    "behavior",
+    "done",
+    "progress",
+    "done_by",
+    "started",
+    "finished",
+    "holders",
+    "handovers",
+}
 ROBOT_KEYS = {
     "id",
     "alive",
