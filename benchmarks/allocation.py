@@ -43,7 +43,7 @@ from cams.team.offline import start_estimates
 from cams.team.teamsim import SimTask, TeamSim
 
 SIZE = 40  # cells of 2 m: an 78 m square site
-TICK = 0.5
+TICK = 1.0
 
 
 def mission_text(seed: int) -> str:
@@ -72,22 +72,19 @@ def mission_text(seed: int) -> str:
         deps = [d for d in ids if rng.random() < 0.2][:2]
         after = f"depends_on = {deps!r}\n".replace("'", '"')
         kind = rng.choice(["survey", "dig", "dig", "drive"])
+        head = f'[[tasks]]\nid = "t{k}"\n{after}'
         if kind == "survey":
             points = ", ".join(point() for _ in range(rng.randint(2, 5)))
-            lines.append(f'[[tasks]]\nid = "t{k}"\nbehavior = "survey"\npoints = [{points}]\n{after}')
+            lines.append(f'{head}behavior = "survey"\npoints = [{points}]\n')
         elif kind == "drive":
-            goal = point()[:-1] + ", 0.0]"
-            lines.append(f'[[tasks]]\nid = "t{k}"\nbehavior = "path_planner"\ngoal = {goal}\n{after}')
+            lines.append(f'{head}behavior = "path_planner"\ngoal = {point()[:-1]}, 0.0]\n')
         else:
             site, dump = point(), point()
             work = rng.choice([30, 60, 120, 240])
-            lines.append(
-                f'[[tasks]]\nid = "t{k}"\nbehavior = "excavate"\nsite = {site}\n'
-                f"work = {work}\n{after}"
-            )
+            lines.append(f'{head}behavior = "excavate"\nsite = {site}\nwork = {work}\n')
             lines.append(
                 f'[[tasks]]\nid = "t{k}h"\nbehavior = "haul"\nsite = {site}\ndump = {dump}\n'
-                f'source = "t{k}"\nwork = {rng.choice([10, 20, 30])}\ndepends_on = []\n'
+                f'source = "t{k}"\nwork = {rng.choice([10, 20, 30])}\n'
             )
             ids.append(f"t{k}h")
         ids.append(f"t{k}")
@@ -133,8 +130,7 @@ def alliance(mission: Mission, durations, adaptive: bool, limit: float) -> float
             if t.behavior in r.behaviors
         }
     tasks = [
-        SimTask(t.id, max(durations.values()), tuple(t.depends_on), t.source)
-        for t in mission.tasks
+        SimTask(t.id, max(durations.values()), tuple(t.depends_on), t.source) for t in mission.tasks
     ]
     sim = TeamSim(sets, tasks, tick=TICK, durations=durations, estimates=True)
     return sim.run(limit, stop_when_done=True).done_at

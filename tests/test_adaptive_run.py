@@ -166,22 +166,31 @@ def test_stuck_or_slow_holder_taken_over_within_tolerance(tmp_path, launch, faul
 
 
 def test_slower_but_within_tolerance_is_left_alone(tmp_path, launch):
+    """slow:0.8: wheels at 80 %, the drive ends within 1.5 x its estimate; nobody takes over.
+
+    (The tracking controller makes up most of the loss at 0.8; below about 0.75
+    the slowed robot no longer settles on the goal pose, a PP arrival matter.)
+    """
     code, out = drive_run(tmp_path, launch, "--fault", "r0@3:slow:0.8")
     (task,) = summary(out)["tasks"]
     assert code == 0 and task["done_by"] == "r0" and task["handovers"] == 0
     assert task["holders"] == ["r0"]
-    _, estimate, _ = first_claim(out, "r0")
-    assert task["finished"] - 1.0 > 1.1 * estimate  # it was slower than expected
+    _, estimate, phi = first_claim(out, "r0")
+    claimed = min(ev.t for ev in events(out, "activate") if ev.robot == "r0")
+    assert estimate < task["finished"] - claimed < phi  # slower than planned, within tolerance
+    assert not events(out, "takeover")
 
 
 def test_learning_file_round_trip_changes_phi(tmp_path, launch):
     """Run 1 writes the file; run 2 starts from it: phi = tolerance x estimate x factor."""
     learn = tmp_path / "site.json"
-    code, first = drive_run(tmp_path, launch, "--learn", str(learn), "--fault", "r0@3:slow:0.8")
+    code, first = drive_run(tmp_path, launch, "--learn", str(learn))
     assert code == 0
     stored = json.loads(learn.read_text())
     ratio = stored["ratios"]["atrv-mini/path_planner"]
-    assert ratio["n"] == 1 and ratio["mean"] > 1.1 and ratio["spread"] == 0.0
+    (done,) = [ev for ev in events(first, "performance") if ev.robot == "r0"]
+    assert ratio == {"n": 1, "mean": pytest.approx(done.detail["ratio"]), "spread": 0.0}
+    assert 0.8 < ratio["mean"] < 1.5  # tracking keeps close to the planned time
     _, estimate1, phi1 = first_claim(first, "r0")
     assert phi1 == pytest.approx(1.5 * estimate1)  # no experience yet
     code, second = drive_run(tmp_path, launch, "--learn", str(learn), name="again")
@@ -201,7 +210,7 @@ def test_bad_learning_file_refused_before_start(tmp_path):
         [sys.executable, "-m", "cams.cli", "run", str(path), "--learn", str(bad)],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=600,
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0

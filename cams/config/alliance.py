@@ -10,12 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any
 
 from cams.config.schema import Problems, load, spec
-
-if TYPE_CHECKING:
-    from cams.config.mission import RobotSpec
 
 POSITIVE = {"min": 0.0, "min_exclusive": True}
 NON_NEGATIVE = {"min": 0.0}
@@ -43,9 +40,12 @@ class AllianceParams:
 
 
 def resolve_alliance(
-    robots: list[RobotSpec], defaults_: AllianceParams, problems: Problems
+    robots: list[Any], defaults_: AllianceParams, problems: Problems
 ) -> dict[str, dict[str, AllianceParams]]:
-    """Per robot, per behaviour set: mission defaults overlaid with the robot's overrides."""
+    """Per robot, per behaviour set: mission defaults overlaid with the robot's overrides.
+
+    ``robots`` are the mission's ``RobotSpec`` entries (not imported: mission imports this).
+    """
     defaults = {
         (f.metadata.get("key") or f.name): getattr(defaults_, f.name)
         for f in dataclasses.fields(AllianceParams)

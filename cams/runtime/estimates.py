@@ -11,13 +11,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING
+from typing import Any
 
 from cams.net.messages import State
-
-if TYPE_CHECKING:
-    from cams.runtime.robot_node import RobotNode
-    from cams.team.behavior import Pose
+from cams.team.behavior import Pose
 
 POSES_KEPT = 64  # states kept per teammate: claims are estimated within a few ticks
 
@@ -30,7 +27,7 @@ class TeamEstimator:
             its behaviour and task spec per behaviour set (filled in after this).
     """
 
-    def __init__(self, node: RobotNode):
+    def __init__(self, node: Any):  # a RobotNode (which imports this module)
         self.node = node
         self.mission = node.mission
         self.robot_id = node.id

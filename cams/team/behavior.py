@@ -45,16 +45,21 @@ from :mod:`cams.behavior`, the stable path.
 from __future__ import annotations
 
 import enum
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
-
-from cams.team.estimate import straight_time
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission, TaskSpec
     from cams.config.robot_model import RobotModel
 
 Pose = tuple[float, float, float]  # x, y (m, world frame), theta (rad from +x)
+
+
+def straight_time(model: RobotModel, a: Sequence[float], b: Sequence[float]) -> float:
+    """Seconds to cover the straight line from ``a`` to ``b`` at the model's top speed."""
+    return math.dist(a[:2], b[:2]) / model.limits.v_max
 
 
 class Status(enum.Enum):

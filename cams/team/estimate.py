@@ -23,19 +23,14 @@ import numpy as np
 from cams.motion.trajectory import trajectory_from_path
 from cams.planning import NoPath
 from cams.planning.search import plan_on_site
+from cams.team.behavior import RobotHandle, straight_time
 
 if TYPE_CHECKING:
     from cams.config.robot_model import RobotModel
-    from cams.team.behavior import RobotHandle
     from cams.world.site import SiteMaps
 
 _CACHE_SIZE = 4096
 _cache: OrderedDict[tuple, float] = OrderedDict()
-
-
-def straight_time(model: RobotModel, a: Sequence[float], b: Sequence[float]) -> float:
-    """Seconds to cover the straight line from ``a`` to ``b`` at the model's top speed."""
-    return math.dist(a[:2], b[:2]) / model.limits.v_max
 
 
 def travel_time(
