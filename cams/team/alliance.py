@@ -49,7 +49,10 @@ time (:mod:`cams.team.learning`); a claim whose progress has not moved for
 ``stall_time`` (default ``tolerance * estimate``, so that a task whose progress
 only moves at its end is never cut short) loses that benefit: where the
 mission's constant ``phi`` is the larger, a stalled claimant is taken over at
-its estimate's tolerance instead of at ``phi``. The robot's own
+its estimate's tolerance instead of at ``phi``. While a claim is within its
+phi the slow rate is ``min(delta_slow, theta / phi_j)`` (Parker's L-ALLIANCE
+rule), so that motivation cannot reach theta before phi_j runs out however
+long the task. The robot's own
 ``lambda = max(lambda, tolerance * own estimate)``. When several sets are ready
 at once the one with the shortest own estimate wins. Every completed claim
 (:meth:`Alliance.completed`) adds a learning sample. Without an estimator or
@@ -297,7 +300,10 @@ class Alliance:
         for k, claim in self._teammates.items():
             if claim.task != task_id or now - claim.heard > p.tau:
                 continue
-            if now - claim.since < self.patience(k, task_id, now):
+            phi = self.patience(k, task_id, now)
+            if now - claim.since < phi:
+                if p.adaptive and self.expected(k, task_id, claim.since) is not None:
+                    return min(p.delta_slow, p.theta / phi)  # L-ALLIANCE: theta at phi, no sooner
                 return p.delta_slow
         return p.delta_fast
 
