@@ -7,8 +7,10 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import POINT, Status, StepResult, spec
+from cams.behavior import POINT, Pose, Status, StepResult, spec
 from cams.config.mission import TaskSpec
+from cams.config.robot_model import RobotModel
+from cams.team.estimate import tour_time
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,6 +35,12 @@ class Survey(PathPlanner):
         """Skip the points the team has already visited."""
         super().start(task, progress)
         self._next = math.floor(progress * len(self._points()) + 1e-9)
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Travel along the planned legs through the points not yet visited."""
+        points: list[tuple[float, ...]] = task.params.points
+        left = math.floor(self.robot.task_progress(task.id) * len(points) + 1e-9)
+        return tour_time(self.robot, model, pose, points[left:])
 
     def _points(self) -> list[tuple[float, ...]]:
         points: list[tuple[float, ...]] = self.params.points

@@ -26,6 +26,8 @@ from cams.cli.foxglove import foxglove_option, spawn_viewer, start_live, stop_vi
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
+from cams.team.learning import Performance
+from cams.team.offline import phi_warnings
 
 
 def _summary(mission: Mission) -> str:
@@ -65,6 +67,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
         else:
             print(f"{path}: valid")
             print(_summary(mission))
+            for line in phi_warnings(mission):
+                print(f"{path}: {line}")
     return status
 
 
@@ -154,9 +158,14 @@ def cmd_robot(args: argparse.Namespace) -> int:
     except (KeyError, ValueError) as exc:
         print(f"cams robot: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
+    try:
+        performance = Performance.load(args.learn) if args.learn else None
+    except ValueError as exc:
+        print(f"cams robot: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     setup_logging()
     try:
-        return EXIT_OK if robot_node.main(mission, args.id, config) else EXIT_FAILED
+        return EXIT_OK if robot_node.main(mission, args.id, config, performance) else EXIT_FAILED
     except BusRefused as exc:
         print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
         return EXIT_FAILED
@@ -180,6 +189,7 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="wall seconds to reach mission control's endpoint before giving up, exit 1 (120)",
     )
+    p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
     bus_options(p, "client")
     p.set_defaults(handler=cmd_robot)
 
@@ -195,6 +205,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         faults = [parse_kill(k) for k in args.kill] + [parse_fault(f) for f in args.fault]
         for f in faults:
             mission.robot(f.robot)
+        if args.learn:
+            Performance.load(args.learn)  # a bad file is refused before anything starts
     except (KeyError, ValueError) as exc:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
@@ -223,6 +235,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             secure=secure,
             throwaway=throwaway,
             zenoh_config=args.zenoh_config,
+            learn=args.learn,
         )
     finally:
         if live is not None:
@@ -274,6 +287,12 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         "(cams secure init); without DIR, throwaway ones made in the run directory",
     )
     zenoh_config_option(p)
+    p.add_argument(
+        "--learn",
+        type=Path,
+        metavar="FILE",
+        help="L-ALLIANCE learning file (JSON): start from its task-time ratios, add this run's",
+    )
     p.add_argument(
         "--report",
         action="store_true",

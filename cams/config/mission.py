@@ -20,10 +20,19 @@ from typing import Any
 
 import numpy as np
 
+from cams.config.alliance import AllianceParams, resolve_alliance
 from cams.config.params import capabilities_of, load_capabilities
 from cams.config.registry import behavior_classes
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
-from cams.config.schema import Bounds, Problems, ValidationError, load, load_field, read_toml, spec
+from cams.config.schema import (
+    NON_NEGATIVE,
+    POSITIVE,
+    Problems,
+    ValidationError,
+    load_field,
+    read_toml,
+    spec,
+)
 from cams.config.tasks import (
     TaskSpec,
     check_tasks,
@@ -36,8 +45,6 @@ from cams.config.tasks import (
 __all__ = ["Mission", "MissionFile", "RobotSpec", "TaskSpec", "load_mission"]
 
 NAME = r"[A-Za-z0-9_-]+"  # ids become zenoh key-expression chunks
-POSITIVE: Bounds = {"min": 0.0, "min_exclusive": True}
-NON_NEGATIVE: Bounds = {"min": 0.0}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -101,20 +108,6 @@ class PlannerSpec:
     delta: float = spec(1.0, **NON_NEGATIVE, doc="slow zone (v <= v_I) around prohibited space")
     roughness: str = spec("plane_residual", choices=("plane_residual", "variance"))
     corner_cutting: bool = spec(True)
-
-
-@dataclass(frozen=True, kw_only=True)
-class AllianceParams:
-    """ALLIANCE parameters of one behaviour set (Parker 1998); times in seconds."""
-
-    theta: float = spec(10.0, **POSITIVE, doc="activation threshold")
-    delta_slow: float = spec(0.1, **NON_NEGATIVE, doc="impatience rate while a teammate works")
-    delta_fast: float = spec(2.0, **POSITIVE, doc="impatience rate otherwise")
-    phi: float = spec(60.0, **POSITIVE, doc="time a teammate is allowed on the task")
-    psi: float = spec(30.0, **POSITIVE, doc="active time before yielding to a teammate")
-    lambda_: float = spec(300.0, **POSITIVE, key="lambda", doc="active time before giving up")
-    rho: float = spec(2.0, **POSITIVE, doc="activity broadcast rate, Hz")
-    tau: float = spec(3.0, **POSITIVE, doc="silence after which a teammate counts as failed")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,7 +215,7 @@ def load_mission(path: str | Path) -> Mission:
     if robots is not None:
         models, capabilities = _check_robots(robots, path, classes, problems, extent)
     alliance = sections.get("alliance")
-    resolved = _resolve_alliance(robots, alliance, problems) if robots and alliance else {}
+    resolved = resolve_alliance(robots, alliance, problems) if robots and alliance else {}
     if tasks is not None:
         offered = {b for r in robots for b in r.behaviors} if robots is not None else None
         sections["tasks"] = check_tasks(tasks, offered, classes, problems, extent)
@@ -375,33 +368,3 @@ def _check_robots(
                 robot.id, place, model, known_models[robot.model], needs, problems
             )
     return models, capabilities
-
-
-def _resolve_alliance(
-    robots: list[RobotSpec], defaults_: AllianceParams, problems: Problems
-) -> dict[str, dict[str, AllianceParams]]:
-    """Per robot, per behaviour set: mission defaults overlaid with the robot's overrides."""
-    defaults = {
-        (f.metadata.get("key") or f.name): getattr(defaults_, f.name)
-        for f in dataclasses.fields(AllianceParams)
-    }
-    resolved: dict[str, dict[str, AllianceParams]] = {}
-    for i, robot in enumerate(robots):
-        per_set: dict[str, AllianceParams] = {}
-        for name, override in robot.alliance.items():
-            where = f"robots[{i}].alliance.{name}"
-            if name not in robot.behaviors:
-                problems.add(
-                    where,
-                    f"overrides a behaviour set the robot does not list "
-                    f"(its sets: {', '.join(robot.behaviors)})",
-                )
-                continue
-            if not isinstance(override, dict):
-                problems.add(where, "expected a table of ALLIANCE parameters")
-                continue
-            params = load(AllianceParams, {**defaults, **override}, where, problems)
-            if params is not None:
-                per_set[name] = params
-        resolved[robot.id] = {b: per_set.get(b, defaults_) for b in robot.behaviors}
-    return resolved

@@ -19,9 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from cams.config.data import shipped
-from cams.config.schema import Bounds, Problems, load, read_toml, spec
-
-POSITIVE: Bounds = {"min": 0.0, "min_exclusive": True}
+from cams.config.schema import POSITIVE, Problems, load, read_toml, spec
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -63,6 +63,10 @@ class Bounds(TypedDict, total=False):
     min_exclusive: bool
 
 
+POSITIVE: Bounds = {"min": 0.0, "min_exclusive": True}
+NON_NEGATIVE: Bounds = {"min": 0.0}
+
+
 def spec(
     default: Any = _MISSING,
     *,

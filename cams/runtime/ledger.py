@@ -65,15 +65,31 @@ class TaskEntry:
     started: float | None = None
     finished: float | None = None
     holders: list[str] = field(default_factory=list)
+    handovers: int = 0
+
+
+_SAME = 1e-6  # s: state times this close are the same tick
 
 
 class TaskLedger:
-    """Task state from progress messages (``robot/<id>/progress/<task>``): progress, holders."""
+    """Task state from progress (``robot/<id>/progress/<task>``) and states: holders, ends.
+
+    Progress counts only from the task's holder (:class:`Holders`). A holder is a
+    robot that held the task for more than one tick: its states show the task at
+    two ticks or more in a row, or (a robot reporting no active task in its
+    state) it reported progress at two different times. A robot that claimed the
+    task at the same instant as another and lost the tie (let go of it first) is
+    no holder. ``handovers`` counts the times a holding stint began after a
+    different robot's.
+    """
 
     def __init__(self, mission: Mission):
         self.tasks = {t.id: TaskEntry(t.id, t.behavior) for t in mission.tasks}
         self.holders = Holders(mission)
         self._first: dict[str, dict[str, float]] = {}  # task → robot → first report time
+        self._reports: dict[tuple[str, str], set[float]] = {}  # (task, robot) → report times
+        self._on: dict[str, list[Any]] = {}  # robot → [task, first, last state time]
+        self._stints: dict[str, list[tuple[float, float, str]]] = {}  # task → closed stints
 
     def take(self, message: Activity | Progress) -> str | None:
         """Apply an activity or a progress message; why it was refused, or None."""
@@ -94,12 +110,54 @@ class TaskLedger:
         # each holder once, ordered by when it first reported (ties by id, not by arrival)
         first = self._first.setdefault(p.task, {})
         first[p.robot] = min(first.get(p.robot, p.t), p.t)
-        entry.holders = sorted(first, key=lambda r: (first[r], r))
+        self._reports.setdefault((p.task, p.robot), set()).add(p.t)
         entry.progress = max(entry.progress, min(max(p.progress, 0.0), 1.0))
         if p.done and (not entry.done or (p.t, p.robot) < (entry.finished, entry.done_by)):
             entry.done, entry.done_by, entry.finished = True, p.robot, p.t
             entry.progress = 1.0
         return None
+
+    def held(self, s: State) -> None:
+        """Follow one robot's active task through its states (in that robot's order)."""
+        on = self._on.get(s.robot)
+        if on is not None and on[0] == s.task:
+            on[2] = s.t
+            return
+        if on is not None:
+            self._stints.setdefault(on[0], []).append((on[1], on[2], s.robot))
+            del self._on[s.robot]
+        if s.task in self.tasks:
+            self._on[s.robot] = [s.task, s.t, s.t]
+
+    def _holding(self, task: str) -> list[tuple[float, str]]:
+        """(start, robot) of every stint that held the task, in time order.
+
+        A stint holds if it lasted more than one tick and did not lose a tie: a
+        stint begun at the same instant as another robot's that outlasted it.
+        """
+        stints = list(self._stints.get(task, []))
+        stints += [(on[1], on[2], r) for r, on in self._on.items() if on[0] == task]
+        return sorted(
+            (a, r)
+            for a, b, r in stints
+            if b - a > _SAME
+            and not any(abs(a2 - a) <= _SAME and b2 > b for a2, b2, r2 in stints if r2 != r)
+        )
+
+    def _settle(self, entry: TaskEntry) -> None:
+        """Holders and handovers of one task from its stints and reports."""
+        stints = self._holding(entry.id)
+        first = dict(self._first.get(entry.id, {}))
+        for start, robot in stints:
+            first[robot] = min(first.get(robot, start), start)
+        seen = {r for _, _, r in self._stints.get(entry.id, [])}
+        seen |= {r for r, on in self._on.items() if on[0] == entry.id}
+        held = {r for _, r in stints} | {  # robots whose states never showed the task
+            r for r in first if r not in seen and len(self._reports.get((entry.id, r), ())) > 1
+        }
+        entry.holders = sorted(held, key=lambda r: (first[r], r))
+        changes = sum(a[1] != b[1] for a, b in zip(stints, stints[1:], strict=False))
+        entry.handovers = changes if stints else max(0, len(entry.holders) - 1)
 
     def all_done(self) -> bool:
         """Whether every task is finished."""
@@ -107,6 +165,8 @@ class TaskLedger:
 
     def summary(self) -> list[dict[str, Any]]:
         """The ``tasks`` list of summary.json."""
+        for e in self.tasks.values():
+            self._settle(e)
         return [e.__dict__ | {"holders": list(e.holders)} for e in self.tasks.values()]
 
 

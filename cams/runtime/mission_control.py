@@ -102,6 +102,7 @@ class MissionControl:
                     log.warning("robot %s lost at t=%.2f s", robot.id, self.t)
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
+            self.ledger.held(msg)
         elif inbound.kind in TEAM:
             if msg.robot in self.heard:
                 self.heard[msg.robot] += 1

@@ -24,6 +24,13 @@ active at a time. Its lifecycle, in the order a robot node calls it:
     ``SUCCESS`` means the task is done (progress 1); ``FAILURE`` means this
     robot cannot go on with it (for instance no path) — the behaviour then
     reports ``applicable() == False`` so ALLIANCE lets a teammate have it.
+``estimate(task, pose, model) -> seconds``
+    Any time, for any robot model: how long a robot of ``model`` standing at
+    ``pose`` would take to finish ``task`` from the team's best-known progress.
+    L-ALLIANCE (:mod:`cams.team.alliance`) sets a claimant's patience (phi) and
+    its own (lambda) from it, and picks among ready sets by it. Must not move
+    the robot or change the behaviour's state. The default (below) suits
+    behaviours that drive to their task's places and work ``work`` seconds.
 ``stop()``
     When ALLIANCE deactivates the set (acquiescence, give-up, another set won,
     feedback gone) or after ``SUCCESS``/``FAILURE``. Leave the robot standing
@@ -44,16 +51,23 @@ from :mod:`cams.behavior`, the stable path.
 from __future__ import annotations
 
 import enum
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
-from cams.config.params import NoParams
+from cams.config.params import NoParams, task_points
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission, TaskSpec
     from cams.config.robot_model import RobotModel
 
 Pose = tuple[float, float, float]  # x, y (m, world frame), theta (rad from +x)
+
+
+def straight_time(model: RobotModel, a: Sequence[float], b: Sequence[float]) -> float:
+    """Seconds to cover the straight line from ``a`` to ``b`` at the model's top speed."""
+    return math.dist(a[:2], b[:2]) / model.limits.v_max
 
 
 class Status(enum.Enum):
@@ -185,6 +199,24 @@ class Behavior:
     def step(self, dt: float) -> StepResult:
         """Advance by ``dt`` seconds of simulated time."""
         raise NotImplementedError(f"behaviour {self.name or type(self).__name__} has no step()")
+
+    def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Seconds for a robot of ``model`` at ``pose`` to finish ``task``.
+
+        The default for third-party behaviours: the straight line from ``pose``
+        through the task's ``site``, ``goal`` and the points among its parameters
+        (``kind=POINT``, in declaration order) at the model's top speed, plus the
+        share of ``work`` seconds not yet done. Override it when the behaviour's
+        time is made otherwise (the stock behaviours plan the path, see
+        :mod:`cams.team.estimate`).
+        """
+        stops = [point for _, point in task_points(task)]
+        here: tuple[float, ...] = pose
+        travel = 0.0
+        for stop in stops:
+            travel += straight_time(model, here, stop)
+            here = tuple(stop)
+        return travel + task.work * (1.0 - self.robot.task_progress(task.id))
 
     def stop(self) -> None:
         """Stop working on the task; the robot must be left standing."""
