@@ -155,7 +155,8 @@ def test_codec_requires_the_version_and_writes_the_documented_map():
         (fields_only, "missing required field `schema`"),
         ({**documented, "schema": 0}, "expected schema version 1, found 0"),
         ({**documented, "schema": True}, "schema"),
-        ({**documented, "t": float("-inf")}, "finite"),
+        ({**documented, "t": float("inf")}, "finite"),
+        ({**documented, "t": -1.0}, ">= 0"),
         ({**documented, 7: 1}, "progress"),
     ]:
         with pytest.raises(MalformedMessage, match=why):

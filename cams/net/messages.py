@@ -7,6 +7,12 @@ present with the right type, that numbers are finite and that there are no
 unknown fields, so a plain zenoh client in any language can rely on the shapes
 documented in the README. Anything else raises :class:`MalformedMessage`.
 
+Every field is bounded (the README's payload table lists the bounds): ids match
+:data:`ID_PATTERN`, strings, lists and maps have a maximum length, fixed-size
+lists (poses, wheels, cells) have exactly their size, and free-form values
+(``Event.detail``) nest at most :data:`MAX_DEPTH` containers deep, so no payload,
+however formed, makes the decoder recurse or allocate without limit.
+
 The types are :class:`msgspec.Struct`: msgspec decodes and validates a map in C,
 several times faster than unpacking it and checking it in Python, and the bus
 decodes on every node's hot path.
@@ -30,6 +36,43 @@ VERSION_KEY = "schema"
 
 #: A float field: integers widen to it; nan and ±inf fail the bounds.
 Finite = Annotated[float, msgspec.Meta(ge=-sys.float_info.max, le=sys.float_info.max)]
+#: A simulated time or an amount that cannot be negative (distance, energy, clearance).
+NonNegative = Annotated[float, msgspec.Meta(ge=0.0, le=sys.float_info.max)]
+Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+#: Robot, task and sender ids: one zenoh key chunk (no ``/``, ``*``, ``$``, spaces).
+ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}\Z"
+Id = Annotated[str, msgspec.Meta(pattern=ID_PATTERN)]
+MAX_TEXT = 1024  # characters of any other string (event kinds, reasons, detail values)
+Text = Annotated[str, msgspec.Meta(max_length=MAX_TEXT)]
+MAX_COUNT = 2**63 - 1
+Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_COUNT)]
+MAX_ROBOTS = 1024  # entries of Clock.sent and Activity.motivation
+MAX_CELLS = 65536  # cells in one Obstacles message
+MAX_CELL = 2**31 - 1  # a grid index; the receiver checks it against its grid
+MAX_ROWS = 100_000  # rows of a Plan table
+MAX_ITEMS = 256  # entries of Event.detail and of each list or map inside it
+MAX_DEPTH = 3  # containers nested in Event.detail: detail map, then two more
+#: The columns of a Plan table row (the trajectory table of cams.motion.segments).
+PLAN_COLUMNS = ("seg", "type", "kind", "p0", "p1", "p2", "p3", "x", "y", "theta", "v", "omega", "t")
+
+
+def _many(item: Any, limit: int, size: int | None = None) -> Any:
+    """A list of ``item``: at most ``limit`` long, or exactly ``size``."""
+    if size is not None:
+        return Annotated[list[item], msgspec.Meta(min_length=size, max_length=size)]
+    return Annotated[list[item], msgspec.Meta(max_length=limit)]
+
+
+def _map(key: Any, value: Any, limit: int) -> Any:
+    return Annotated[dict[key, value], msgspec.Meta(max_length=limit)]
+
+
+_Leaf = None | bool | int | Finite | Text
+_Inner = _Leaf | _many(_Leaf, MAX_ITEMS) | _map(Text, _Leaf, MAX_ITEMS)
+#: ``Event.detail``: a map of scalars, lists and maps at most :data:`MAX_DEPTH` deep.
+Detail = _map(Text, _Leaf | _many(_Inner, MAX_ITEMS) | _map(Text, _Inner, MAX_ITEMS), MAX_ITEMS)
+Cell = _many(Annotated[int, msgspec.Meta(ge=0, le=MAX_CELL)], 2, size=2)
+PlanRow = _map(Text, int | Finite | Text, len(PLAN_COLUMNS))
 
 
 class MalformedMessage(ValueError):
@@ -58,10 +101,10 @@ class Clock(Message):
     """
 
     kind: ClassVar[str] = "clock"
-    tick: int
-    t: Finite
-    dt: Finite
-    sent: dict[str, int]
+    tick: Annotated[int, msgspec.Meta(ge=1, le=MAX_COUNT)]
+    t: NonNegative
+    dt: Annotated[float, msgspec.Meta(gt=0.0, le=sys.float_info.max)]
+    sent: _map(Id, Count, MAX_ROBOTS)
 
 
 class State(Message):
@@ -72,67 +115,77 @@ class State(Message):
     """
 
     kind: ClassVar[str] = "state"
-    robot: str
-    tick: int
-    t: Finite
-    pose: list[Finite]  # true pose [x, y, theta] from the simulated body
+    robot: Id
+    tick: Count
+    t: NonNegative
+    pose: _many(Finite, 3, size=3)  # true pose [x, y, theta] from the simulated body
     v: Finite
     omega: Finite
-    wheels: list[Finite]  # [left, right] wheel speeds, rad/s
-    distance: Finite  # m driven so far
-    energy: Finite  # J used so far
-    clearance: Finite | None  # m to forbidden space on the true map now (None: there is none)
-    task: str | None
-    replans: int
-    takeovers: int
-    team_sent: int  # team messages (activity, progress, obstacles) sent so far
-    sent: int  # this process's bus counters
-    received: int
-    dropped: int
+    wheels: _many(Finite, 2, size=2)  # [left, right] wheel speeds, rad/s
+    distance: NonNegative  # m driven so far
+    energy: Finite  # J used so far (regeneration may make it fall)
+    clearance: NonNegative | None  # m to forbidden space on the true map (None: there is none)
+    task: Id | None
+    replans: Count
+    takeovers: Count
+    team_sent: Count  # team messages (activity, progress, obstacles) sent so far
+    sent: Count  # this process's bus counters
+    received: Count
+    dropped: Count
 
 
 class Activity(Message):
     """The ALLIANCE broadcast: the active task and every motivation."""
 
     kind: ClassVar[str] = "activity"
-    robot: str
-    t: Finite
-    task: str | None
-    behavior: str | None
-    progress: Finite
-    motivation: dict[str, Finite]
+    robot: Id
+    t: NonNegative
+    task: Id | None
+    behavior: Text | None
+    progress: Fraction
+    motivation: _map(Id, Finite, MAX_ROBOTS)
 
 
 class Plan(Message):
     """A new trajectory: its table, one row per segment (cams.motion.trajectory)."""
 
     kind: ClassVar[str] = "plan"
-    robot: str
-    t: Finite  # simulated time the trajectory starts
-    task: str | None
-    duration: Finite
-    table: list[dict[str, Any]]
+    robot: Id
+    t: NonNegative  # simulated time the trajectory starts
+    task: Id | None
+    duration: NonNegative
+    table: _many(PlanRow, MAX_ROWS)
+
+    def __post_init__(self) -> None:
+        """Every row has exactly the columns of the trajectory table (msgspec calls it)."""
+        for i, row in enumerate(self.table):
+            if len(row) != len(PLAN_COLUMNS) or not all(c in row for c in PLAN_COLUMNS):
+                raise ValueError(f"table[{i}]: expected the columns {', '.join(PLAN_COLUMNS)}")
+            if not isinstance(row["kind"], str) or any(
+                isinstance(row[c], str) for c in PLAN_COLUMNS if c != "kind"
+            ):
+                raise ValueError(f"table[{i}]: expected 'kind' a string and numbers elsewhere")
 
 
 class Event(Message):
     """A line in the log: obstacle_seen, stop_inserted, replanned, startup, takeover, fault."""
 
     kind: ClassVar[str] = "event"
-    robot: str
-    t: Finite
-    event: str
-    task: str | None
-    detail: dict[str, Any]
+    robot: Id
+    t: NonNegative
+    event: Text
+    task: Id | None
+    detail: Detail
 
 
 class Progress(Message):
     """Task progress 0..1 and the robot holding it (a takeover resumes from here)."""
 
     kind: ClassVar[str] = "progress"
-    task: str
-    t: Finite
-    robot: str
-    progress: Finite
+    task: Id
+    t: NonNegative
+    robot: Id
+    progress: Fraction
     done: bool
 
 
@@ -140,18 +193,18 @@ class Obstacles(Message):
     """Cells (row, col) of the elevation grid a robot found blocked."""
 
     kind: ClassVar[str] = "obstacles"
-    robot: str
-    t: Finite
-    cells: list[list[int]]
+    robot: Id
+    t: NonNegative
+    cells: _many(Cell, MAX_CELLS)
 
 
 class Control(Message):
     """A command; the key's last chunk says which (start, pause, resume, abort, end)."""
 
     kind: ClassVar[str] = "control"
-    sender: str
-    t: Finite
-    reason: str
+    sender: Id
+    t: NonNegative
+    reason: Text
 
 
 TYPES: dict[str, type[Message]] = {
