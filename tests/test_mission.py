@@ -288,7 +288,7 @@ def test_npz_resolution_comes_from_file(tmp_path):
     ).replace("[25.0, 15.0]", "[15.0, 15.0]")
     assert load_mission(write(tmp_path, text)).extent == (0.0, 0.0, 20.0, 40.0)
     np.savez(tmp_path / "ground.npz", elevation=np.zeros((21, 11)), resolution=-1.0)
-    assert_problem(problems_of(tmp_path, text), "terrain.file", "resolution > 0")
+    assert_problem(problems_of(tmp_path, text), "terrain.file", "resolution", "metres per cell > 0")
 
 
 def test_not_toml_and_missing_file(tmp_path):

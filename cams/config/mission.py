@@ -18,11 +18,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from cams.config.registry import installed_behaviors, load_behavior
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
 from cams.config.schema import Problems, ValidationError, load, load_field, read_toml, spec
+from cams.config.terrain_file import TerrainFileError, read_terrain_file
 
 NAME = r"[A-Za-z0-9_-]+"  # ids become zenoh key-expression chunks
 POSITIVE = {"min": 0.0, "min_exclusive": True}
@@ -274,32 +273,14 @@ def _check_terrain(
 
 
 def _terrain_file_header(file: Path, problems: Problems) -> tuple[tuple[int, int] | None, Any]:
-    """Shape (and, for .npz, resolution) of a terrain file, without trusting it."""
-    if file.suffix not in (".npy", ".npz"):
-        problems.add("terrain.file", f"expected a .npy or .npz file, found {file.name!r}")
-        return None, None
-    if not file.is_file():
-        problems.add("terrain.file", f"file not found: {file}")
-        return None, None
+    """Shape (and, for .npz, resolution) of a terrain file, read within the budgets."""
     try:
-        if file.suffix == ".npy":
-            shape, res = np.load(file, mmap_mode="r").shape, None
-        else:
-            with np.load(file) as data:
-                if "elevation" not in data or "resolution" not in data:
-                    problems.add("terrain.file", "expected keys 'elevation' and 'resolution'")
-                    return None, None
-                shape, res = data["elevation"].shape, float(data["resolution"])
-                if not res > 0:
-                    problems.add("terrain.file", f"expected resolution > 0, found {res:g}")
-                    return None, None
-    except (OSError, ValueError) as exc:
-        problems.add("terrain.file", f"not a readable numpy file: {exc}")
+        found = read_terrain_file(file)
+    except TerrainFileError as exc:
+        problems.add("terrain.file", str(exc))
         return None, None
-    if len(shape) != 2 or min(shape) < 2:
-        problems.add("terrain.file", f"expected a 2-D elevation grid, found shape {shape}")
-        return None, None
-    return (int(shape[0]), int(shape[1])), res
+    rows, cols = found.elevation.shape
+    return (int(rows), int(cols)), found.resolution
 
 
 def _check_zone(zone: Zone, where: str, problems: Problems) -> None:

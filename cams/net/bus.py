@@ -259,7 +259,7 @@ class Bus:
         try:
             return Inbound(key, kind, ident, decode(payload), received)
         except MalformedMessage as exc:
-            self._drop(key, str(exc))
+            self.drop(key, str(exc))
             return None
 
     def _classify(self, key: str) -> tuple[str, str | None, Callable[[bytes], Message]] | None:
@@ -267,7 +267,7 @@ class Bus:
         try:
             kind, ident = self.keys.kind_of(key)
         except ValueError as exc:
-            self._drop(key, str(exc))
+            self.drop(key, str(exc))
             return None
         # a payload on a key without a message type (alive) is malformed: decode says so
         decode = (
@@ -301,7 +301,8 @@ class Bus:
         while (inbound := self.poll(0.0)) is not None:
             yield inbound
 
-    def _drop(self, key: str, why: str) -> None:
+    def drop(self, key: str, why: str) -> None:
+        """Count a malformed or nonsensical message; log it only the first time per key."""
         self.counters.dropped_malformed += 1
         if key not in self.counters.warned:  # once per sender key, never a flood
             self.counters.warned.add(key)

@@ -25,6 +25,7 @@ from cams.net.bus import CONTROL_ID, Bus, BusConfig, Keys
 from cams.net.messages import Clock, Control
 from cams.net.record import Recorder, write_summary
 from cams.runtime.ledger import RobotEntry, TaskLedger
+from cams.runtime.sanity import Sense
 
 log = logging.getLogger("cams.control")
 
@@ -53,6 +54,7 @@ class MissionControl:
         self.ack_timeout = ack_timeout
         self.join_timeout = join_timeout
         self.ledger = TaskLedger(mission)
+        self.sense = Sense(mission)
         self.robots = {r.id: RobotEntry(r.id) for r in mission.robots}
         self.recorder = Recorder(
             self.run_dir, {"mission": mission.id, "mission_file": str(mission.path)}
@@ -72,8 +74,13 @@ class MissionControl:
         key, payload, received, alive = item
         self.recorder.write(received, key, payload, alive)
         inbound = self.bus.decode(item)
-        if inbound is not None:
+        if inbound is None:
+            return True
+        why = self.sense.nonsense(inbound)
+        if why is None:
             self._handle(inbound)
+        else:
+            self.bus.drop(key, why)
         return True
 
     def _pump(self, duration: float) -> None:

@@ -42,6 +42,7 @@ from cams.motion.segments import COLUMNS
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
 from cams.runtime.inbox import TeamInbox
+from cams.runtime.sanity import Sense
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
 from cams.world.sensing import RangeSensor
@@ -112,6 +113,8 @@ class RobotNode:
         self.control_seen = False
         self.team_sent = 0  # own activity, progress and obstacles messages
         self.inbox = TeamInbox(robot_id)
+        self.sense = Sense(mission, terrain.shape)
+        self.last_tick: int | None = None  # the last clock tick taken
 
     # -- RobotHandle -------------------------------------------------------------------
     @property
@@ -178,8 +181,15 @@ class RobotNode:
     # -- bus input ---------------------------------------------------------------------
     def handle(self, inbound: Inbound) -> None:
         """Take in one bus message; a teammate's team message waits for its tick (the inbox)."""
-        if not self.inbox.hold(inbound):
+        if self.sensible(inbound) and not self.inbox.hold(inbound):
             self._take_in(inbound)
+
+    def sensible(self, inbound: Inbound) -> bool:
+        """Whether a decoded message makes sense here; nonsense is dropped and counted."""
+        why = self.sense.nonsense(inbound, self.last_tick)
+        if why is not None:
+            self.bus.drop(inbound.key, why)
+        return why is None
 
     def _take_in(self, inbound: Inbound) -> None:
         msg = inbound.message
@@ -212,6 +222,7 @@ class RobotNode:
     # -- one quantum -------------------------------------------------------------------
     def tick(self, clock: Clock) -> None:
         """Advance from ``clock.t - clock.dt`` to ``clock.t`` and publish; then acknowledge."""
+        self.last_tick = clock.tick
         t0 = clock.t - clock.dt
         self._time = t0
         self._pose = self.body.measured_pose()
@@ -439,11 +450,11 @@ class RobotNode:
                 if not self.control_seen and time.monotonic() - joined > JOIN_TIMEOUT:
                     return f"no mission control within {JOIN_TIMEOUT:g} s"
                 continue
-            if isinstance(got.message, Clock):
+            if not isinstance(got.message, Clock):
+                self.handle(got)
+            elif self.sensible(got):
                 self._hear_all(got.message)
                 self.tick(got.message)
-            else:
-                self.handle(got)
         return self.ended
 
     def _hear_all(self, clock: Clock) -> None:
@@ -465,7 +476,8 @@ class RobotNode:
                 )
                 break
             if isinstance(got.message, Clock):  # cannot come before our acknowledgement
-                log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
+                if self.sensible(got):
+                    log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
                 continue
             self.handle(got)
         for inbound in self.inbox.due(clock):

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from cams.config.mission import MarsParams, Mission
+from cams.config.terrain_file import TerrainFileError, read_terrain_file
 
 
 class TerrainError(ValueError):
@@ -131,29 +132,11 @@ def load_terrain(
     a conflicting resolution is an error rather than a silent choice.
     """
     path = Path(path)
-    if path.suffix not in (".npy", ".npz"):
-        raise TerrainError(f"{path}: expected a .npy or .npz file")
-    if not path.is_file():
-        raise TerrainError(f"{path}: file not found")
     try:
-        if path.suffix == ".npy":
-            z = np.load(path, allow_pickle=False)
-            file_res, file_origin = None, None
-        else:
-            with np.load(path, allow_pickle=False) as data:
-                missing = [k for k in ("elevation", "resolution") if k not in data]
-                if missing:
-                    raise TerrainError(
-                        f"{path}: missing key(s) {', '.join(missing)}; "
-                        "expected 'elevation', 'resolution', optional 'origin'"
-                    )
-                z = data["elevation"]
-                file_res = float(data["resolution"])
-                file_origin = tuple(np.asarray(data["origin"], float)) if "origin" in data else None
-    except (OSError, ValueError, TypeError) as exc:
-        if isinstance(exc, TerrainError):
-            raise
-        raise TerrainError(f"{path}: not a readable numpy file: {exc}") from exc
+        found = read_terrain_file(path)
+    except TerrainFileError as exc:
+        raise TerrainError(f"{path}: {exc}") from None
+    z, file_res, file_origin = found.elevation, found.resolution, found.origin
     if file_res is not None and resolution is not None and not math.isclose(file_res, resolution):
         raise TerrainError(
             f"{path}: resolution {resolution:g} given, but the file says {file_res:g}"
@@ -161,8 +144,6 @@ def load_terrain(
     res = file_res if file_res is not None else resolution
     if res is None:
         raise TerrainError(f"{path}: a .npy file needs the resolution (m per cell) given")
-    if file_origin is not None and len(file_origin) != 2:
-        raise TerrainError(f"{path}: origin: expected (x, y), found {file_origin}")
     try:
         return Terrain(z, res, origin or file_origin or (0.0, 0.0))
     except TerrainError as exc:

@@ -1,0 +1,85 @@
+"""Issue 11 end to end: a plain zenoh client poisons a quickstart run; nothing changes."""
+
+import time
+from pathlib import Path
+
+import pytest
+from conftest import our_processes, summary
+from poison import huge, poison
+
+from cams.config.mission import load_mission
+from cams.net.bus import Bus, BusConfig, Keys
+from cams.net.messages import MalformedMessage, decode
+from cams.net.record import read_recording
+from cams.runtime.sanity import Sense
+
+ROOT = Path(__file__).resolve().parent.parent
+QUICKSTART = ROOT / "missions" / "quickstart.toml"
+
+
+class _Inbound:
+    def __init__(self, key, message):
+        self.key, self.message = key, message
+
+
+def test_every_poison_message_is_refused_by_the_codec_or_makes_no_sense():
+    mission = load_mission(QUICKSTART)
+    sense = Sense(mission, (64, 64))
+    keys = Keys(mission.id)
+    for key, payload in [*poison(), huge()]:
+        kind, _ = keys.kind_of(key)
+        try:
+            message = decode(kind, payload)
+        except MalformedMessage:
+            continue
+        why = sense.nonsense(_Inbound(key, message), after=1)
+        assert why is not None, (key, message)
+
+
+@pytest.mark.slow
+def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
+    runs = {}
+    for name in ("clean", "poisoned"):
+        out = tmp_path / name
+        run = launch(QUICKSTART, out, "--speed", "max")
+        if name == "poisoned":
+            bad = poison()
+            rounds = 0
+            with Bus(Keys("quickstart"), BusConfig(mode="client", connect=(run.endpoint,))) as bus:
+                bus.put_raw(*huge())
+                while run.proc.poll() is None and rounds < 2000:
+                    for key, payload in bad:
+                        bus.put_raw(key, payload)
+                    rounds += 1
+                    time.sleep(0.01)  # spread the poison over the whole run
+            assert rounds > 10, "the run ended before the poison was spread over it"
+        assert run.wait() == 0, run.output
+        assert our_processes(str(QUICKSTART)) == []
+        runs[name] = summary(out)
+    clean, poisoned = runs["clean"], runs["poisoned"]
+    assert poisoned["result"] == clean["result"] == "succeeded"
+    assert poisoned["sim_time"] == clean["sim_time"]
+    for a, b in zip(clean["tasks"], poisoned["tasks"], strict=True):
+        assert (a["id"], a["done_by"], a["holders"], a["finished"]) == (
+            b["id"],
+            b["done_by"],
+            b["holders"],
+            b["finished"],
+        )
+    for a, b in zip(clean["robots"], poisoned["robots"], strict=True):
+        assert b["alive"] and a["id"] == b["id"]
+        # a small nondeterminism in distances is known and being looked at elsewhere
+        assert b["distance"] == pytest.approx(a["distance"], rel=1e-3)
+    assert clean["messages"]["dropped_malformed"] == 0
+    assert poisoned["messages"]["dropped_malformed"] >= len(poison())
+    out = tmp_path / "poisoned"
+    control_log = (out / "logs" / "control.log").read_text()
+    ghost = "dropped a malformed message on cams/quickstart/robot/ghost/state"
+    assert control_log.count(ghost) == 1  # logged once per key, then only counted
+    assert "is not in the mission" in control_log
+    for robot in ("scout1", "scout2", "hauler1"):
+        text = (out / "logs" / f"{robot}.log").read_text()
+        assert "Traceback" not in text
+        assert text.count("dropped a malformed message on cams/quickstart/clock") == 1
+    payloads = {p for _, p in poison()}
+    assert any(r.payload in payloads for r in read_recording(out)), "poison is recorded too"
