@@ -1,3 +1,4 @@
+# ruff: noqa: E501 - one poison message a line reads best
 """The poison messages of issue 11, for the quickstart mission: each one crashed a receiver.
 
 Some do not decode (wrong lengths, out of range, bad ids, nesting 1000 deep); the
@@ -61,7 +62,7 @@ def poison(mission_id: str = "quickstart") -> list[tuple[str, bytes]]:
         (k.obstacles(), enc(Obstacles(robot="scout1", t=1.0, cells=[[64, 3]]))),
         (k.obstacles(), enc(Obstacles(robot="ghost", t=1.0, cells=[[3, 3]]))),
         # clocks that do not advance by one tick
-        (k.clock(), enc(Clock(tick=3, t=0.3, dt=0.1, sent={}))),
+        (k.clock(), enc(Clock(tick=2, t=0.2, dt=0.1, sent={}))),  # once the run is past it
         (k.clock(), enc(Clock(tick=100000, t=0.1, dt=0.1, sent={}))),
         (k.clock(), enc(Clock(tick=2, t=0.2, dt=1e308, sent={}))),
         (k.clock(), enc(Clock(tick=2, t=-0.2, dt=0.1, sent={}))),

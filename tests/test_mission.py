@@ -148,8 +148,8 @@ def test_boolean_is_not_a_number(tmp_path):
 @pytest.mark.parametrize(
     ("old", "new", "key_path", "expected"),
     [
-        ("resolution = 0.5", "resolution = 0.0", "terrain.resolution", "> 0"),
-        ("resolution = 0.5", "resolution = -1.0", "terrain.resolution", "> 0"),
+        ("resolution = 0.5", "resolution = 0.0", "terrain.resolution", ">= 1e-06"),
+        ("resolution = 0.5", "resolution = -1.0", "terrain.resolution", ">= 1e-06"),
         ("alpha1 = 1.0", "alpha1 = -0.1", "planner.alpha1", ">= 0"),
         ("alpha1 = 1.0", "alpha1 = 1.0\nepsilon = -1.0", "planner.epsilon", ">= 0"),
         ("alpha1 = 1.0", "alpha1 = 1.0\ntau = -0.5", "planner.tau", ">= 0"),

@@ -32,7 +32,7 @@ def test_every_poison_message_is_refused_by_the_codec_or_makes_no_sense():
             message = decode(kind, payload)
         except MalformedMessage:
             continue
-        why = sense.nonsense(_Inbound(key, message), after=1)
+        why = sense.nonsense(_Inbound(key, message), after=5)
         assert why is not None, (key, message)
 
 
@@ -45,15 +45,18 @@ def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
         if name == "poisoned":
             bad = poison()
             rounds = 0
-            with Bus(Keys("quickstart"), BusConfig(mode="client", connect=(run.endpoint,))) as bus:
+            keys = Keys("quickstart")
+            with Bus(keys, BusConfig(mode="client", connect=(run.endpoint,))) as bus:
+                bus.subscribe(keys.clock())
+                _await_tick(bus, 5)  # so an old tick is old for every robot
                 bus.put_raw(*huge())
-                while run.proc.poll() is None and rounds < 2000:
+                while run.proc.poll() is None and rounds < 300:
                     for key, payload in bad:
                         bus.put_raw(key, payload)
                     rounds += 1
-                    time.sleep(0.01)  # spread the poison over the whole run
+                    time.sleep(0.02)  # spread the poison over the whole run
             assert rounds > 10, "the run ended before the poison was spread over it"
-        assert run.wait() == 0, run.output
+        assert run.wait(timeout=600) == 0, run.output
         assert our_processes(str(QUICKSTART)) == []
         runs[name] = summary(out)
     clean, poisoned = runs["clean"], runs["poisoned"]
@@ -83,3 +86,12 @@ def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
         assert text.count("dropped a malformed message on cams/quickstart/clock") == 1
     payloads = {p for _, p in poison()}
     assert any(r.payload in payloads for r in read_recording(out)), "poison is recorded too"
+
+
+def _await_tick(bus, tick, timeout=300.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        got = bus.poll(deadline - time.monotonic())
+        if got is not None and got.kind == "clock" and got.message.tick >= tick:
+            return
+    raise AssertionError(f"no clock tick {tick} within {timeout} s")

@@ -6,6 +6,7 @@ import argparse
 import logging
 import math
 import sys
+import tempfile
 from pathlib import Path
 
 from cams.config.mission import Mission, load_mission
@@ -49,10 +50,26 @@ def load(path: str, *, feasible: bool = False) -> Mission | None:
             from cams.world.feasibility import check_feasible  # numpy/scipy work: only when asked
 
             check_feasible(mission)
+        for line in mission.warnings:
+            print(line, file=sys.stderr)
         return mission
     except ValidationError as exc:
         print_problems(path, exc)
         return None
+
+
+def unwritable(out: Path) -> str | None:
+    """Why the run directory ``out`` cannot be written (created if need be), or None.
+
+    Checked before any process starts, so a bad ``--out`` costs nothing.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        return f"--out {out}: cannot write there: {exc.strerror or exc}"
+    return None
 
 
 def speed(text: str) -> float:

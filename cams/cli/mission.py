@@ -16,6 +16,7 @@ from cams.cli.common import (
     command,
     load,
     setup_logging,
+    unwritable,
     speed,
     speed_options,
 )
@@ -76,8 +77,11 @@ def cmd_control(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"cams control: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    setup_logging()
     out = args.out or Path("runs") / f"{mission.id}-control"
+    if (why := unwritable(out)) is not None:
+        print(f"cams control: {why}", file=sys.stderr)
+        return EXIT_INVALID
+    setup_logging()
     result, reason = mission_control.main(
         mission,
         config,
@@ -169,6 +173,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     run_dir = args.out or launch.default_run_dir(mission)
+    if (why := unwritable(run_dir)) is not None:
+        print(f"cams run: {why}", file=sys.stderr)
+        return EXIT_INVALID
     outcome = launch.run(
         mission, speed=args.speed, run_dir=run_dir, faults=faults, quiet=args.quiet
     )

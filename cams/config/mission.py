@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cams.config import mission_checks as checks
 from cams.config.registry import installed_behaviors, load_behavior
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
 from cams.config.schema import Problems, ValidationError, load, load_field, read_toml, spec
@@ -61,7 +62,7 @@ class TerrainSpec:
     generator: str | None = spec(None, choices=("mars", "flat"))
     file: str | None = spec(None, doc=".npy or .npz, relative to the mission file")
     size: tuple[int, ...] = spec((128, 128), length=2, min=2, doc="rows, cols")
-    resolution: float | None = spec(None, **POSITIVE, doc="m per cell")
+    resolution: float | None = spec(None, min=1e-6, max=1e6, doc="m per cell")
     origin: tuple[float, ...] = spec((0.0, 0.0), length=2, doc="x, y of sample (0, 0)")
     mars: MarsParams = spec(factory=MarsParams)
 
@@ -165,6 +166,7 @@ class Mission:
     models: dict[str, RobotModel]
     alliance: dict[str, dict[str, AllianceParams]] = field(repr=False)
     extent: tuple[float, float, float, float]
+    warnings: tuple[str, ...] = ()  # e.g. a zone wholly off the terrain
 
     @property
     def id(self) -> str:
@@ -207,22 +209,35 @@ def load_mission(path: str | Path) -> Mission:
         problems.raise_if_any()
     sections = _load_sections(table, problems)
     terrain, robots, tasks = sections.get("terrain"), sections.get("robots"), sections.get("tasks")
-    extent = _check_terrain(terrain, path, problems) if terrain else None
+    shape, extent = _check_terrain(terrain, path, problems) if terrain else (None, None)
+    if terrain is not None:
+        checks.check_terrain_ranges(terrain, problems)
+    if extent is not None and not checks.check_extent(extent, problems):
+        extent = None
     zones: list[tuple[str, Zone]] = []
     for group in ("prohibited", "hidden_obstacles"):
         zones += [(f"{group}[{i}]", z) for i, z in enumerate(sections.get(group) or [])]
     for where, zone in zones:
-        _check_zone(zone, where, problems)
+        checks.check_zone(zone, where, extent, problems)
     _check_unique([z.id for _, z in zones], "zone", problems, [w for w, _ in zones])
     models = _check_robots(robots, path, problems, extent) if robots is not None else {}
     alliance = sections.get("alliance")
     resolved = _resolve_alliance(robots, alliance, problems) if robots and alliance else {}
     if tasks is not None:
         _check_tasks(tasks, robots, problems, extent)
+        checks.check_sources(tasks, problems)
+    checks.check_budgets(sections.get("mission"), terrain, shape, robots or [], models, problems)
     problems.raise_if_any()
     mf = MissionFile(**sections)
     assert extent is not None
-    return Mission(path=path, file=mf, models=models, alliance=resolved, extent=extent)
+    return Mission(
+        path=path,
+        file=mf,
+        models=models,
+        alliance=resolved,
+        extent=extent,
+        warnings=tuple(problems.warnings),
+    )
 
 
 def _load_sections(table: dict[str, Any], problems: Problems) -> dict[str, Any]:
@@ -246,18 +261,20 @@ def _load_sections(table: dict[str, Any], problems: Problems) -> dict[str, Any]:
     return loaded
 
 
-def _check_terrain(
-    t: TerrainSpec, path: Path, problems: Problems
-) -> tuple[float, float, float, float] | None:
-    """Validate the terrain source; return its extent (xmin, ymin, xmax, ymax)."""
+def _check_terrain(t: TerrainSpec, path: Path, problems: Problems) -> tuple[Any, Any]:
+    """Validate the terrain source; return its (rows, cols) and extent (xmin, ymin, xmax, ymax).
+
+    A file's header is checked against the budgets before its data is read; a
+    generator's size is checked by :func:`cams.config.mission_checks.check_budgets`.
+    """
     if (t.generator is None) == (t.file is None):
         problems.add("terrain", "expected exactly one of 'generator' or 'file'")
-        return None
+        return None, None
     resolution = t.resolution
     if t.file is not None:
         shape, file_res = _terrain_file_header(path.parent / t.file, problems)
         if shape is None:
-            return None
+            return None, None
         if file_res is not None:
             if resolution is not None and not math.isclose(resolution, file_res):
                 problems.add("terrain.resolution", f"the .npz says {file_res:g}; drop one")
@@ -267,9 +284,9 @@ def _check_terrain(
         rows, cols = t.size
     if resolution is None:
         problems.add("terrain.resolution", "missing required key (m per cell, > 0)")
-        return None
+        return (rows, cols), None
     x0, y0 = t.origin
-    return (x0, y0, x0 + (cols - 1) * resolution, y0 + (rows - 1) * resolution)
+    return (rows, cols), (x0, y0, x0 + (cols - 1) * resolution, y0 + (rows - 1) * resolution)
 
 
 def _terrain_file_header(file: Path, problems: Problems) -> tuple[tuple[int, int] | None, Any]:
@@ -281,19 +298,6 @@ def _terrain_file_header(file: Path, problems: Problems) -> tuple[tuple[int, int
         return None, None
     rows, cols = found.elevation.shape
     return (int(rows), int(cols)), found.resolution
-
-
-def _check_zone(zone: Zone, where: str, problems: Problems) -> None:
-    if zone.shape == "circle":
-        if zone.center is None or zone.radius is None:
-            problems.add(where, "a circle needs 'center' and 'radius'")
-        if zone.points is not None:
-            problems.add(f"{where}.points", "a circle takes 'center' and 'radius', not points")
-    else:
-        if zone.points is None or len(zone.points) < 3:
-            problems.add(f"{where}.points", "a polygon needs at least 3 points [x, y]")
-        if zone.center is not None or zone.radius is not None:
-            problems.add(where, "a polygon takes 'points', not center/radius")
 
 
 def _check_unique(ids: list[str], what: str, problems: Problems, places: list[str]) -> None:

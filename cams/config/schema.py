@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import sys
 import tomllib
 import types
 import typing
@@ -24,9 +25,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
+from cams.config import limits
+
 T = TypeVar("T")
 
 _MISSING = dataclasses.MISSING
+MAX_INT = 2**63  # integers beyond are no count or seed a file means
 
 
 class ValidationError(ValueError):
@@ -43,11 +47,16 @@ class Problems:
     def __init__(self, source: str | Path):
         self.source = str(source)
         self.lines: list[str] = []
+        self.warnings: list[str] = []
 
     def add(self, path: str, message: str) -> None:
         """Record one problem at a dotted key path (empty for the whole file)."""
         where = f"{self.source}: {path}: " if path else f"{self.source}: "
         self.lines.append(where + message)
+
+    def warn(self, path: str, message: str) -> None:
+        """Record something suspicious that does not make the file invalid."""
+        self.warnings.append(f"{self.source}: {path}: warning: {message}")
 
     def raise_if_any(self) -> None:
         """Raise :class:`ValidationError` listing everything recorded."""
@@ -85,17 +94,56 @@ def spec(
 
 
 def read_toml(path: Path, problems: Problems) -> dict[str, Any] | None:
-    """Read a TOML file, recording a missing file or a syntax error as a problem."""
+    """Read a TOML file, recording a missing file, bad bytes or a syntax error as a problem.
+
+    The file is read whole only up to :data:`cams.config.limits.FILE_BYTES`, and
+    tables and arrays nested deeper than :data:`cams.config.limits.DEPTH` are refused.
+    """
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read(int(limits.FILE_BYTES.value) + 1)
     except FileNotFoundError:
         problems.add("", "file not found")
+        return None
     except IsADirectoryError:
         problems.add("", "expected a TOML file, found a directory")
+        return None
+    except OSError as exc:
+        problems.add("", f"cannot read the file: {exc.strerror or exc}")
+        return None
+    if len(raw) > limits.FILE_BYTES.value:
+        problems.add("", limits.FILE_BYTES.over(len(raw)))
+        return None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        problems.add("", f"expected UTF-8 text, found byte 0x{raw[exc.start]:02x} at {exc.start}")
+        return None
+    try:
+        table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         problems.add("", f"not valid TOML: {exc}")
-    return None
+        return None
+    except (ValueError, RecursionError) as exc:  # thousands of digits; nesting ~1000 deep
+        problems.add("", f"not valid TOML: {type(exc).__name__}: {str(exc)[:200]}")
+        return None
+    depth = _depth(table)
+    if depth > limits.DEPTH.value:
+        problems.add("", limits.DEPTH.over(depth))
+        return None
+    return table
+
+
+def _depth(value: Any) -> int:
+    """How deep arrays and tables nest in ``value`` (iteratively: no recursion limit)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        children = item.values() if isinstance(item, dict) else item
+        if isinstance(item, dict | list):
+            deepest = max(deepest, depth)
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
 
 
 def describe(value: Any) -> str:
@@ -108,7 +156,9 @@ def describe(value: Any) -> str:
         list: "an array",
         dict: "a table",
     }.get(type(value), type(value).__name__)
-    text = repr(value)
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**40:
+        return f"an integer of {len(str(abs(value)))} digits"
+    text = repr(value) if not isinstance(value, str) else repr(value[:60])
     if len(text) > 40:
         text = text[:37] + "..."
     return f"{name} {text}" if not isinstance(value, (list, dict)) else name
@@ -218,6 +268,9 @@ def _convert(
         if not isinstance(value, list):
             problems.add(path, f"expected {_type_name(tp)}, found {describe(value)}")
             return False, None
+        if len(value) > limits.LIST.value:
+            problems.add(path, limits.LIST.over(len(value)))
+            return False, None
         # ``length`` sizes a tuple; on a list it sizes each item (a list of points).
         length = meta.get("length") if origin is tuple else None
         if length is not None and len(value) != length:
@@ -245,6 +298,9 @@ def _scalar(
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             problems.add(path, f"expected a number, found {describe(value)}")
             return False, None
+        if isinstance(value, int) and abs(value) > sys.float_info.max:
+            problems.add(path, f"expected a finite number, found {describe(value)}")
+            return False, None
         value = float(value)
         if not math.isfinite(value):
             problems.add(path, f"expected a finite number, found {value}")
@@ -252,6 +308,9 @@ def _scalar(
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             problems.add(path, f"expected an integer, found {describe(value)}")
+            return False, None
+        if abs(value) > MAX_INT:
+            problems.add(path, f"expected an integer within ±2^63, found {describe(value)}")
             return False, None
     elif tp is bool:
         if not isinstance(value, bool):
@@ -261,6 +320,9 @@ def _scalar(
     elif tp is str:
         if not isinstance(value, str):
             problems.add(path, f"expected a string, found {describe(value)}")
+            return False, None
+        if len(value) > limits.STRING.value:
+            problems.add(path, limits.STRING.over(len(value)))
             return False, None
         choices = meta.get("choices")
         if choices and value not in choices:

@@ -53,7 +53,9 @@ def read_terrain_file(path: Path) -> TerrainFile:
     if path.suffix == ".npy":
         if magic != NPY_MAGIC:
             found = "a zip archive (a .npz named .npy?)" if magic[:4] == ZIP_MAGIC else "no"
-            raise TerrainFileError(f"not a readable numpy file: expected numpy magic, found {found} header")
+            raise TerrainFileError(
+                f"not a readable numpy file: expected numpy magic, found {found} header"
+            )
         with open(path, "rb") as fh:
             z = _read_npy(fh, "elevation")
         return TerrainFile(z, None, None)

@@ -71,17 +71,21 @@ class MissionControl:
             item = self.bus.raw(timeout)
         except queue.Empty:
             return False
+        self.receive(item)
+        return True
+
+    def receive(self, item: tuple[str, bytes | None, float, bool | None]) -> None:
+        """Record one sample, then act on it if it decodes and makes sense (else count it)."""
         key, payload, received, alive = item
         self.recorder.write(received, key, payload, alive)
         inbound = self.bus.decode(item)
         if inbound is None:
-            return True
+            return
         why = self.sense.nonsense(inbound)
         if why is None:
             self._handle(inbound)
         else:
             self.bus.drop(key, why)
-        return True
 
     def _pump(self, duration: float) -> None:
         """Handle messages for ``duration`` wall seconds, then everything still queued."""

@@ -114,7 +114,7 @@ class RobotNode:
         self.team_sent = 0  # own activity, progress and obstacles messages
         self.inbox = TeamInbox(robot_id)
         self.sense = Sense(mission, terrain.shape)
-        self.last_tick: int | None = None  # the last clock tick taken
+        self.last_tick = 0  # the last clock tick taken: the first must be tick 1
 
     # -- RobotHandle -------------------------------------------------------------------
     @property

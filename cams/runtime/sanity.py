@@ -34,7 +34,8 @@ class Sense:
 
         Args:
             inbound: a decoded message (liveliness changes always make sense).
-            after: the last clock tick the receiver took; a clock must be the next one.
+            after: the last clock tick the receiver took (0 before the first); a clock
+                must be the next one. None: any tick whose time and length agree.
         """
         msg = inbound.message
         if msg is None:
