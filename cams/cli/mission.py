@@ -16,9 +16,9 @@ from cams.cli.common import (
     command,
     load,
     setup_logging,
-    unwritable,
     speed,
     speed_options,
+    unwritable,
 )
 from cams.config.mission import Mission
 from cams.net.bus import BusConfig
