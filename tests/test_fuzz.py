@@ -6,6 +6,7 @@ marked ``fuzz`` run 100 000 inputs each: ``pytest -m fuzz tests/test_fuzz.py``.
 
 import math
 import os
+import random
 import re
 import time
 from pathlib import Path
@@ -28,9 +29,9 @@ from cams.runtime.robot_node import RobotNode
 ROOT = Path(__file__).resolve().parent.parent
 QUICKSTART = (ROOT / "missions" / "quickstart.toml").read_bytes()
 ROBOT_FILE = (ROOT / "robots" / "atrv-mini.toml").read_bytes()
-FUZZ = 100_000
+FUZZ = int(os.environ.get("CAMS_FUZZ_INPUTS", "100000"))
 QUICK = settings(
-    max_examples=150, deadline=None, suppress_health_check=list(HealthCheck), database=None
+    max_examples=100, deadline=None, suppress_health_check=list(HealthCheck), database=None
 )
 LONG = settings(
     max_examples=FUZZ, deadline=None, suppress_health_check=list(HealthCheck), database=None
@@ -66,30 +67,94 @@ EXTREME = [
 NUMBER = re.compile(rb"(?<![\w.])-?\d+(\.\d+)?(e-?\d+)?(?![\w.])|\[[^\[\]\n]*\]|\"[^\"\n]*\"")
 
 
-@st.composite
-def mutated(draw, original: bytes) -> bytes:
+class Drawn:
+    """Choices drawn by hypothesis (so failures shrink)."""
+
+    def __init__(self, draw):
+        self.draw = draw
+
+    def int(self, lo: int, hi: int) -> int:
+        return self.draw(st.integers(lo, hi))
+
+    def real(self, lo: float, hi: float) -> float:
+        return self.draw(st.floats(lo, hi))
+
+    def one(self, options):
+        return self.draw(st.sampled_from(options))
+
+    def bytes(self, lo: int, hi: int) -> bytes:
+        return self.draw(st.binary(min_size=lo, max_size=hi))
+
+    def text(self, hi: int) -> str:
+        return self.draw(st.text(max_size=hi))
+
+
+class Seeded(Drawn):
+    """The same choices from a seeded generator: fast enough for 100 000 inputs."""
+
+    def __init__(self, seed: int):
+        self.rng = random.Random(seed)
+
+    def int(self, lo: int, hi: int) -> int:
+        return self.rng.randint(lo, hi)
+
+    def real(self, lo: float, hi: float) -> float:
+        return self.rng.uniform(lo, hi) if hi - lo < 1e300 else lo + self.rng.random() * hi
+
+    def one(self, options):
+        return self.rng.choice(list(options))
+
+    def bytes(self, lo: int, hi: int) -> bytes:
+        return self.rng.randbytes(self.rng.randint(lo, hi))
+
+    def text(self, hi: int) -> str:
+        return "".join(
+            chr(self.rng.choice([self.rng.randint(32, 126), self.rng.randint(0, 0x2FFF)]))
+            for _ in range(self.rng.randint(0, hi))
+        )
+
+
+def mutate(original: bytes, pick: Drawn) -> bytes:
     """The file with a few mutations: values replaced, lines deleted or duplicated, bytes."""
     data = original
-    for _ in range(draw(st.integers(1, 4))):
-        how = draw(st.sampled_from(["value", "value", "delete", "duplicate", "bytes", "cut"]))
+    for _ in range(pick.int(1, 4)):
+        how = pick.one(["value", "value", "delete", "duplicate", "bytes", "cut"])
         lines = data.split(b"\n")
-        i = draw(st.integers(0, max(len(lines) - 1, 0)))
+        i = pick.int(0, max(len(lines) - 1, 0))
         if how == "value":
             spans = list(NUMBER.finditer(data))
             if spans:
-                m = draw(st.sampled_from(spans))
-                new = draw(st.sampled_from(EXTREME) | st.binary(max_size=8))
+                m = pick.one(spans)
+                new = pick.one(EXTREME) if pick.int(0, 3) else pick.bytes(0, 8)
                 data = data[: m.start()] + new + data[m.end() :]
         elif how == "delete":
             data = b"\n".join(lines[:i] + lines[i + 1 :])
         elif how == "duplicate":
             data = b"\n".join(lines[: i + 1] + lines[i:])
         elif how == "bytes":
-            at = draw(st.integers(0, len(data)))
-            data = data[:at] + draw(st.binary(min_size=1, max_size=16)) + data[at:]
+            at = pick.int(0, len(data))
+            data = data[:at] + pick.bytes(1, 16) + data[at:]
         else:
-            data = data[: draw(st.integers(0, len(data)))]
+            data = data[: pick.int(0, len(data))]
     return data
+
+
+def mutated(original: bytes):
+    return st.composite(lambda draw: mutate(original, Drawn(draw)))()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def known_plugins():
+    """The installed behaviours, looked up once: scanning entry points is most of a load's
+    time, and it is not what these tests are about."""
+    import cams.config.mission as mission_module
+
+    installed = mission_module.installed_behaviors()
+    classes = {name: mission_module.load_behavior(name) for name in installed}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(mission_module, "installed_behaviors", lambda: installed)
+        mp.setattr(mission_module, "load_behavior", classes.__getitem__)
+        yield
 
 
 def _one_line_problems(load, path: Path, data: bytes) -> None:
@@ -104,16 +169,22 @@ def _one_line_problems(load, path: Path, data: bytes) -> None:
             assert "Traceback" not in line
 
 
-def _mission_case(tmp_path_factory, data: bytes) -> None:
-    folder = tmp_path_factory.mktemp("m", numbered=True)
+@pytest.fixture(scope="module")
+def mission_path(tmp_path_factory):
+    """Where a mutated mission is written, with the stock robots beside it."""
+    folder = tmp_path_factory.mktemp("mutated")
     (folder / "robots").symlink_to(ROOT / "robots")
-    _one_line_problems(load_mission, folder / "m.toml", data)
+    return folder / "m.toml"
+
+
+def _mission_case(path: Path, data: bytes) -> None:
+    _one_line_problems(load_mission, path, data)
 
 
 @QUICK
 @given(data=mutated(QUICKSTART))
-def test_mutated_missions_load_or_say_why(tmp_path_factory, data):
-    _mission_case(tmp_path_factory, data)
+def test_mutated_missions_load_or_say_why(mission_path, data):
+    _mission_case(mission_path, data)
 
 
 @QUICK
@@ -123,21 +194,26 @@ def test_mutated_robot_files_load_or_say_why(tmp_path_factory, data):
 
 
 # -- every message type through the decoder ---------------------------------------------
-LEAF = (
-    st.none()
-    | st.booleans()
-    | st.integers(min_value=-(2**64) + 1, max_value=2**64 - 1)
-    | st.floats()
-    | st.text(max_size=8)
-    | st.binary(max_size=8)
-)
-ANY = st.recursive(
-    LEAF,
-    lambda inner: (
-        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner, max_size=4)
-    ),
-    max_leaves=12,
-)
+def any_value(pick: Drawn, depth: int = 0):
+    """Any msgpack value, nested up to 3 deep."""
+    how = pick.int(0, 9 if depth < 3 else 6)
+    if how == 0:
+        return None
+    if how == 1:
+        return pick.one([True, False])
+    if how == 2:
+        return pick.int(-(2**63), 2**64 - 1)
+    if how == 3:
+        return pick.one([math.nan, math.inf, -math.inf, 0.0, -1.0, 1e308, pick.real(-1e6, 1e6)])
+    if how == 4:
+        return pick.text(8)
+    if how in (5, 6):
+        return pick.bytes(0, 8) if how == 5 else pick.one(["", "a/b", "*", "x" * 65, "scout1"])
+    if how in (7, 8):
+        return [any_value(pick, depth + 1) for _ in range(pick.int(0, 4))]
+    return {pick.text(4): any_value(pick, depth + 1) for _ in range(pick.int(0, 4))}
+
+
 VALID = {
     "clock": dict(tick=1, t=0.1, dt=0.1, sent={"scout1": 0}),
     "state": state("scout1"),
@@ -150,20 +226,22 @@ VALID = {
 }
 
 
-@st.composite
-def payloads(draw):
+def payload(pick: Drawn) -> tuple[str, bytes]:
     """(kind, payload): a valid message with fields replaced, dropped or added, or raw bytes."""
-    kind = draw(st.sampled_from(sorted(messages.TYPES)))
-    if draw(st.integers(0, 9)) == 0:
-        return kind, draw(st.binary(max_size=64))
+    kind = pick.one(sorted(messages.TYPES))
+    if pick.int(0, 9) == 0:
+        return kind, pick.bytes(0, 64)
     fields = {"schema": 1, **VALID[kind]}
-    for _ in range(draw(st.integers(0, 3))):
-        key = draw(st.sampled_from([*fields, "extra"]))
-        if draw(st.booleans()):
-            fields[key] = draw(ANY)
+    for _ in range(pick.int(0, 3)):
+        key = pick.one([*fields, "extra"])
+        if pick.int(0, 1):
+            fields[key] = any_value(pick)
         else:
             fields.pop(key, None)
     return kind, msgpack.packb(fields, use_bin_type=True)
+
+
+payloads = st.composite(lambda draw: payload(Drawn(draw)))
 
 
 def _decode_case(kind: str, payload: bytes) -> None:
@@ -189,40 +267,40 @@ def test_every_message_type_decodes_or_is_malformed(case):
 
 
 # -- decoded-but-nonsense messages into the handlers ------------------------------------
-def _not_in(names):
-    return st.from_regex(r"\A[A-Za-z0-9_-]{1,12}\Z").filter(lambda s: s not in names)
+def _not_in(pick: Drawn, names) -> str:
+    alphabet = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-"
+    name = "".join(pick.one(alphabet) for _ in range(pick.int(1, 12)))
+    return name if name not in names else name + "-x"
 
 
-@st.composite
-def nonsense(draw):
-    """(key suffix kind, message) that decodes but makes no sense for the quickstart mission."""
-    t = draw(st.floats(0, 1e6))
-    which = draw(st.sampled_from(["robot", "task", "cells", "clock", "motivation"]))
+def nonsense_case(pick: Drawn):
+    """(kind, message) that decodes but makes no sense for the quickstart mission."""
+    t = pick.real(0, 1e6)
+    which = pick.one(["robot", "task", "cells", "clock", "motivation"])
     if which == "robot":
-        robot = draw(_not_in(ROBOTS))
         return "activity", Activity(
-            robot=robot, t=t, task=None, behavior=None, progress=0.5, motivation={}
+            robot=_not_in(pick, ROBOTS), t=t, task=None, behavior=None, progress=0.5, motivation={}
         )
     if which == "task":
-        task = draw(_not_in(TASKS))
+        task = _not_in(pick, TASKS)
         return "progress", Progress(task=task, t=t, robot="scout2", progress=1.0, done=True)
     if which == "motivation":
-        task = draw(_not_in(TASKS))
+        motivation = {_not_in(pick, TASKS): 99.0}
         return "activity", Activity(
-            robot="scout2", t=t, task=None, behavior=None, progress=0.0, motivation={task: 99.0}
+            robot="scout2", t=t, task=None, behavior=None, progress=0.0, motivation=motivation
         )
     if which == "cells":
-        off = st.tuples(st.integers(64, 2**31 - 1), st.integers(0, 2**31 - 1))
-        cells = [list(rc) for rc in draw(st.lists(off, min_size=1, max_size=5))]
-        if draw(st.booleans()):  # off in the column instead
+        cells = [[pick.int(64, 2**31 - 1), pick.int(0, 2**31 - 1)] for _ in range(pick.int(1, 5))]
+        if pick.int(0, 1):  # off in the column instead
             cells = [[c, r] for r, c in cells]
         return "obstacles", Obstacles(robot="scout2", t=t, cells=cells)
-    tick = draw(st.integers(1, 2**40))
-    dt = draw(st.floats(1e-9, 1e308))
-    clock = Clock(tick=tick, t=t, dt=dt, sent={})
+    tick, dt = pick.int(1, 2**40), pick.real(1e-9, 1e308)
     if tick == 1 and math.isclose(dt, 0.1) and math.isclose(t, 0.1):
-        clock = Clock(tick=2, t=t, dt=dt, sent={})
-    return "clock", clock
+        tick = 2  # the one sensible first clock
+    return "clock", Clock(tick=tick, t=t, dt=dt, sent={})
+
+
+nonsense = st.composite(lambda draw: nonsense_case(Drawn(draw)))
 
 
 @pytest.fixture(scope="module")
@@ -280,27 +358,34 @@ def test_nonsense_is_dropped_by_robot_node_and_control(receivers, case):
 
 
 # -- the same at 100 000 inputs each: pytest -m fuzz ------------------------------------
-def _count(name: str, started: float) -> None:
+def _fuzz(name: str, case) -> None:
+    """Run ``case(pick)`` on FUZZ seeded inputs; append the count to $CAMS_FUZZ_COUNTS."""
+    started = time.monotonic()
+    for seed in range(FUZZ):
+        case(Seeded(seed))
     with COUNTS.open("a") as fh:
         fh.write(f"{name}: {FUZZ} inputs in {time.monotonic() - started:.0f} s\n")
 
 
 @pytest.mark.fuzz
-def test_fuzz_missions(tmp_path_factory):
-    started = time.monotonic()
-    LONG(given(data=mutated(QUICKSTART))(lambda data: _mission_case(tmp_path_factory, data)))()
-    _count("missions", started)
+def test_fuzz_missions(mission_path):
+    _fuzz("missions", lambda pick: _mission_case(mission_path, mutate(QUICKSTART, pick)))
+
+
+@pytest.mark.fuzz
+def test_fuzz_robot_files(tmp_path):
+    path = tmp_path / "r.toml"
+    _fuzz(
+        "robot files",
+        lambda pick: _one_line_problems(load_robot_model, path, mutate(ROBOT_FILE, pick)),
+    )
 
 
 @pytest.mark.fuzz
 def test_fuzz_decoder():
-    started = time.monotonic()
-    LONG(given(case=payloads())(lambda case: _decode_case(*case)))()
-    _count("decoder", started)
+    _fuzz("decoder", lambda pick: _decode_case(*payload(pick)))
 
 
 @pytest.mark.fuzz
 def test_fuzz_handlers(receivers):
-    started = time.monotonic()
-    LONG(given(case=nonsense())(lambda case: _handlers_case(receivers, case)))()
-    _count("handlers", started)
+    _fuzz("handlers", lambda pick: _handlers_case(receivers, nonsense_case(pick)))

@@ -1,0 +1,50 @@
+"""Issue 11: a corpus of broken mission, robot and terrain files, one broken thing each.
+
+Each mission in ``tests/data/broken`` says on its first line (``# expect: ...``)
+what the one problem line must contain: the key path, or for a file that is no
+TOML at all, what is wrong with it. ``cams validate`` must exit 2 with that line
+and never a traceback. Terrain files are referenced by ``terrain_<name>.toml``;
+the robot files sit in ``tests/data/robots``.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+CORPUS = Path(__file__).resolve().parent / "data" / "broken"
+CASES = sorted(CORPUS.glob("*.toml"))
+
+pytestmark = pytest.mark.slow
+
+
+def _expected(path: Path) -> str:
+    first = path.read_bytes().split(b"\n", 1)[0].decode()
+    assert first.startswith("# expect: "), path
+    return first.removeprefix("# expect: ")
+
+
+def test_every_terrain_file_has_its_mission():
+    terrain = {p.name for p in CORPUS.iterdir() if p.suffix in (".npy", ".npz")}
+    named = {
+        p.stem.removeprefix("terrain_").replace("_npy", ".npy").replace("_npz", ".npz")
+        for p in CASES
+    }
+    assert terrain <= named
+
+
+@pytest.mark.parametrize("path", CASES, ids=[p.stem for p in CASES])
+def test_broken_file_exits_2_naming_the_key(path):
+    run = subprocess.run(
+        [sys.executable, "-m", "cams.cli", "validate", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    output = run.stdout + run.stderr
+    assert run.returncode == 2, output
+    assert "Traceback" not in output
+    want = _expected(path)
+    lines = [line for line in output.splitlines() if line.startswith(f"{path}: ")]
+    assert any(want in line for line in lines), f"{want!r} not in:\n{output}"
