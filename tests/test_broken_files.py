@@ -46,5 +46,5 @@ def test_broken_file_exits_2_naming_the_key(path):
     assert run.returncode == 2, output
     assert "Traceback" not in output
     want = _expected(path)
-    lines = [line for line in output.splitlines() if line.startswith(f"{path}: ")]
+    lines = [line.strip() for line in output.splitlines() if line.strip().startswith(f"{path}: ")]
     assert any(want in line for line in lines), f"{want!r} not in:\n{output}"

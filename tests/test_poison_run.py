@@ -1,5 +1,7 @@
 """Issue 11 end to end: a plain zenoh client poisons a quickstart run; nothing changes."""
 
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -8,13 +10,15 @@ from conftest import our_processes, summary
 from poison import huge, poison
 
 from cams.config.mission import load_mission
-from cams.net.bus import Bus, BusConfig, Keys
+from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
 from cams.net.messages import MalformedMessage, decode
 from cams.net.record import read_recording
 from cams.runtime.sanity import Sense
+from cams.tools.run import load_run
 
 ROOT = Path(__file__).resolve().parent.parent
 QUICKSTART = ROOT / "missions" / "quickstart.toml"
+CAMS = [sys.executable, "-m", "cams.cli"]
 
 
 class _Inbound:
@@ -86,6 +90,34 @@ def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
         assert text.count("dropped a malformed message on cams/quickstart/clock") == 1
     payloads = {p for _, p in poison()}
     assert any(r.payload in payloads for r in read_recording(out)), "poison is recorded too"
+    # replay and report read the poisoned recording, show the poison as such and go on
+    replay = subprocess.run(
+        [*CAMS, "replay", str(out)], capture_output=True, text=True, timeout=600
+    )
+    assert replay.returncode == 0 and "Traceback" not in replay.stderr, replay.stderr
+    assert "MALFORMED" in replay.stdout
+    report = subprocess.run(
+        [*CAMS, "report", str(out)], capture_output=True, text=True, timeout=600
+    )
+    assert report.returncode == 0, report.stdout + report.stderr
+    assert load_run(out).malformed >= len(poison())
+
+
+def test_unwritable_out_exits_2_before_any_process(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    control = ["control", "--mission", str(QUICKSTART), "--listen", free_endpoint()]
+    for command in (["run", str(QUICKSTART)], control):
+        run = subprocess.run(
+            [*CAMS, *command, "--out", str(blocker / "run")],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert run.returncode == 2, run.stdout + run.stderr
+        lines = (run.stdout + run.stderr).strip().splitlines()
+        assert len(lines) == 1 and "cannot write there" in lines[0], lines
+        assert our_processes(str(QUICKSTART)) == []
 
 
 def _await_tick(bus, tick, timeout=300.0):

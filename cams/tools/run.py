@@ -19,10 +19,11 @@ from cams.config.schema import ValidationError
 from cams.motion.segments import COLUMNS
 from cams.motion.trajectory import Trajectory, TrajectoryError
 from cams.net import messages
-from cams.net.bus import Keys
+from cams.net.bus import Inbound, Keys
 from cams.net.messages import Activity, Event, MalformedMessage, Obstacles, Plan, Progress, State
 from cams.net.record import SUMMARY, read_meta, read_recording
 from cams.runtime.ledger import RobotEntry, TaskLedger
+from cams.runtime.sanity import Sense
 
 
 class ReportError(ValueError):
@@ -73,6 +74,7 @@ def load_run(run_dir: str | Path) -> Run:
         records = list(read_recording(run_dir))
     except FileNotFoundError as exc:
         raise ReportError(str(exc)) from None
+    sense = Sense(mission)
     ended = False  # after control/end robots leave: their tokens going is no death
     for rec in records:
         run.records += 1
@@ -92,6 +94,9 @@ def load_run(run_dir: str | Path) -> Run:
             msg = messages.decode(kind, rec.payload)
         except MalformedMessage:
             run.malformed += 1
+            continue
+        if sense.nonsense(Inbound(rec.key, kind, ident, msg, rec.received)) is not None:
+            run.malformed += 1  # decodes, but names a robot or task the mission lacks
             continue
         if isinstance(msg, State):
             run.states[msg.robot].append(msg)
