@@ -8,25 +8,23 @@ checked against :mod:`cams.config.limits` before anything is built.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from cams.config import limits
 from cams.config.schema import Problems
 
-if TYPE_CHECKING:
-    from cams.config.mission import MissionInfo, RobotSpec, TaskSpec, TerrainSpec, Zone
-    from cams.config.robot_model import RobotModel
-
+# The mission's dataclasses are typed ``Any`` here: cams.config.mission imports this
+# module, so importing them back would be a circle.
 Extent = tuple[float, float, float, float]
 MAX_POLYGON = 1000  # points of one polygon (its self-intersection check is quadratic)
 
 
 def check_budgets(
-    info: MissionInfo | None,
-    terrain: TerrainSpec | None,
+    info: Any | None,
+    terrain: Any | None,
     shape: tuple[int, int] | None,
-    robots: Sequence[RobotSpec],
-    models: dict[str, RobotModel],
+    robots: Sequence[Any],
+    models: dict[str, Any],
     problems: Problems,
 ) -> bool:
     """Tick, sub-steps, generator counts, grid cells and cost memory; False if over budget.
@@ -70,7 +68,7 @@ def check_budgets(
     return ok
 
 
-def check_terrain_ranges(terrain: TerrainSpec, problems: Problems) -> None:
+def check_terrain_ranges(terrain: Any, problems: Problems) -> None:
     """The generator's min-max pairs are in order and the origin is a sane coordinate."""
     for key in ("crater_radius", "boulder_radius"):
         low, high = getattr(terrain.mars, key)
@@ -90,7 +88,7 @@ def check_extent(extent: Extent, problems: Problems) -> bool:
     return True
 
 
-def check_zone(zone: Zone, where: str, extent: Extent | None, problems: Problems) -> None:
+def check_zone(zone: Any, where: str, extent: Extent | None, problems: Problems) -> None:
     """A circle or a simple polygon, of sane coordinates; a warning when off the terrain."""
     if zone.shape == "circle":
         if zone.points is not None:
@@ -120,7 +118,7 @@ def check_zone(zone: Zone, where: str, extent: Extent | None, problems: Problems
         problems.warn(where, f"zone {zone.id!r} lies wholly off the terrain; it has no effect")
 
 
-def check_sources(tasks: Sequence[TaskSpec], problems: Problems) -> None:
+def check_sources(tasks: Sequence[Any], problems: Problems) -> None:
     """A haul's ``source`` names an excavate task other than itself."""
     behavior = {t.id: t.behavior for t in tasks}
     for i, task in enumerate(tasks):
