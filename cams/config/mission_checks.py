@@ -170,12 +170,11 @@ def _cross(a: Any, b: Any, c: Any, d: Any) -> bool:
     """Whether segments ab and cd intersect (touching counts)."""
 
     def orient(p: Any, q: Any, r: Any) -> float:
-        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+        return float((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
 
     def on(p: Any, q: Any, r: Any) -> bool:
-        return min(p[0], q[0]) <= r[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= r[1] <= max(
-            p[1], q[1]
-        )
+        inside = min(p[0], q[0]) <= r[0] <= max(p[0], q[0])
+        return bool(inside and min(p[1], q[1]) <= r[1] <= max(p[1], q[1]))
 
     d1, d2, d3, d4 = orient(c, d, a), orient(c, d, b), orient(a, b, c), orient(a, b, d)
     if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and 0 not in (d1, d2, d3, d4):

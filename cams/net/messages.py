@@ -56,23 +56,38 @@ MAX_DEPTH = 3  # containers nested in Event.detail: detail map, then two more
 PLAN_COLUMNS = ("seg", "type", "kind", "p0", "p1", "p2", "p3", "x", "y", "theta", "v", "omega", "t")
 
 
-def _many(item: Any, limit: int, size: int | None = None) -> Any:
-    """A list of ``item``: at most ``limit`` long, or exactly ``size``."""
-    if size is not None:
-        return Annotated[list[item], msgspec.Meta(min_length=size, max_length=size)]
-    return Annotated[list[item], msgspec.Meta(max_length=limit)]
+def _at_most(n: int) -> msgspec.Meta:
+    return msgspec.Meta(max_length=n)
 
 
-def _map(key: Any, value: Any, limit: int) -> Any:
-    return Annotated[dict[key, value], msgspec.Meta(max_length=limit)]
+def _exactly(n: int) -> msgspec.Meta:
+    return msgspec.Meta(min_length=n, max_length=n)
 
 
 _Leaf = None | bool | int | Finite | Text
-_Inner = _Leaf | _many(_Leaf, MAX_ITEMS) | _map(Text, _Leaf, MAX_ITEMS)
+_Inner = (
+    _Leaf
+    | Annotated[list[_Leaf], _at_most(MAX_ITEMS)]
+    | Annotated[dict[Text, _Leaf], _at_most(MAX_ITEMS)]
+)
 #: ``Event.detail``: a map of scalars, lists and maps at most :data:`MAX_DEPTH` deep.
-Detail = _map(Text, _Leaf | _many(_Inner, MAX_ITEMS) | _map(Text, _Inner, MAX_ITEMS), MAX_ITEMS)
-Cell = _many(Annotated[int, msgspec.Meta(ge=0, le=MAX_CELL)], 2, size=2)
-PlanRow = _map(Text, int | Finite | Text, len(PLAN_COLUMNS))
+Detail = Annotated[
+    dict[
+        Text,
+        _Leaf
+        | Annotated[list[_Inner], _at_most(MAX_ITEMS)]
+        | Annotated[dict[Text, _Inner], _at_most(MAX_ITEMS)],
+    ],
+    _at_most(MAX_ITEMS),
+]
+Pose = Annotated[list[Finite], _exactly(3)]
+Wheels = Annotated[list[Finite], _exactly(2)]
+Cell = Annotated[list[Annotated[int, msgspec.Meta(ge=0, le=MAX_CELL)]], _exactly(2)]
+Cells = Annotated[list[Cell], _at_most(MAX_CELLS)]
+PlanRow = Annotated[dict[Text, int | Finite | Text], _at_most(len(PLAN_COLUMNS))]
+Table = Annotated[list[PlanRow], _at_most(MAX_ROWS)]
+Sent = Annotated[dict[Id, Count], _at_most(MAX_ROBOTS)]
+Motivation = Annotated[dict[Id, Finite], _at_most(MAX_ROBOTS)]
 
 
 class MalformedMessage(ValueError):
@@ -104,7 +119,7 @@ class Clock(Message):
     tick: Annotated[int, msgspec.Meta(ge=1, le=MAX_COUNT)]
     t: NonNegative
     dt: Annotated[float, msgspec.Meta(gt=0.0, le=sys.float_info.max)]
-    sent: _map(Id, Count, MAX_ROBOTS)
+    sent: Sent
 
 
 class State(Message):
@@ -118,10 +133,10 @@ class State(Message):
     robot: Id
     tick: Count
     t: NonNegative
-    pose: _many(Finite, 3, size=3)  # true pose [x, y, theta] from the simulated body
+    pose: Pose  # true pose [x, y, theta] from the simulated body
     v: Finite
     omega: Finite
-    wheels: _many(Finite, 2, size=2)  # [left, right] wheel speeds, rad/s
+    wheels: Wheels  # [left, right] wheel speeds, rad/s
     distance: NonNegative  # m driven so far
     energy: Finite  # J used so far (regeneration may make it fall)
     clearance: NonNegative | None  # m to forbidden space on the true map (None: there is none)
@@ -143,7 +158,7 @@ class Activity(Message):
     task: Id | None
     behavior: Text | None
     progress: Fraction
-    motivation: _map(Id, Finite, MAX_ROBOTS)
+    motivation: Motivation
 
 
 class Plan(Message):
@@ -154,7 +169,7 @@ class Plan(Message):
     t: NonNegative  # simulated time the trajectory starts
     task: Id | None
     duration: NonNegative
-    table: _many(PlanRow, MAX_ROWS)
+    table: Table
 
     def __post_init__(self) -> None:
         """Every row has exactly the columns of the trajectory table (msgspec calls it)."""
@@ -195,7 +210,7 @@ class Obstacles(Message):
     kind: ClassVar[str] = "obstacles"
     robot: Id
     t: NonNegative
-    cells: _many(Cell, MAX_CELLS)
+    cells: Cells
 
 
 class Control(Message):
