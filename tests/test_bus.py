@@ -160,7 +160,8 @@ def test_codec_requires_the_version_and_writes_the_documented_map():
             f"expected schema version {messages.SCHEMA_VERSION}, found 0",
         ),
         ({**documented, "schema": True}, "schema"),
-        ({**documented, "t": float("-inf")}, "finite"),
+        ({**documented, "t": float("inf")}, "finite"),
+        ({**documented, "t": -1.0}, ">= 0"),
         ({**documented, 7: 1}, "progress"),
     ]:
         with pytest.raises(MalformedMessage, match=why):

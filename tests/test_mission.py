@@ -150,8 +150,8 @@ def test_boolean_is_not_a_number(tmp_path):
 @pytest.mark.parametrize(
     ("old", "new", "key_path", "expected"),
     [
-        ("resolution = 0.5", "resolution = 0.0", "terrain.resolution", "> 0"),
-        ("resolution = 0.5", "resolution = -1.0", "terrain.resolution", "> 0"),
+        ("resolution = 0.5", "resolution = 0.0", "terrain.resolution", ">= 1e-06"),
+        ("resolution = 0.5", "resolution = -1.0", "terrain.resolution", ">= 1e-06"),
         ("alpha1 = 1.0", "alpha1 = -0.1", "planner.alpha1", ">= 0"),
         ("alpha1 = 1.0", "alpha1 = 1.0\nepsilon = -1.0", "planner.epsilon", ">= 0"),
         ("alpha1 = 1.0", "alpha1 = 1.0\ntau = -0.5", "planner.tau", ">= 0"),
@@ -287,7 +287,7 @@ def test_npz_resolution_comes_from_file(tmp_path):
     ).replace("[25.0, 15.0]", "[15.0, 15.0]")
     assert load_mission(write(tmp_path, text)).extent == (0.0, 0.0, 20.0, 40.0)
     np.savez(tmp_path / "ground.npz", elevation=np.zeros((21, 11)), resolution=-1.0)
-    assert_problem(problems_of(tmp_path, text), "terrain.file", "resolution > 0")
+    assert_problem(problems_of(tmp_path, text), "terrain.file", "resolution", "metres per cell > 0")
 
 
 def test_not_toml_and_missing_file(tmp_path):

@@ -20,6 +20,7 @@ from cams.cli.common import (
     setup_logging,
     speed,
     speed_options,
+    unwritable,
     zenoh_config_option,
 )
 from cams.cli.foxglove import foxglove_option, spawn_viewer, start_live, stop_viewer
@@ -90,8 +91,11 @@ def cmd_control(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_INVALID
-    setup_logging()
     out = args.out or Path("runs") / f"{mission.id}-control"
+    if (why := unwritable(out)) is not None:
+        print(f"cams control: {why}", file=sys.stderr)
+        return EXIT_INVALID
+    setup_logging()
     viewer = spawn_viewer(args, config.listen) if args.foxglove else None
     try:
         result, reason = mission_control.main(
@@ -211,6 +215,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     run_dir = args.out or launch.default_run_dir(mission)
+    if (why := unwritable(run_dir)) is not None:
+        print(f"cams run: {why}", file=sys.stderr)
+        return EXIT_INVALID
     throwaway = args.secure == ""  # --secure without a directory
     secure = None if throwaway else security_dir(args, mission)
     try:

@@ -18,8 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from cams.config import mission_checks as checks
 from cams.config.alliance import AllianceParams, resolve_alliance
 from cams.config.params import capabilities_of, load_capabilities
 from cams.config.registry import behavior_classes
@@ -41,6 +40,7 @@ from cams.config.tasks import (
     off_terrain,
     unknown_behavior,
 )
+from cams.config.terrain_file import TerrainFileError, read_terrain_file
 
 __all__ = ["Mission", "MissionFile", "RobotSpec", "TaskSpec", "load_mission"]
 
@@ -80,7 +80,7 @@ class TerrainSpec:
     generator: str | None = spec(None, choices=("mars", "flat"))
     file: str | None = spec(None, doc=".npy or .npz, relative to the mission file")
     size: tuple[int, ...] = spec((128, 128), length=2, min=2, doc="rows, cols")
-    resolution: float | None = spec(None, **POSITIVE, doc="m per cell")
+    resolution: float | None = spec(None, min=1e-6, max=1e6, doc="m per cell")
     origin: tuple[float, ...] = spec((0.0, 0.0), length=2, doc="x, y of sample (0, 0)")
     mars: MarsParams = spec(factory=MarsParams)
 
@@ -158,6 +158,7 @@ class Mission:
     extent: tuple[float, float, float, float]
     #: Robot id → capability name → its table, typed where a behaviour declares it.
     capabilities: dict[str, dict[str, Any]] = field(default_factory=dict, repr=False)
+    warnings: tuple[str, ...] = ()  # e.g. a zone wholly off the terrain
 
     @property
     def id(self) -> str:
@@ -203,12 +204,16 @@ def load_mission(path: str | Path) -> Mission:
         table = {**table, "tasks": lift_misplaced_params(table["tasks"], classes, problems)}
     sections = _load_sections(table, problems)
     terrain, robots, tasks = sections.get("terrain"), sections.get("robots"), sections.get("tasks")
-    extent = _check_terrain(terrain, path, problems) if terrain else None
+    shape, extent = _check_terrain(terrain, path, problems) if terrain else (None, None)
+    if terrain is not None:
+        checks.check_terrain_ranges(terrain, problems)
+    if extent is not None and not checks.check_extent(extent, problems):
+        extent = None
     zones: list[tuple[str, Zone]] = []
     for group in ("prohibited", "hidden_obstacles"):
         zones += [(f"{group}[{i}]", z) for i, z in enumerate(sections.get(group) or [])]
     for where, zone in zones:
-        _check_zone(zone, where, problems)
+        checks.check_zone(zone, where, extent, problems)
     check_unique([z.id for _, z in zones], "zone", problems, [w for w, _ in zones])
     models: dict[str, RobotModel] = {}
     capabilities: dict[str, dict[str, Any]] = {}
@@ -219,6 +224,7 @@ def load_mission(path: str | Path) -> Mission:
     if tasks is not None:
         offered = {b for r in robots for b in r.behaviors} if robots is not None else None
         sections["tasks"] = check_tasks(tasks, offered, classes, problems, extent)
+    checks.check_budgets(sections.get("mission"), terrain, shape, robots or [], models, problems)
     problems.raise_if_any()
     mf = MissionFile(**sections)
     assert extent is not None
@@ -229,6 +235,7 @@ def load_mission(path: str | Path) -> Mission:
         alliance=resolved,
         extent=extent,
         capabilities=capabilities,
+        warnings=tuple(problems.warnings),
     )
 
 
@@ -253,18 +260,20 @@ def _load_sections(table: dict[str, Any], problems: Problems) -> dict[str, Any]:
     return loaded
 
 
-def _check_terrain(
-    t: TerrainSpec, path: Path, problems: Problems
-) -> tuple[float, float, float, float] | None:
-    """Validate the terrain source; return its extent (xmin, ymin, xmax, ymax)."""
+def _check_terrain(t: TerrainSpec, path: Path, problems: Problems) -> tuple[Any, Any]:
+    """Validate the terrain source; return its (rows, cols) and extent (xmin, ymin, xmax, ymax).
+
+    A file's header is checked against the budgets before its data is read; a
+    generator's size is checked by :func:`cams.config.mission_checks.check_budgets`.
+    """
     if (t.generator is None) == (t.file is None):
         problems.add("terrain", "expected exactly one of 'generator' or 'file'")
-        return None
+        return None, None
     resolution = t.resolution
     if t.file is not None:
         shape, file_res = _terrain_file_header(path.parent / t.file, problems)
         if shape is None:
-            return None
+            return None, None
         if file_res is not None:
             if resolution is not None and not math.isclose(resolution, file_res):
                 problems.add("terrain.resolution", f"the .npz says {file_res:g}; drop one")
@@ -274,51 +283,20 @@ def _check_terrain(
         rows, cols = t.size
     if resolution is None:
         problems.add("terrain.resolution", "missing required key (m per cell, > 0)")
-        return None
+        return (rows, cols), None
     x0, y0 = t.origin
-    return (x0, y0, x0 + (cols - 1) * resolution, y0 + (rows - 1) * resolution)
+    return (rows, cols), (x0, y0, x0 + (cols - 1) * resolution, y0 + (rows - 1) * resolution)
 
 
 def _terrain_file_header(file: Path, problems: Problems) -> tuple[tuple[int, int] | None, Any]:
-    """Shape (and, for .npz, resolution) of a terrain file, without trusting it."""
-    if file.suffix not in (".npy", ".npz"):
-        problems.add("terrain.file", f"expected a .npy or .npz file, found {file.name!r}")
-        return None, None
-    if not file.is_file():
-        problems.add("terrain.file", f"file not found: {file}")
-        return None, None
+    """Shape (and, for .npz, resolution) of a terrain file, read within the budgets."""
     try:
-        if file.suffix == ".npy":
-            shape, res = np.load(file, mmap_mode="r").shape, None
-        else:
-            with np.load(file) as data:
-                if "elevation" not in data or "resolution" not in data:
-                    problems.add("terrain.file", "expected keys 'elevation' and 'resolution'")
-                    return None, None
-                shape, res = data["elevation"].shape, float(data["resolution"])
-                if not res > 0:
-                    problems.add("terrain.file", f"expected resolution > 0, found {res:g}")
-                    return None, None
-    except (OSError, ValueError) as exc:
-        problems.add("terrain.file", f"not a readable numpy file: {exc}")
+        found = read_terrain_file(file)
+    except TerrainFileError as exc:
+        problems.add("terrain.file", str(exc))
         return None, None
-    if len(shape) != 2 or min(shape) < 2:
-        problems.add("terrain.file", f"expected a 2-D elevation grid, found shape {shape}")
-        return None, None
-    return (int(shape[0]), int(shape[1])), res
-
-
-def _check_zone(zone: Zone, where: str, problems: Problems) -> None:
-    if zone.shape == "circle":
-        if zone.center is None or zone.radius is None:
-            problems.add(where, "a circle needs 'center' and 'radius'")
-        if zone.points is not None:
-            problems.add(f"{where}.points", "a circle takes 'center' and 'radius', not points")
-    else:
-        if zone.points is None or len(zone.points) < 3:
-            problems.add(f"{where}.points", "a polygon needs at least 3 points [x, y]")
-        if zone.center is not None or zone.radius is not None:
-            problems.add(where, "a polygon takes 'points', not center/radius")
+    rows, cols = found.elevation.shape
+    return (int(rows), int(cols)), found.resolution
 
 
 def _check_robots(

@@ -321,7 +321,7 @@ class Bus:
         try:
             message = decode(payload)
         except MalformedMessage as exc:
-            self._drop(key, str(exc))
+            self.drop(key, str(exc))
             return None
         why = self.senders and self.senders.refusal(key, kind, ident, message)
         if why:
@@ -334,7 +334,7 @@ class Bus:
         try:
             kind, ident = self.keys.kind_of(key)
         except ValueError as exc:
-            self._drop(key, str(exc))
+            self.drop(key, str(exc))
             return None
         # a payload on a key without a message type (alive) is malformed: decode says so
         decode = (
@@ -368,7 +368,8 @@ class Bus:
         while (inbound := self.poll(0.0)) is not None:
             yield inbound
 
-    def _drop(self, key: str, why: str) -> None:
+    def drop(self, key: str, why: str) -> None:
+        """Count a malformed or nonsensical message; log it only the first time per key."""
         self.counters.dropped_malformed += 1
         self._warn_once(key, "a malformed", why)
 

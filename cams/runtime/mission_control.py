@@ -29,6 +29,7 @@ from cams.net.messages import Clock, Control
 from cams.net.record import Recorder, write_summary
 from cams.net.senders import SenderCheck
 from cams.runtime.ledger import RobotEntry, TaskLedger
+from cams.runtime.sanity import Sense
 
 log = logging.getLogger("cams.control")
 
@@ -58,6 +59,7 @@ class MissionControl:
         self.ack_timeout = ack_timeout
         self.join_timeout = join_timeout
         self.ledger = TaskLedger(mission)
+        self.sense = Sense(mission)
         self.robots = {r.id: RobotEntry(r.id) for r in mission.robots}
         self.heard = dict.fromkeys(self.robots, 0)  # team messages received per robot
         self.recorder = Recorder(
@@ -75,12 +77,21 @@ class MissionControl:
             item = self.bus.raw(timeout)
         except queue.Empty:
             return False
+        self.receive(item)
+        return True
+
+    def receive(self, item: tuple[str, bytes | None, float, bool | None]) -> None:
+        """Record one sample, then act on it if it decodes and makes sense (else count it)."""
         key, payload, received, alive = item
         self.recorder.write(received, key, payload, alive)
         inbound = self.bus.decode(item)
-        if inbound is not None:
+        if inbound is None:
+            return
+        why = self.sense.nonsense(inbound)
+        if why is None:
             self._handle(inbound)
-        return True
+        else:
+            self.bus.drop(key, why)
 
     def _pump(self, duration: float) -> None:
         """Handle messages for ``duration`` wall seconds, then everything still queued."""

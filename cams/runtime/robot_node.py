@@ -48,6 +48,7 @@ from cams.runtime.estimates import TeamEstimator
 from cams.runtime.faults import wheel_scale
 from cams.runtime.inbox import TeamInbox
 from cams.runtime.ledger import Holders
+from cams.runtime.sanity import Sense
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
 from cams.team.learning import Performance
@@ -118,7 +119,8 @@ class RobotNode:
         self.inbox = TeamInbox(robot_id)
         self.holders = Holders(mission)  # a teammate's progress counts only from the holder
         self._finished: list[tuple[str, float]] = []  # ended tasks: progress after the activity
-        self.last_tick = 0
+        self.last_tick = 0  # the last clock tick taken: the first must be tick 1
+        self.sense = Sense(mission, terrain.shape)
 
     # -- RobotHandle -------------------------------------------------------------------
     @property
@@ -185,8 +187,15 @@ class RobotNode:
     # -- bus input ---------------------------------------------------------------------
     def handle(self, inbound: Inbound) -> None:
         """Take in one bus message; a teammate's team message waits for its tick (the inbox)."""
-        if not self.inbox.hold(inbound):
+        if self.sensible(inbound) and not self.inbox.hold(inbound):
             self._take_in(inbound)
+
+    def sensible(self, inbound: Inbound) -> bool:
+        """Whether a decoded message makes sense here; nonsense is dropped and counted."""
+        why = self.sense.nonsense(inbound, self.last_tick)
+        if why is not None:
+            self.bus.drop(inbound.key, why)
+        return why is None
 
     def _take_in(self, inbound: Inbound) -> None:
         msg = inbound.message
@@ -228,6 +237,7 @@ class RobotNode:
     # -- one quantum -------------------------------------------------------------------
     def tick(self, clock: Clock) -> None:
         """Advance from ``clock.t - clock.dt`` to ``clock.t`` and publish; then acknowledge."""
+        self.last_tick = clock.tick
         t0 = clock.t - clock.dt
         self._time = t0
         self._pose = self.body.measured_pose()
@@ -463,15 +473,11 @@ class RobotNode:
                 if not self.control_seen and time.monotonic() - joined > JOIN_TIMEOUT:
                     return f"no mission control within {JOIN_TIMEOUT:g} s"
                 continue
-            if isinstance(got.message, Clock):
-                if got.message.tick != self.last_tick + 1:  # a tick control did not give now
-                    b.refuse(got.key, f"tick {got.message.tick} after tick {self.last_tick}")
-                    continue
-                self.last_tick = got.message.tick
+            if not isinstance(got.message, Clock):
+                self.handle(got)
+            elif self.sensible(got):
                 self._hear_all(got.message)
                 self.tick(got.message)
-            else:
-                self.handle(got)
         return self.ended
 
     def _hear_all(self, clock: Clock) -> None:
@@ -493,7 +499,8 @@ class RobotNode:
                 )
                 break
             if isinstance(got.message, Clock):  # cannot come before our acknowledgement
-                log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
+                if self.sensible(got):
+                    log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
                 continue
             self.handle(got)
         for inbound in self.inbox.due(clock):
