@@ -21,6 +21,7 @@ from cams.cli.common import (
 )
 from cams.config.mission import Mission
 from cams.net.bus import BusConfig
+from cams.net.record import unwritable
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
 
 
@@ -76,8 +77,11 @@ def cmd_control(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"cams control: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    setup_logging()
     out = args.out or Path("runs") / f"{mission.id}-control"
+    if (why := unwritable(out)) is not None:
+        print(f"cams control: {why}", file=sys.stderr)
+        return EXIT_INVALID
+    setup_logging()
     result, reason = mission_control.main(
         mission,
         config,
@@ -85,6 +89,7 @@ def cmd_control(args: argparse.Namespace) -> int:
         speed=args.speed,
         ack_timeout=args.ack_timeout,
         join_timeout=args.join_timeout,
+        rejoin_grace=args.rejoin_grace,
     )
     if reason == mission_control.INTERRUPTED:
         return EXIT_INTERRUPTED
@@ -103,13 +108,7 @@ def add_control(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--out", type=Path, metavar="DIR", help="run directory (recording, summary)")
-    p.add_argument(
-        "--ack-timeout",
-        type=float,
-        default=10.0,
-        metavar="S",
-        help="wall seconds to wait for a robot's tick acknowledgement (10)",
-    )
+    lockstep_options(p)
     p.add_argument(
         "--join-timeout",
         type=float,
@@ -122,9 +121,31 @@ def add_control(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_control)
 
 
+def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
+    """``--ack-timeout`` and ``--rejoin-grace`` (``cams run`` passes them on to control)."""
+    from cams.runtime.mission_control import REJOIN_GRACE
+
+    p.add_argument(
+        "--ack-timeout",
+        type=float,
+        default=10.0 if defaults else None,
+        metavar="S",
+        help="wall seconds a robot may take to acknowledge a tick before it is "
+        "declared failed and leaves the lockstep (10)",
+    )
+    p.add_argument(
+        "--rejoin-grace",
+        type=float,
+        default=REJOIN_GRACE if defaults else None,
+        metavar="S",
+        help="wall seconds to wait for a robot to come back once none is left "
+        f"before the mission fails ({REJOIN_GRACE:g})",
+    )
+
+
 def cmd_robot(args: argparse.Namespace) -> int:
     """Run one robot node until mission control ends the mission."""
-    from cams.runtime import robot_node
+    from cams.runtime import robot_process
 
     mission = load(args.mission)
     if mission is None:
@@ -136,7 +157,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
         print(f"cams robot: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     setup_logging()
-    return EXIT_OK if robot_node.main(mission, args.id, config) else EXIT_FAILED
+    return EXIT_OK if robot_process.main(mission, args.id, config) else EXIT_FAILED
 
 
 def add_robot(sub: argparse._SubParsersAction) -> None:
@@ -169,8 +190,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     run_dir = args.out or launch.default_run_dir(mission)
+    if (why := unwritable(run_dir)) is not None:
+        print(f"cams run: {why}", file=sys.stderr)
+        return EXIT_INVALID
+    passed = [
+        f"--{name.replace('_', '-')}={value:g}"
+        for name in ("ack_timeout", "rejoin_grace")
+        if (value := getattr(args, name)) is not None
+    ]
     outcome = launch.run(
-        mission, speed=args.speed, run_dir=run_dir, faults=faults, quiet=args.quiet
+        mission,
+        speed=args.speed,
+        run_dir=run_dir,
+        faults=faults,
+        quiet=args.quiet,
+        control_args=passed,
     )
     code = {"succeeded": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(outcome, EXIT_FAILED)
     if args.report:
@@ -210,6 +244,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--quiet", action="store_true", help="no live progress view while it runs")
+    lockstep_options(p, defaults=False)
     p.add_argument(
         "--report",
         action="store_true",

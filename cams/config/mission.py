@@ -38,6 +38,7 @@ class MissionInfo:
     time_limit: float = spec(600.0, **POSITIVE, doc="simulated seconds")
     speed: float = spec(50.0, **POSITIVE, doc="simulated seconds per wall second")
     tick: float = spec(0.1, **POSITIVE, doc="simulated seconds per clock tick")
+    stranded_grace: float = spec(30.0, **NON_NEGATIVE, doc="simulated s a task may lack a robot")
     description: str = spec("")
 
 

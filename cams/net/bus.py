@@ -77,6 +77,10 @@ class Keys:
         """``robot/<id>/event``: obstacle_seen, stop_inserted, replanned, startup, takeover."""
         return f"{self.prefix}/robot/{robot}/event"
 
+    def admit(self, robot: str = "*") -> str:
+        """``robot/<id>/admit``: control takes the robot back, with its last known state."""
+        return f"{self.prefix}/robot/{robot}/admit"
+
     def progress(self, task: str = "*") -> str:
         """``task/<task-id>/progress``: progress 0..1 and who holds the task."""
         return f"{self.prefix}/task/{task}/progress"
@@ -105,7 +109,7 @@ class Keys:
         """
         rest = key[len(self.prefix) + 1 :].split("/") if key.startswith(self.prefix + "/") else []
         match rest:
-            case ["robot", ident, kind] if kind in ("state", "activity", "plan", "event"):
+            case ["robot", ident, kind] if kind in ("state", "activity", "plan", "event", "admit"):
                 return kind, ident
             case ["task", ident, "progress"]:
                 return "progress", ident

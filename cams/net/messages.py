@@ -154,8 +154,25 @@ class Control(Message):
     reason: str
 
 
+class Admit(Message):
+    """Mission control takes a robot (back) into the lockstep from tick ``tick`` on.
+
+    ``state`` is the robot's newest state control holds (None if it never sent
+    one); ``progress`` is the ledger's progress of every task. A restarted robot
+    resumes from them, so nothing teleports and no distance is lost.
+    """
+
+    kind: ClassVar[str] = "admit"
+    robot: str
+    tick: int
+    t: Finite
+    state: State | None
+    progress: dict[str, Finite]
+
+
 TYPES: dict[str, type[Message]] = {
-    cls.kind: cls for cls in (Clock, State, Activity, Plan, Event, Progress, Obstacles, Control)
+    cls.kind: cls
+    for cls in (Clock, State, Activity, Plan, Event, Progress, Obstacles, Control, Admit)
 }
 
 

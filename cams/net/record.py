@@ -8,11 +8,17 @@ as they travelled (malformed ones included, so nothing is lost) or nil for a
 liveliness change, and for those true/false for a token appearing/going. The
 file is flushed to the OS after every batch, so a crash of any process loses
 nothing already written; a torn last record is skipped on reading.
+
+A full disk does not end the run: the recorder stops writing the log, and
+``meta.json`` says ``truncated`` and why (or, if even that cannot be written,
+stderr does).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -25,6 +31,8 @@ import msgspec
 from cams.net import messages
 from cams.net.bus import Bus, Keys
 from cams.net.messages import MalformedMessage
+
+log = logging.getLogger("cams.record")
 
 LOG = "bus.msgpack"
 META = "meta.json"
@@ -41,6 +49,18 @@ class Record:
     alive: bool | None
 
 
+def unwritable(run_dir: Path) -> str | None:
+    """Why a run directory cannot be written (made, a file created there), or None."""
+    probe = Path(run_dir) / ".cams-write-check"
+    try:
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        return f"{run_dir}: cannot write the run directory: {exc.strerror or exc}"
+    return None
+
+
 class Recorder:
     """Append-only writer of the bus log of one run."""
 
@@ -48,28 +68,60 @@ class Recorder:
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.meta = {"schema_version": messages.SCHEMA_VERSION, "started": time.time(), **meta}
+        self.records = 0
+        self.truncated: str | None = None  # why the log stopped, if it did
         self.write_meta()
         self._file: BinaryIO = open(self.run_dir / LOG, "ab")  # noqa: SIM115 (closed in close)
         self._packer = msgpack.Packer(use_bin_type=True)
 
     def write(self, received: float, key: str, payload: bytes | None, alive: bool | None) -> None:
-        """Append one sample (buffered until :meth:`flush`)."""
-        self._file.write(self._packer.pack([received, key, payload, alive]))
+        """Append one sample (buffered until :meth:`flush`); after a write error, nothing."""
+        if self.truncated is None:
+            try:
+                self._file.write(self._packer.pack([received, key, payload, alive]))
+                self.records += 1
+            except OSError as exc:
+                self._stop(exc)
 
     def flush(self) -> None:
         """Hand everything written so far to the OS (survives a crash of this process)."""
-        self._file.flush()
+        if self.truncated is None:
+            try:
+                self._file.flush()
+            except OSError as exc:
+                self._stop(exc)
 
-    def write_meta(self, **extra: Any) -> None:
-        """(Re)write meta.json, adding ``extra`` keys (e.g. the result at the end)."""
+    def _stop(self, exc: OSError) -> None:
+        """Stop recording for good after a write error (a full disk) and say so."""
+        self.truncated = f"{LOG} stopped after {self.records} records: {exc.strerror or exc}"
+        log.error("recording truncated: %s", self.truncated)
+        with contextlib.suppress(OSError):
+            self._file.close()  # what the OS took is kept; the buffer is lost
+        self.write_meta()
+
+    def write_meta(self, **extra: Any) -> bool:
+        """(Re)write meta.json, adding ``extra`` keys (e.g. the result at the end).
+
+        It holds ``truncated`` once the log stopped. Returns False (and says why on
+        stderr, as the last place left) when it cannot be written.
+        """
         self.meta.update(extra)
-        _write_json(self.run_dir / META, self.meta)
+        if self.truncated is not None:
+            self.meta["truncated"] = self.truncated
+        try:
+            _write_json(self.run_dir / META, self.meta)
+        except OSError as exc:
+            note = f"; the recording is truncated: {self.truncated}" if self.truncated else ""
+            log.error("cannot write %s: %s%s", self.run_dir / META, exc.strerror or exc, note)
+            return False
+        return True
 
     def close(self) -> None:
         """Flush and close the log."""
+        self.flush()
         if not self._file.closed:
-            self._file.flush()
-            self._file.close()
+            with contextlib.suppress(OSError):
+                self._file.close()
 
 
 def _write_json(path: Path, data: Any) -> None:

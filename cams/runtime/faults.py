@@ -1,7 +1,8 @@
 """Fault injection: the one grammar of ``cams run --fault ROBOT@SECONDS:KIND[:ARG]``.
 
 A fault names a robot, the simulated time at which it strikes and its kind;
-some kinds take an argument (a duration in simulated seconds, a factor). Every
+some kinds take an argument (a duration in simulated seconds, a factor). A
+DURATION fault ends when the launcher sees the clock reach SECONDS + DURATION. Every
 kind is listed in :data:`KINDS` with what its argument means, so the parser, the
 ``--help`` text and the launcher that carries faults out share one table.
 ``--kill ROBOT@SECONDS`` is shorthand for ``ROBOT@SECONDS:kill``.
@@ -24,7 +25,14 @@ class FaultKind:
 
 
 KINDS: dict[str, FaultKind] = {
-    k.name: k for k in (FaultKind("kill", None, "SIGKILL the robot's process"),)
+    k.name: k
+    for k in (
+        FaultKind("kill", None, "SIGKILL the robot's process"),
+        FaultKind("hang", "DURATION", "SIGSTOP the robot's process, SIGCONT after DURATION"),
+        FaultKind("freeze", "DURATION", "its main loop blocks for DURATION, zenoh stays up"),
+        FaultKind("mute", "DURATION", "it publishes nothing for DURATION, still stepping"),
+        FaultKind("partition", "DURATION", "its zenoh session closes for DURATION, then reopens"),
+    )
 }
 
 

@@ -52,6 +52,14 @@ class TeamInbox:
             self.applied[robot] = self.applied.get(robot, 0) + 1
         return [p[4] for p in due]
 
+    def resync(self, clock: Clock) -> None:
+        """Count every teammate message ``clock`` promises as taken in (after a rejoin).
+
+        Back from an outage a robot cannot have what was sent meanwhile; from
+        this tick on it waits only for what is sent after it.
+        """
+        self.applied.update((m, n) for m, n in clock.sent.items() if m != self.robot_id)
+
 
 def _start(clock: Clock) -> float:
     """The start of the tick's quantum (with a µs of slack for float sums)."""

@@ -7,7 +7,9 @@ the robots to end), then each robot, escalating from waiting to SIGTERM to
 SIGKILL. Control listens on a free loopback port and the robots connect to it.
 The launcher opens its own zenoh session, after spawning, only to inject faults
 (``--fault ROBOT@SECONDS:KIND[:ARG]``, :mod:`cams.runtime.faults`, strikes when the
-simulated clock reaches it).
+simulated clock reaches it) and to show progress. Each kind is carried out by
+the signals in :data:`STRIKES`: one when it strikes, one when its DURATION is
+over (robot-side kinds by :mod:`cams.runtime.robot_faults`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -30,8 +33,16 @@ from cams.net.messages import Clock
 from cams.net.record import SUMMARY, read_meta
 from cams.runtime.faults import Fault
 from cams.runtime.live import LiveView
+from cams.runtime.robot_faults import SIGNALS
 
 GRACE = 10.0  # wall seconds a process gets to end by itself before SIGTERM, then SIGKILL
+
+#: fault kind -> (signal when it strikes, signal when its DURATION is over, or None)
+STRIKES: dict[str, tuple[int, int | None]] = {
+    "kill": (signal.SIGKILL, None),
+    "hang": (signal.SIGSTOP, signal.SIGCONT),
+    **{kind: (sig, sig) for kind, sig in SIGNALS.items()},  # freeze, mute, partition
+}
 
 
 def default_run_dir(mission: Mission) -> Path:
@@ -101,12 +112,14 @@ def run(
     faults: Sequence[Fault] = (),
     extra_env: dict[str, str] | None = None,
     quiet: bool = False,
+    control_args: Sequence[str] = (),
 ) -> str:
     """Run ``mission`` with one process per robot and print the summary.
 
     Returns ``"succeeded"``, ``"failed"`` (mission failed or timed out, or control
     faulted) or ``"interrupted"`` (Ctrl-C or SIGTERM to the launcher). Unless
     ``quiet``, a :class:`cams.runtime.live.LiveView` shows progress while it runs.
+    ``control_args`` are passed on to ``cams control`` (e.g. ``--ack-timeout``).
     """
     for f in faults:
         mission.robot(f.robot)  # KeyError names an unknown robot before anything starts
@@ -137,6 +150,7 @@ def run(
                 "--out",
                 str(run_dir),
                 *speed_args,
+                *control_args,
             ],
             env,
         )
@@ -150,6 +164,7 @@ def run(
             flush=True,
         )
         pending = sorted(faults, key=lambda f: f.at)
+        ending: list[tuple[float, Fault]] = []  # faults struck, with when they end
         view = None if quiet else LiveView(mission)
         if pending or view is not None:
             bus = Bus(Keys(mission.id), BusConfig(mode="client", connect=(endpoint,)))
@@ -160,7 +175,9 @@ def run(
         control = team.procs["control"]
         reported: set[str] = set()
         while control.poll() is None:
-            team.report_exits(reported, killed={f.robot for f in faults if f not in pending})
+            team.report_exits(
+                reported, killed={f.robot for f in faults if f not in pending and f.kind == "kill"}
+            )
             if interrupted:
                 team.stop("control", signal.SIGINT)
                 break
@@ -173,19 +190,28 @@ def run(
                 view.feed(got)
                 view.refresh()
             if got is not None and isinstance(got.message, Clock):
-                while pending and got.message.t >= pending[0].at:
+                now = got.message.t
+                notes = []
+                while pending and now >= pending[0].at:
                     fault = pending.pop(0)
-                    done = inject(team, fault)
-                    note = f"cams run: fault injected: {done} at t={got.message.t:.2f} s"
+                    notes.append(f"fault injected: {inject(team, fault)} at t={now:.2f} s")
+                    if STRIKES[fault.kind][1] is not None:
+                        ending.append((now + (fault.arg or 0.0), fault))
+                for end in [e for e in ending if now >= e[0] - 1e-9]:
+                    ending.remove(end)
+                    notes.append(f"fault ended: {inject(team, end[1], end=True)} at t={now:.2f} s")
+                for note in notes:
                     if view is not None:
-                        view.say(note)  # above the live view, not into it
+                        view.say(f"cams run: {note}")  # above the live view, not into it
                     else:
-                        print(note, flush=True)
-                if not pending and view is None:
+                        print(f"cams run: {note}", flush=True)
+                if not pending and not ending and view is None:
                     bus.close()
                     bus = None
         if view is not None:
             view.close()
+        for _, fault in ending:  # let a robot still under a fault end by itself
+            inject(team, fault, end=True)
         for r in mission.robots:  # robots end by themselves on control/end
             team.stop(r.id)
         wall = time.monotonic() - wall0
@@ -202,22 +228,30 @@ def run(
     return "succeeded" if code == 0 else "failed"
 
 
-def inject(team: Team, fault: Fault) -> str:
-    """Carry out one fault on its robot's process; returns what was done, for the console."""
-    proc = team.procs[fault.robot]
-    if fault.kind == "kill":
-        proc.send_signal(signal.SIGKILL)
-        return f"SIGKILL to {fault.robot}"
-    raise AssertionError(f"fault kind {fault.kind!r} is in KINDS but not carried out")
+def inject(team: Team, fault: Fault, *, end: bool = False) -> str:
+    """Strike (or, with ``end``, end) one fault on its robot's process; what was done."""
+    sig = STRIKES[fault.kind][1 if end else 0]
+    assert sig is not None, f"fault kind {fault.kind!r} has no end"
+    with contextlib.suppress(ProcessLookupError):
+        team.procs[fault.robot].send_signal(sig)
+    name = (
+        f"SIGRTMIN+{sig - signal.SIGRTMIN}" if sig >= signal.SIGRTMIN else signal.Signals(sig).name
+    )
+    return f"{name} to {fault.robot} ({fault})"
 
 
 def report(run_dir: Path, wall: float) -> str:
     """The readable summary of a finished run (or why there is none)."""
     path = run_dir / SUMMARY
+    try:
+        meta = read_meta(run_dir)
+    except (OSError, ValueError):
+        meta = {}
+    truncated = meta.get("truncated") or _full_disk(run_dir)
     if not path.is_file():
-        return f"cams run: no summary was written; see the logs in {run_dir / 'logs'}"
+        why = f" (the recording is truncated: {truncated})" if truncated else ""
+        return f"cams run: no summary was written{why}; see the logs in {run_dir / 'logs'}"
     s = json.loads(path.read_text())
-    meta = read_meta(run_dir)
     rate = s["sim_time"] / wall if wall > 0 else math.inf
     lines = [
         f"mission {s['mission']}: {s['result']} at t={s['sim_time']:.1f} s simulated "
@@ -255,5 +289,16 @@ def report(run_dir: Path, wall: float) -> str:
         f"  messages: {m['sent']} sent, {m['received']} received, "
         f"{m['dropped_malformed']} malformed dropped"
     )
+    if truncated:
+        lines.append(f"  recording: TRUNCATED: {truncated}")
     lines.append(f"  run directory: {run_dir}")
     return "\n".join(lines)
+
+
+def _full_disk(run_dir: Path) -> str | None:
+    """Why the run directory's disk cannot take more (None if it still has room)."""
+    try:
+        free = shutil.disk_usage(run_dir).free
+    except OSError:
+        return None
+    return f"no space left on the disk of {run_dir} ({free} bytes free)" if free < 65536 else None

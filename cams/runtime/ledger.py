@@ -62,7 +62,11 @@ class TaskLedger:
 
 @dataclass
 class RobotEntry:
-    """What control knows about one robot, from its state messages and liveliness."""
+    """What control knows about one robot, from its state messages and liveliness.
+
+    ``member``: it is in the lockstep (control waits for its acknowledgement);
+    ``lost_at``: simulated time it last left the lockstep (None while a member).
+    """
 
     id: str
     alive: bool = False
@@ -71,9 +75,13 @@ class RobotEntry:
     min_clearance: float = math.inf
     acked: int = -1
     alive_at_end: bool | None = None
+    member: bool = False
+    lost_at: float | None = None
 
     def update(self, s: State) -> None:
         """Keep the newest state, the tick it acknowledges and the closest approach."""
+        if self.last is not None and s.tick < self.last.tick:
+            return  # a late duplicate: never step back to an older state
         self.last = s
         self.acked = max(self.acked, s.tick)
         if s.clearance is not None:

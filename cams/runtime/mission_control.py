@@ -1,34 +1,45 @@
 """Mission control: the simulated clock in lockstep, the task ledger, the end and the summary.
 
-Control publishes ``clock`` ticks of ``mission.tick`` simulated seconds. After each
-tick it waits until every live robot has acknowledged it (``robot/<id>/ack``) or
-``ack_timeout`` wall seconds passed, so a dead or hung robot cannot stall the
-team; liveliness (``alive/<id>``) removes a dead robot at once. With a finite
-``speed`` a tick is not published before its wall-clock time, ``t / speed``.
+Control publishes ``clock`` ticks of ``mission.tick`` simulated seconds to the
+robots in the lockstep (``Clock.sent`` names them). After each tick it waits
+until every one has acknowledged it (its ``state``); one that has not within
+``ack_timeout`` wall seconds is declared failed (a ``robot_failed`` event) and
+leaves the lockstep, so the team goes on at full pace. Liveliness
+(``alive/<id>``) removes a dead robot at once. A robot that comes back (its
+token reappears, or it says ``rejoining``) is re-admitted at the next tick with
+its last known state (``robot/<id>/admit``). With a finite ``speed`` a tick is
+not published before its wall-clock time, ``t / speed``.
 
 Everything on the bus is recorded (:mod:`cams.net.record`). Progress messages keep
 the task ledger; the mission succeeds when every task is done, times out at the
-time limit, and fails when no robot is left alive or on abort.
+time limit, and fails on abort, when tasks are stranded
+(:mod:`cams.runtime.stranded`), or when no robot came back within
+``rejoin_grace`` wall seconds of the last one leaving.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import os
 import queue
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Keys
-from cams.net.messages import Clock, Control
+from cams.net.messages import Admit, Clock, Control, Event
 from cams.net.record import Recorder, write_summary
 from cams.runtime.ledger import RobotEntry, TaskLedger
+from cams.runtime.stranded import stranded
 
 log = logging.getLogger("cams.control")
 
 SUCCEEDED, FAILED, TIMEOUT = "succeeded", "failed", "timeout"
+REJOIN_GRACE = 30.0  # wall seconds to wait for a robot to come back when none is left
+REJOINING = "rejoining"  # the event a robot outside the lockstep sends to be re-admitted
 INTERRUPTED = "interrupted (Ctrl-C)"  # the reason of a run ended by SIGINT
 
 
@@ -44,6 +55,7 @@ class MissionControl:
         speed: float | None = None,
         ack_timeout: float = 10.0,
         join_timeout: float = 60.0,
+        rejoin_grace: float = REJOIN_GRACE,
     ):
         self.mission = mission
         self.bus = bus
@@ -52,6 +64,8 @@ class MissionControl:
         self.speed = mission.file.mission.speed if speed is None else speed
         self.ack_timeout = ack_timeout
         self.join_timeout = join_timeout
+        self.rejoin_grace = rejoin_grace
+        self._admit: set[str] = set()  # robots to take back into the lockstep at the next tick
         self.ledger = TaskLedger(mission)
         self.robots = {r.id: RobotEntry(r.id) for r in mission.robots}
         self.recorder = Recorder(
@@ -91,14 +105,20 @@ class MissionControl:
             robot = self.robots.get(inbound.ident or "")
             if robot is not None:
                 robot.alive = bool(inbound.alive)
+                if robot.alive and robot.joined and self.tick > 0:
+                    self._admit.add(robot.id)  # restarted, or its link healed
                 robot.joined = robot.joined or robot.alive
                 if not robot.alive:
                     log.warning("robot %s lost at t=%.2f s", robot.id, self.t)
+                    self._leave(robot)
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
         elif inbound.kind == "progress":
             self.ledger.update(msg)
         elif inbound.kind == "event":
+            robot = self.robots.get(msg.robot)
+            if msg.event == REJOINING and robot is not None and robot.alive and self.tick > 0:
+                self._admit.add(robot.id)
             log.info(
                 "t=%.2f %s: %s %s %s", msg.t, msg.robot, msg.event, msg.task or "", msg.detail or ""
             )
@@ -111,7 +131,40 @@ class MissionControl:
                 self.aborted = msg.reason or f"aborted by {msg.sender}"
 
     def _live(self) -> list[RobotEntry]:
-        return [r for r in self.robots.values() if r.alive]
+        """The robots in the lockstep."""
+        return [r for r in self.robots.values() if r.member]
+
+    def _leave(self, robot: RobotEntry) -> None:
+        """Take a robot out of the lockstep (lost or failed) as of now."""
+        self._admit.discard(robot.id)
+        if robot.member:
+            robot.member, robot.lost_at = False, self.t
+
+    def _fail(self, robot: RobotEntry, reason: str) -> None:
+        """Declare a robot failed: it leaves the lockstep and the log says why."""
+        log.warning("robot %s failed at t=%.2f s: %s", robot.id, self.t, reason)
+        self._leave(robot)
+        event = Event(
+            robot=robot.id, t=self.t, event="robot_failed", task=None, detail={"reason": reason}
+        )
+        self.bus.put(self.keys.event(robot.id), event)
+
+    def _readmit(self) -> None:
+        """Take back every robot that returned, as of the next tick."""
+        tick = self.tick + 1
+        t = round(tick * self.mission.file.mission.tick, 9)
+        for rid in sorted(self._admit):
+            robot = self.robots[rid]
+            if robot.member or not robot.alive:
+                continue
+            progress = {tid: e.progress for tid, e in self.ledger.tasks.items()}
+            self.bus.put(
+                self.keys.admit(rid),
+                Admit(robot=rid, tick=tick, t=t, state=robot.last, progress=progress),
+            )
+            robot.member, robot.lost_at, robot.acked = True, None, self.tick
+            log.warning("robot %s re-admitted at tick %d (t=%.2f s)", rid, tick, t)
+        self._admit.clear()
 
     def _satisfied(self) -> bool:
         """Every live robot has acknowledged the current tick."""
@@ -131,12 +184,15 @@ class MissionControl:
         except KeyboardInterrupt:
             result, reason = FAILED, INTERRUPTED
         for r in self.robots.values():  # as the mission ended, before the robots leave
-            r.alive_at_end = r.alive
+            r.alive_at_end = r.alive and r.member
         self._say("end", f"{result}: {reason}")
         self._pump(0.05)
-        self.recorder.write_meta(result=result, reason=reason, sim_time=self.t)
         self.recorder.close()
-        write_summary(self.run_dir, self.summary(result))
+        self.recorder.write_meta(result=result, reason=reason, sim_time=self.t)
+        try:
+            write_summary(self.run_dir, self.summary(result))
+        except OSError as exc:
+            log.error("cannot write the summary in %s: %s", self.run_dir, exc.strerror or exc)
         return result, reason
 
     def _run(self) -> tuple[str, str]:
@@ -149,19 +205,28 @@ class MissionControl:
                 return FAILED, f"robots did not join within {self.join_timeout:g} s: {missing}"
             self._pump(0.05)
         info = self.mission.file.mission
+        for r in self.robots.values():
+            r.member = r.alive
         self._say("start")
         wall0 = time.monotonic()
         while True:
             if self.aborted:
                 return FAILED, self.aborted
+            self._readmit()
             if self.ledger.all_done():
                 return SUCCEEDED, f"all {len(self.ledger.tasks)} tasks done at t={self.t:.1f} s"
             if self.t >= info.time_limit - 1e-9:
                 return TIMEOUT, f"time limit {info.time_limit:g} s reached"
-            if not self._live():
-                return FAILED, "no robot is alive"
-            if self.paused:
+            if (why := stranded(self.mission, self.robots, self.ledger, self.t)) is not None:
+                return FAILED, why
+            if not self._live() and not self.paused:
+                if not self._await_return():
+                    return FAILED, (
+                        f"no robot is alive (none came back within {self.rejoin_grace:g} s)"
+                    )
+            elif self.paused:
                 self._pump(0.1)
+            if not self._live() or self.paused:  # the clock stood still: pace from now
                 wall0 = time.monotonic() - self.t / self.speed if math.isfinite(self.speed) else 0
                 continue
             self.tick += 1
@@ -170,7 +235,7 @@ class MissionControl:
                 ahead = wall0 + self.t / self.speed - time.monotonic()
                 if ahead > 0:
                     self._pump(ahead)  # pace to wall clock, still handling messages
-            sent = {r.id: r.last.team_sent for r in self._live() if r.last is not None}
+            sent = {r.id: r.last.team_sent if r.last else 0 for r in self._live()}
             self.bus.put(
                 self.keys.clock(), Clock(tick=self.tick, t=self.t, dt=info.tick, sent=sent)
             )
@@ -181,17 +246,26 @@ class MissionControl:
         while not self._satisfied():
             left = deadline - time.monotonic()
             if left <= 0:
-                late = ", ".join(r.id for r in self._live() if r.acked < self.tick)
-                log.warning(
-                    "tick %d (t=%.2f s): no ack from %s within %g s; going on",
-                    self.tick,
-                    self.t,
-                    late,
-                    self.ack_timeout,
-                )
+                for r in self._live():
+                    if r.acked < self.tick:
+                        why = (
+                            f"no acknowledgement of tick {self.tick} within {self.ack_timeout:g} s"
+                        )
+                        self._fail(r, why)
                 break
             self._take(left)
         self.recorder.flush()
+
+    def _await_return(self) -> bool:
+        """With no robot left, wait up to ``rejoin_grace`` for one to come back."""
+        deadline = time.monotonic() + self.rejoin_grace
+        while not any(self.robots[r].alive for r in self._admit) and not self.aborted:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._take(min(left, 0.5))
+        self.recorder.flush()
+        return True
 
     def summary(self, result: str) -> dict[str, Any]:
         """summary.json: mission, result, sim_time, tasks, robots, messages."""
@@ -223,12 +297,22 @@ def main(
     speed: float | None = None,
     ack_timeout: float = 10.0,
     join_timeout: float = 60.0,
+    rejoin_grace: float = REJOIN_GRACE,
 ) -> tuple[str, str]:
     """``cams control``: open the bus, run the mission; (result, reason)."""
     with Bus(Keys(mission.id), config) as bus:
         control = MissionControl(
-            mission, bus, run_dir, speed=speed, ack_timeout=ack_timeout, join_timeout=join_timeout
+            mission,
+            bus,
+            run_dir,
+            speed=speed,
+            ack_timeout=ack_timeout,
+            join_timeout=join_timeout,
+            rejoin_grace=rejoin_grace,
         )
         result, reason = control.run()
-    print(f"cams control: {mission.id}: {result}: {reason}", flush=True)
+    try:
+        print(f"cams control: {mission.id}: {result}: {reason}", flush=True)
+    except OSError:  # stdout on a full disk: the result is in meta.json or logged
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return result, reason

@@ -21,7 +21,8 @@ What a node knows when it steps therefore never depends on thread or network
 timing, and a seeded mission is repeatable. Liveliness (a teammate lost) is the
 one input taken as it comes: it is a fault, not part of the plan.
 
-The node is the production :class:`cams.behavior.RobotHandle`.
+The node is the production :class:`cams.behavior.RobotHandle`; the loop that
+serves it as a process is :mod:`cams.runtime.robot_process`.
 """
 
 from __future__ import annotations
@@ -39,9 +40,21 @@ from cams.config.registry import load_behavior
 from cams.config.robot_model import RobotModel
 from cams.motion.navigation import Navigator
 from cams.motion.segments import COLUMNS
-from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
-from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
+from cams.net.bus import CONTROL_ID, Bus, Inbound, Keys
+from cams.net.messages import (
+    Activity,
+    Admit,
+    Clock,
+    Event,
+    Message,
+    Obstacles,
+    Plan,
+    Progress,
+    State,
+    plain,
+)
 from cams.runtime.inbox import TeamInbox
+from cams.runtime.rejoin import Lockstep
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
 from cams.world.sensing import RangeSensor
@@ -50,9 +63,6 @@ from cams.world.site import SiteMaps, site_maps
 from cams.world.terrain import CellLookup, terrain_from_mission
 
 log = logging.getLogger("cams.robot")
-
-JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear
-HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by a tick
 
 
 class RobotNode:
@@ -112,6 +122,9 @@ class RobotNode:
         self.control_seen = False
         self.team_sent = 0  # own activity, progress and obstacles messages
         self.inbox = TeamInbox(robot_id)
+        self.lockstep = Lockstep(robot_id)
+        self.muted = False  # the mute fault: publish nothing
+        self.control_lost: float | None = None  # wall time control's token went away
 
     # -- RobotHandle -------------------------------------------------------------------
     @property
@@ -187,7 +200,10 @@ class RobotNode:
             if inbound.ident == CONTROL_ID:
                 self.control_seen = self.control_seen or bool(inbound.alive)
                 if not inbound.alive and self.control_seen:
-                    self.ended = "mission control is gone"
+                    self.control_lost = time.monotonic()  # the process ends after a grace
+                elif inbound.alive and self.control_lost is not None:
+                    self.control_lost = None  # the link healed: ask to be taken back
+                    self.say_rejoining(force=True)
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
         elif isinstance(msg, Activity) and msg.robot != self._id:
@@ -206,6 +222,8 @@ class RobotNode:
                 self.done.add(msg.task)
         elif isinstance(msg, Obstacles) and msg.robot != self._id:
             self._learn(msg.cells)
+        elif isinstance(msg, Admit):
+            self.lockstep.take(msg)
         elif inbound.kind == "control" and inbound.ident in ("end", "abort"):
             self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
 
@@ -356,17 +374,30 @@ class RobotNode:
             ),
         )
 
+    def _put(self, key: str, message: Message) -> None:
+        """Publish, unless the mute fault is on."""
+        if not self.muted:
+            self.bus.put(key, message)
+
     def _team_put(self, key: str, message: Activity | Progress | Obstacles) -> None:
         """Publish a message teammates listen to, and count it (see :class:`Clock`)."""
-        self.bus.put(key, message)
-        self.team_sent += 1
+        if not self.muted:
+            self.bus.put(key, message)
+            self.team_sent += 1
+
+    def say_rejoining(self, force: bool = False) -> None:
+        """Ask mission control to take this robot back into the lockstep."""
+        if self.lockstep.say_rejoining(force):
+            detail = {"tick": self.lockstep.last_tick}
+            ev = Event(robot=self._id, t=self._time, event="rejoining", task=None, detail=detail)
+            self._put(self.keys.event(self._id), ev)
 
     def _publish(self, clock: Clock) -> None:
         k, c = self.keys, self.bus.counters
         plan = self._navigator.trajectory
         if plan is not None and plan is not self._last_plan:
             self._last_plan = plan
-            self.bus.put(
+            self._put(
                 k.plan(self._id),
                 Plan(
                     robot=self._id,
@@ -379,7 +410,7 @@ class RobotNode:
                 ),
             )
         for ev in self._events:
-            self.bus.put(k.event(self._id), ev)
+            self._put(k.event(self._id), ev)
         self._events.clear()
         decided = clock.t - clock.dt  # the activity is as of this tick's ALLIANCE update,
         if self.alliance.due_broadcast(decided):  # so claims made at one instant tie exactly
@@ -401,7 +432,7 @@ class RobotNode:
                 self._send_progress(self.active)
         x, y, th = self.body.pose
         wl, wr = self._wheels
-        self.bus.put(
+        self._put(
             k.state(self._id),
             State(  # last of the tick: acknowledges it
                 robot=self._id,
@@ -423,59 +454,3 @@ class RobotNode:
                 dropped=c.dropped_malformed,
             ),
         )
-
-    # -- the loop ----------------------------------------------------------------------
-    def run(self) -> str:
-        """Serve ticks until mission control ends the mission; the reason it ended."""
-        b, k = self.bus, self.keys
-        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
-            b.subscribe(key)
-        b.watch_liveliness(k.alive())
-        b.token(k.alive(self._id))
-        joined = time.monotonic()
-        while self.ended is None:
-            got = b.poll(1.0)
-            if got is None:
-                if not self.control_seen and time.monotonic() - joined > JOIN_TIMEOUT:
-                    return f"no mission control within {JOIN_TIMEOUT:g} s"
-                continue
-            if isinstance(got.message, Clock):
-                self._hear_all(got.message)
-                self.tick(got.message)
-            else:
-                self.handle(got)
-        return self.ended
-
-    def _hear_all(self, clock: Clock) -> None:
-        """Take in every teammate message sent before this tick, all that the tick promises.
-
-        Wait (up to HEAR_TIMEOUT) until the inbox holds every message ``clock.sent``
-        promises, then take them in in the inbox's fixed order.
-        """
-        deadline = time.monotonic() + HEAR_TIMEOUT
-        while (late := self.inbox.missing(clock)) and self.ended is None:
-            left = deadline - time.monotonic()
-            got = self.bus.poll(left) if left > 0 else None
-            if got is None:
-                log.warning(
-                    "tick %d: messages from %s still missing after %g s; going on",
-                    clock.tick,
-                    ", ".join(late),
-                    HEAR_TIMEOUT,
-                )
-                break
-            if isinstance(got.message, Clock):  # cannot come before our acknowledgement
-                log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
-                continue
-            self.handle(got)
-        for inbound in self.inbox.due(clock):
-            self._take_in(inbound)
-
-
-def main(mission: Mission, robot_id: str, config: BusConfig) -> bool:
-    """``cams robot``: run one node until the mission ends; whether control ended it."""
-    with Bus(Keys(mission.id), config) as bus:
-        node = RobotNode(mission, robot_id, bus)
-        reason = node.run()
-    print(f"cams robot {robot_id}: {reason}", flush=True)
-    return reason.startswith("control/end")

@@ -1,0 +1,71 @@
+"""Robot-side faults the launcher injects: freeze, mute and partition, each by a signal.
+
+A robot-side fault must reach the robot's process without the bus (a partition
+closes it), so ``cams run`` sends the kind's signal when the fault strikes and
+the same signal again when it ends (:data:`SIGNALS`). The handler only queues
+the kind; the node acts on it in its own loop (:meth:`FaultSwitch.take`):
+
+* ``freeze``: the main loop blocks until the signal comes again; zenoh stays up.
+* ``mute``: the node keeps stepping but publishes nothing until the signal comes again.
+* ``partition``: the node closes its zenoh session, blocks, then opens a new one.
+
+Zenoh's threads are started with these signals blocked (:meth:`FaultSwitch.shielded`),
+so they always reach the main thread and a blocked node can wait for the end
+with ``sigwait`` without a race.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import signal
+from collections.abc import Iterator
+from typing import Any
+
+SIGNALS: dict[str, int] = {
+    "freeze": signal.SIGUSR1,
+    "mute": signal.SIGUSR2,
+    "partition": signal.SIGRTMIN + 1,
+}
+_KIND_OF = {sig: kind for kind, sig in SIGNALS.items()}
+
+
+class FaultSwitch:
+    """The fault signals of one robot process: queued as they come, taken by the node."""
+
+    def __init__(self) -> None:
+        self._queue: collections.deque[str] = collections.deque()
+
+    def install(self) -> FaultSwitch:
+        """Handle every signal of :data:`SIGNALS` (main thread only)."""
+        for sig in SIGNALS.values():
+            signal.signal(sig, self._on_signal)
+        return self
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        self._queue.append(_KIND_OF[signum])
+
+    def take(self) -> str | None:
+        """The next fault kind signalled, or None."""
+        return self._queue.popleft() if self._queue else None
+
+    @contextlib.contextmanager
+    def shielded(self) -> Iterator[None]:
+        """Block the fault signals while threads are started (e.g. a zenoh session opens)."""
+        signal.pthread_sigmask(signal.SIG_BLOCK, set(SIGNALS.values()))
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, set(SIGNALS.values()))
+
+    def hold(self, kind: str) -> None:
+        """Block this thread until ``kind``'s signal comes again (the fault's end)."""
+        sig = SIGNALS[kind]
+        signal.pthread_sigmask(signal.SIG_BLOCK, {sig})
+        try:
+            if kind in self._queue:  # it ended already
+                self._queue.remove(kind)
+                return
+            signal.sigwait({sig})
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {sig})

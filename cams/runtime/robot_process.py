@@ -1,0 +1,166 @@
+"""A robot node served as a process: its loop on mission control's clock, rejoins, faults.
+
+The loop takes one bus message at a time. A clock tick of the lockstep is
+stepped (:meth:`RobotProcess.tick`) once every teammate message it promises has
+come; a tick that leaves this robot out, or its first tick back, goes through
+:mod:`cams.runtime.rejoin`. Fault signals from the launcher
+(:mod:`cams.runtime.robot_faults`) are obeyed between messages. If mission
+control's liveliness token goes away the robot waits ``CONTROL_GRACE`` for it
+to come back (a link outage) before it ends.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+
+from cams.config.mission import Mission
+from cams.net.bus import Bus, BusConfig, Keys
+from cams.net.messages import Clock
+from cams.runtime.rejoin import resume
+from cams.runtime.robot_faults import FaultSwitch
+from cams.runtime.robot_node import RobotNode
+
+log = logging.getLogger("cams.robot")
+
+JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear
+HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by a tick
+CONTROL_GRACE = 30.0  # wall seconds mission control may be unreachable before the robot ends
+
+
+class RobotProcess(RobotNode):
+    """The node of ``cams robot``: served from the bus until the mission ends."""
+
+    switch: FaultSwitch | None = None  # fault signals (None: not obeyed)
+    reopen: Callable[[], Bus] | None = None  # a new session after a partition
+
+    def _declare(self) -> None:
+        """Subscribe to what a robot hears and hold its liveliness token."""
+        b, k = self.bus, self.keys
+        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
+            b.subscribe(key)
+        b.subscribe(k.admit(self._id))
+        b.watch_liveliness(k.alive())
+        b.token(k.alive(self._id))
+
+    def run(self) -> str:
+        """Serve ticks until mission control ends the mission; the reason it ended."""
+        self._declare()
+        joined = time.monotonic()
+        while self.ended is None:
+            self._obey_faults()
+            got = self.bus.poll(1.0)
+            if self.control_lost is not None and time.monotonic() > (
+                self.control_lost + CONTROL_GRACE
+            ):
+                return f"mission control is gone (unreachable for {CONTROL_GRACE:g} s)"
+            if got is None:
+                if not self.control_seen and time.monotonic() - joined > JOIN_TIMEOUT:
+                    return f"no mission control within {JOIN_TIMEOUT:g} s"
+                continue
+            if isinstance(got.message, Clock):
+                self._on_clock(got.message)
+            else:
+                self.handle(got)
+        return self.ended
+
+    def _on_clock(self, clock: Clock) -> None:
+        """Step a tick of the lockstep; outside it, ask to be taken back."""
+        if not self.lockstep.member(clock):
+            self.say_rejoining()
+            return
+        for gone in self.lockstep.left(clock):
+            self.alliance.lost(gone, clock.t - clock.dt)
+        if self.lockstep.returning(clock):
+            if not self._rejoin(clock):
+                return
+        else:
+            self._hear_all(clock)
+        self.tick(clock)
+        self.lockstep.last_tick = clock.tick
+
+    def _rejoin(self, clock: Clock) -> bool:
+        """Wait for this tick's admission and resume from it; False if none came."""
+        deadline = time.monotonic() + HEAR_TIMEOUT
+        while (admit := self.lockstep.admission(clock)) is None and self.ended is None:
+            got = self.bus.poll(max(deadline - time.monotonic(), 0.0))
+            if got is None:
+                log.warning("tick %d: no admission from mission control", clock.tick)
+                self.say_rejoining(force=True)
+                return False
+            if not isinstance(got.message, Clock):
+                self.handle(got)
+        if admit is None:
+            return False
+        for tid, p in admit.progress.items():
+            if tid in self.tasks:
+                self.alliance.record_progress(tid, p)
+                if p >= 1.0:
+                    self.done.add(tid)
+        s = admit.state
+        if s is not None and self.lockstep.last_tick == 0:  # a fresh process: resume
+            resume(self.body, s)
+            self.replans, self.takeovers, self.team_sent = s.replans, s.takeovers, s.team_sent
+            self.emit("resumed", tick=s.tick, pose=s.pose, distance=s.distance, energy=s.energy)
+        for inbound in self.inbox.due(clock):
+            self._take_in(inbound)
+        self.inbox.resync(clock)
+        return True
+
+    def _obey_faults(self) -> None:
+        """Carry out fault signals: mute toggles, freeze and partition block until they end."""
+        while self.switch is not None and (kind := self.switch.take()) is not None:
+            log.warning("fault %s", kind)
+            if kind == "mute":
+                self.muted = not self.muted
+            elif kind == "freeze":
+                self.switch.hold(kind)
+            elif kind == "partition" and self.reopen is not None:
+                self.bus.close()
+                self.switch.hold(kind)
+                self.bus = self.reopen()
+                self._declare()
+
+    def _hear_all(self, clock: Clock) -> None:
+        """Take in every teammate message sent before this tick, all that the tick promises.
+
+        Wait (up to HEAR_TIMEOUT) until the inbox holds every message ``clock.sent``
+        promises, then take them in in the inbox's fixed order.
+        """
+        deadline = time.monotonic() + HEAR_TIMEOUT
+        while (late := self.inbox.missing(clock)) and self.ended is None:
+            left = deadline - time.monotonic()
+            got = self.bus.poll(left) if left > 0 else None
+            if got is None:
+                log.warning(
+                    "tick %d: messages from %s still missing after %g s; going on",
+                    clock.tick,
+                    ", ".join(late),
+                    HEAR_TIMEOUT,
+                )
+                break
+            if isinstance(got.message, Clock):  # cannot come before our acknowledgement
+                log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
+                continue
+            self.handle(got)
+        for inbound in self.inbox.due(clock):
+            self._take_in(inbound)
+
+
+def main(mission: Mission, robot_id: str, config: BusConfig) -> bool:
+    """``cams robot``: run one node until the mission ends; whether control ended it."""
+    switch = FaultSwitch().install()
+
+    def open_bus() -> Bus:
+        with switch.shielded():  # zenoh's threads never take a fault signal
+            return Bus(Keys(mission.id), config)
+
+    node = RobotProcess(mission, robot_id, open_bus())
+    node.switch, node.reopen = switch, open_bus
+    try:
+        reason = node.run()
+    finally:
+        node.bus.close()
+    print(f"cams robot {robot_id}: {reason}", flush=True)
+    return reason.startswith("control/end")
