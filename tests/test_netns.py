@@ -6,9 +6,14 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import pytest
 from conftest import dwell_mission
+
+from cams.net import messages
+from cams.net.bus import Keys
+from cams.net.record import read_recording
 
 pytestmark = pytest.mark.slow
 
@@ -123,3 +128,85 @@ def test_control_and_robots_in_separate_namespaces(tmp_path, namespaces, child_e
     assert s["result"] == "succeeded"
     assert all(t["done"] for t in s["tasks"])
     assert {r["id"] for r in s["robots"] if r["alive"]} == {"r1", "r2"}
+
+
+def test_link_outages_short_costs_delay_long_drops_and_readmits(tmp_path, namespaces, child_env):
+    """Every robot behind one link: a 3 s outage (under zenoh's 10 s lease) costs only the
+    delay; a 14 s one drops both robots, control waits (rejoin_grace), and both are
+    re-admitted when the link heals; the mission still succeeds."""
+    ns_control, ns_robots, address = namespaces
+    link = f"vr{os.getpid() % 10000}"  # the robots' end of the veth pair (see namespaces)
+    mission = dwell_mission(
+        tmp_path, work=(24.0, 24.0), speed=2.0, time_limit=300.0, mission_id="outage"
+    )
+    out = tmp_path / "run"
+    endpoint = f"tcp/{address}:7601"
+    env = {**os.environ, **child_env}
+    cams = [sys.executable, "-m", "cams.cli"]
+    names = ("control", "r1", "r2")
+    logs = {name: tmp_path / f"{name}.log" for name in names}
+    commands = {
+        "control": [ns_control, *cams, "control", "--listen", endpoint, "--out", str(out)]
+        + ["--join-timeout", "300"],
+        **{r: [ns_robots, *cams, "robot", "--id", r, "--connect", endpoint] for r in names[1:]},
+    }
+
+    def said():
+        return "".join(f"--- {n}\n{logs[n].read_text()}" for n in names if logs[n].exists())
+
+    def running():
+        return logs["control"].exists() and ": activate" in logs["control"].read_text()
+
+    procs, files, outages = [], [], []
+    try:
+        for name in names:
+            files.append(open(logs[name], "w"))  # noqa: SIM115 (closed below)
+            procs.append(
+                subprocess.Popen(
+                    ["ip", "netns", "exec", *commands[name], "--mission", str(mission)],
+                    env=env,
+                    stdout=files[-1],
+                    stderr=subprocess.STDOUT,
+                )
+            )
+        started = time.monotonic()
+        while not running():  # the log is the only window into the other namespace
+            assert procs[0].poll() is None and time.monotonic() - started < 300, said()
+            time.sleep(0.2)
+        for seconds in (3.0, 14.0):
+            down = time.time()
+            assert ip("-n", ns_robots, "link", "set", link, "down").returncode == 0
+            time.sleep(seconds)  # the outage itself: the fault lasts this long
+            assert ip("-n", ns_robots, "link", "set", link, "up").returncode == 0
+            outages.append((down, time.time()))
+            time.sleep(1.0)  # the link stays up a moment between the outages
+        assert procs[0].wait(240) == 0, said()
+        for p in procs[1:]:
+            assert p.wait(90) == 0, said()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for f in files:
+            f.close()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["result"] == "succeeded", said()
+    assert all(t["done"] for t in s["tasks"])
+    assert {r["id"] for r in s["robots"] if r["alive"]} == {"r1", "r2"}
+    keys = Keys("outage")
+    records = [(r, *keys.kind_of(r.key)) for r in read_recording(out)]
+    (short, long) = outages
+    gone = [(r, ident) for r, kind, ident in records if kind == "alive" and r.alive is False]
+    events = [messages.decode(k, r.payload) for r, k, _ in records if k == "event"]
+    admits = [(r.received, ident) for r, kind, ident in records if kind == "admit"]
+    # the short outage: nobody lost, nobody declared failed, nobody re-admitted
+    assert not [r for r, _ in gone if short[0] <= r.received <= short[1] + 1.0], said()
+    assert not [a for a in admits if a[0] < long[0]], said()
+    # the long one: both robots left the lockstep and were taken back once the link healed
+    left = {ident for r, ident in gone if long[0] <= r.received <= long[1]}
+    left |= {e.robot for e in events if e.event == "robot_failed"}
+    assert left >= {"r1", "r2"}, said()
+    assert {ident for t, ident in admits if t >= long[1]} == {"r1", "r2"}, said()
+    for task in s["tasks"]:
+        assert len([e for e in events if e.event == "finished" and e.task == task["id"]]) == 1
