@@ -15,7 +15,7 @@ import pytest
 from conftest import CAMS, ROOT, dwell_mission, summary
 
 from cams.net import messages
-from cams.net.bus import Keys
+from cams.net.bus import Keys, free_endpoint
 from cams.net.record import read_meta, read_recording
 
 pytestmark = pytest.mark.slow
@@ -123,7 +123,7 @@ def assert_ledger(s: dict, rec: Recording) -> None:
         assert len(done_msgs) == 1, (task["id"], done_msgs)
 
 
-def two_tasks(tmp_path, mission_id, work=(4.0, 4.0)):
+def two_tasks(tmp_path, mission_id, work=(12.0, 12.0)):
     return dwell_mission(tmp_path, work=work, time_limit=60.0, mission_id=mission_id)
 
 
@@ -207,10 +207,10 @@ def test_no_robot_left_waits_rejoin_grace_then_fails(tmp_path, launch, child_env
 
 def test_a_restarted_robot_resumes_from_its_last_state(tmp_path, launch, more_env):
     mission = mission_with(
-        dwell_mission(tmp_path, work=(40.0, 12.0), time_limit=300.0, speed=4.0, mission_id="back"),
+        dwell_mission(tmp_path, work=(40.0, 12.0), time_limit=900.0, speed=2.0, mission_id="back"),
         behaviors={"r1": ["dwell"], "r2": ["roll"]},
         tasks={"job1": "roll"},
-        stranded_grace=200.0,
+        stranded_grace=800.0,  # time for a restart on a busy machine
     )
     out = tmp_path / "run"
     run = launch(mission, out, "--quiet", "--kill", "r2@3", env=more_env)
@@ -223,7 +223,7 @@ def test_a_restarted_robot_resumes_from_its_last_state(tmp_path, launch, more_en
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
-        code = run.wait()
+        code = run.wait(timeout=900)
         again_out, _ = again.communicate(timeout=120)
     finally:
         if again.poll() is None:
@@ -252,7 +252,8 @@ def test_an_unwritable_run_directory_is_refused_before_start(tmp_path, child_env
     mission = two_tasks(tmp_path, "nowrite")
     blocker = tmp_path / "a-file"
     blocker.write_text("")
-    for cmd in (["run", str(mission)], ["control", "--mission", str(mission)]):
+    control = ["control", "--mission", str(mission), "--listen", free_endpoint()]
+    for cmd in (["run", str(mission)], control):
         done = subprocess.run(
             [*CAMS, *cmd, "--out", str(blocker / "run")],
             capture_output=True, text=True, timeout=120, env={**os.environ, **child_env},

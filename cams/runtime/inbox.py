@@ -52,13 +52,22 @@ class TeamInbox:
             self.applied[robot] = self.applied.get(robot, 0) + 1
         return [p[4] for p in due]
 
-    def resync(self, clock: Clock) -> None:
-        """Count every teammate message ``clock`` promises as taken in (after a rejoin).
+    def resync(self, clock: Clock, handed: list[Inbound]) -> None:
+        """After a rejoin: count every message ``clock`` promises as taken in.
 
         Back from an outage a robot cannot have what was sent meanwhile; from
-        this tick on it waits only for what is sent after it.
+        this tick on it waits only for what is sent after it. ``handed`` (what
+        :meth:`due` just gave out) may hold messages of this very tick, stamped
+        with its start, which the next tick's counts include.
         """
-        self.applied.update((m, n) for m, n in clock.sent.items() if m != self.robot_id)
+        this_tick: dict[str, int] = {}
+        for inbound in handed:
+            msg = inbound.message
+            if isinstance(msg, Activity | Progress | Obstacles) and msg.t > _start(clock) - 2e-6:
+                this_tick[msg.robot] = this_tick.get(msg.robot, 0) + 1
+        self.applied.update(
+            (m, n + this_tick.get(m, 0)) for m, n in clock.sent.items() if m != self.robot_id
+        )
 
 
 def _start(clock: Clock) -> float:

@@ -103,9 +103,10 @@ class RobotProcess(RobotNode):
             resume(self.body, s)
             self.replans, self.takeovers, self.team_sent = s.replans, s.takeovers, s.team_sent
             self.emit("resumed", tick=s.tick, pose=s.pose, distance=s.distance, energy=s.energy)
-        for inbound in self.inbox.due(clock):
+        handed = self.inbox.due(clock)
+        for inbound in handed:
             self._take_in(inbound)
-        self.inbox.resync(clock)
+        self.inbox.resync(clock, handed)
         return True
 
     def _obey_faults(self) -> None:
