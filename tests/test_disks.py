@@ -4,6 +4,7 @@ The full disk is a small tmpfs the test mounts (root only; skipped otherwise),
 so the recorder really meets ENOSPC while the mission runs.
 """
 
+import json
 import os
 import subprocess
 
@@ -64,12 +65,11 @@ def test_a_full_disk_mid_run_truncates_the_recording_not_the_mission(
     assert run.wait() == 0, run.output  # the mission still succeeded
     assert "truncated" in run.output and "space" in run.output.lower(), run.output
     assert list(read_recording(out))  # what was recorded is still readable
-    try:
-        meta = read_meta(out)
-    except (OSError, ValueError):
-        meta = None  # even meta.json could not be rewritten: the console said it
-    if meta is not None:
-        assert "No space left on device" in meta.get("truncated", ""), meta
-        assert meta.get("result") in (None, "succeeded")
-    if (out / "summary.json").is_file():
-        assert "mission full: succeeded" in run.output
+    # the recorder's reserve left room to say so in meta.json and to write the summary
+    meta = read_meta(out)
+    assert meta["truncated"].startswith("bus.msgpack stopped after "), meta
+    assert meta["truncated"].endswith("No space left on device") and meta["result"] == "succeeded"
+    assert "mission full: succeeded" in run.output and "TRUNCATED" in run.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"])
+    assert not (out / ".reserve").exists()

@@ -11,7 +11,9 @@ nothing already written; a torn last record is skipped on reading.
 
 A full disk does not end the run: the recorder stops writing the log, and
 ``meta.json`` says ``truncated`` and why (or, if even that cannot be written,
-stderr does).
+the log does). So that there is room for that and for the summary, the recorder
+holds a small reserve file (``.reserve``) while it records and deletes it when
+the log stops or closes.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ log = logging.getLogger("cams.record")
 LOG = "bus.msgpack"
 META = "meta.json"
 SUMMARY = "summary.json"
+RESERVE = ".reserve"
+RESERVE_BYTES = 64 * 1024  # room for meta.json and summary.json once the disk is full
 
 
 @dataclass(frozen=True)
@@ -70,6 +74,9 @@ class Recorder:
         self.meta = {"schema_version": messages.SCHEMA_VERSION, "started": time.time(), **meta}
         self.records = 0
         self.truncated: str | None = None  # why the log stopped, if it did
+        self._reserve = self.run_dir / RESERVE
+        with contextlib.suppress(OSError):  # no room even for that: nothing to hold back
+            self._reserve.write_bytes(bytes(RESERVE_BYTES))
         self.write_meta()
         self._file: BinaryIO = open(self.run_dir / LOG, "ab")  # noqa: SIM115 (closed in close)
         self._packer = msgpack.Packer(use_bin_type=True)
@@ -97,7 +104,13 @@ class Recorder:
         log.error("recording truncated: %s", self.truncated)
         with contextlib.suppress(OSError):
             self._file.close()  # what the OS took is kept; the buffer is lost
+        self._release()
         self.write_meta()
+
+    def _release(self) -> None:
+        """Give the reserve back to the disk (for meta.json and the summary)."""
+        with contextlib.suppress(OSError):
+            self._reserve.unlink()
 
     def write_meta(self, **extra: Any) -> bool:
         """(Re)write meta.json, adding ``extra`` keys (e.g. the result at the end).
@@ -117,11 +130,12 @@ class Recorder:
         return True
 
     def close(self) -> None:
-        """Flush and close the log."""
+        """Flush and close the log, and give the reserve back."""
         self.flush()
         if not self._file.closed:
             with contextlib.suppress(OSError):
                 self._file.close()
+        self._release()
 
 
 def _write_json(path: Path, data: Any) -> None:

@@ -22,10 +22,11 @@ import signal
 from collections.abc import Iterator
 from typing import Any
 
+#: Real-time signals: they queue, so a start and an end sent close together both arrive.
 SIGNALS: dict[str, int] = {
-    "freeze": signal.SIGUSR1,
-    "mute": signal.SIGUSR2,
-    "partition": signal.SIGRTMIN + 1,
+    "freeze": signal.SIGRTMIN + 1,
+    "mute": signal.SIGRTMIN + 2,
+    "partition": signal.SIGRTMIN + 3,
 }
 _KIND_OF = {sig: kind for kind, sig in SIGNALS.items()}
 
