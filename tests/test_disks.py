@@ -63,7 +63,7 @@ def test_a_full_disk_mid_run_truncates_the_recording_not_the_mission(
     out = small_disk("96k") / "run"
     run = launch(mission, out, "--speed", "max", "--quiet", env=child_env)
     assert run.wait() == 0, run.output  # the mission still succeeded
-    assert "truncated" in run.output and "space" in run.output.lower(), run.output
+    assert "truncated" in run.output.lower() and "space" in run.output.lower(), run.output
     assert list(read_recording(out))  # what was recorded is still readable
     # the recorder's reserve left room to say so in meta.json and to write the summary
     meta = read_meta(out)

@@ -124,7 +124,11 @@ def assert_ledger(s: dict, rec: Recording) -> None:
 
 
 def two_tasks(tmp_path, mission_id, work=(12.0, 12.0)):
-    return dwell_mission(tmp_path, work=work, time_limit=60.0, mission_id=mission_id)
+    """Two robots, two dwell tasks; psi 3 s, so a robot back on a task a teammate took
+    over yields it (ALLIANCE's acquiescence) rather than both finishing it."""
+    path = dwell_mission(tmp_path, work=work, time_limit=60.0, mission_id=mission_id)
+    path.write_text(path.read_text().replace("psi = 100.0", "psi = 3.0"))
+    return path
 
 
 @pytest.mark.parametrize("kind", ["hang", "freeze", "mute", "partition"])
