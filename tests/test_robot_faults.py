@@ -123,24 +123,24 @@ def assert_ledger(s: dict, rec: Recording) -> None:
         assert len(done_msgs) == 1, (task["id"], done_msgs)
 
 
-def two_tasks(tmp_path, mission_id, work=(12.0, 12.0)):
+def two_tasks(tmp_path, mission_id, work=(12.0, 12.0), speed=1000.0):
     """Two robots, two dwell tasks; psi 3 s, so a robot back on a task a teammate took
     over yields it (ALLIANCE's acquiescence) rather than both finishing it."""
-    path = dwell_mission(tmp_path, work=work, time_limit=60.0, mission_id=mission_id)
+    path = dwell_mission(tmp_path, work=work, time_limit=120.0, speed=speed, mission_id=mission_id)
     path.write_text(path.read_text().replace("psi = 100.0", "psi = 3.0"))
     return path
 
 
 @pytest.mark.parametrize("kind", ["hang", "freeze", "mute", "partition"])
 def test_a_robot_under_a_fault_is_dropped_and_taken_back(tmp_path, launch, child_env, kind):
-    mission = two_tasks(tmp_path, kind)
+    # at 5x real time, 10 s of fault are 2 wall s: longer than the 1 s ack timeout
+    mission = two_tasks(tmp_path, kind, work=(20.0, 20.0), speed=5.0)
     out = tmp_path / "run"
     run = launch(
-        mission, out, "--speed", "max", "--ack-timeout", "1", "--fault", f"r2@1:{kind}:3",
-        env=child_env,
+        mission, out, "--ack-timeout", "1", "--fault", f"r2@2:{kind}:10", env=child_env,
     )  # fmt: skip
     assert run.wait() == 0, run.output
-    assert "fault injected: " in run.output and f"(r2@1:{kind}:3)" in run.output
+    assert "fault injected: " in run.output and f"(r2@2:{kind}:10)" in run.output
     assert "fault ended: " in run.output
     s, rec = summary(out), Recording(out, kind)
     # it left the lockstep: declared failed (no ack) or lost (its session closed)
@@ -148,7 +148,7 @@ def test_a_robot_under_a_fault_is_dropped_and_taken_back(tmp_path, launch, child
     if kind != "partition":
         assert failed and "no acknowledgement of tick" in failed[0].detail["reason"]
     (span, *_) = rec.outside("r2")
-    assert 1.0 <= span[0] < 2.0 and span[1] < float("inf")  # it left, and came back
+    assert 2.0 <= span[0] < 4.0 and span[1] < float("inf")  # it left, and came back
     admit = next(a for a in rec.admits if a.robot == "r2")
     assert admit.t == pytest.approx(span[1])
     assert_ledger(s, rec)

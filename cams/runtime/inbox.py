@@ -52,22 +52,22 @@ class TeamInbox:
             self.applied[robot] = self.applied.get(robot, 0) + 1
         return [p[4] for p in due]
 
-    def resync(self, clock: Clock, handed: list[Inbound]) -> None:
-        """After a rejoin: count every message ``clock`` promises as taken in.
+    def welcome(self, clock: Clock, robots: list[str]) -> None:
+        """Teammates (back) in the lockstep at ``clock``: count from what the tick promises.
 
-        Back from an outage a robot cannot have what was sent meanwhile; from
-        this tick on it waits only for what is sent after it. ``handed`` (what
-        :meth:`due` just gave out) may hold messages of this very tick, stamped
-        with its start, which the next tick's counts include.
+        What a robot sent while it was cut off, or while this one was, cannot
+        come, so waiting for it would cost every tick the hearing timeout. Call
+        before :meth:`due`: afterwards every message of theirs the tick
+        promises counts as taken in, plus any of this very tick, stamped with its
+        start, that came early (the next tick's counts include those).
         """
-        this_tick: dict[str, int] = {}
-        for inbound in handed:
-            msg = inbound.message
-            if isinstance(msg, Activity | Progress | Obstacles) and msg.t > _start(clock) - 2e-6:
-                this_tick[msg.robot] = this_tick.get(msg.robot, 0) + 1
-        self.applied.update(
-            (m, n + this_tick.get(m, 0)) for m, n in clock.sent.items() if m != self.robot_id
-        )
+        t0 = _start(clock)
+        for m in robots:
+            if m == self.robot_id:
+                continue
+            due_now = [p[0] for p in self._pending if p[1] == m and p[0] <= t0]
+            this_tick = sum(1 for t in due_now if t > t0 - 2e-6)
+            self.applied[m] = clock.sent.get(m, 0) - len(due_now) + this_tick
 
 
 def _start(clock: Clock) -> float:

@@ -52,12 +52,13 @@ class Lockstep:
         """The admission for ``clock``, if it came."""
         return self.admit if self.admit is not None and self.admit.tick == clock.tick else None
 
-    def left(self, clock: Clock) -> list[str]:
-        """Teammates that left the lockstep with this tick (and remember who is in it)."""
+    def changes(self, clock: Clock) -> tuple[list[str], list[str]]:
+        """Teammates that left and that came back with this tick (and remember who is in)."""
         now = set(clock.sent) - {self.robot_id}
         gone = sorted(self.members - now)
+        back = sorted(now - self.members) if self.last_tick else []
         self.members = now
-        return gone
+        return gone, back
 
     def say_rejoining(self, force: bool = False) -> bool:
         """Whether to send a ``rejoining`` event now (at most every REJOIN_EVERY s)."""

@@ -10,8 +10,8 @@ the kind; the node acts on it in its own loop (:meth:`FaultSwitch.take`):
 * ``partition``: the node closes its zenoh session, blocks, then opens a new one.
 
 Zenoh's threads are started with these signals blocked (:meth:`FaultSwitch.shielded`),
-so they always reach the main thread and a blocked node can wait for the end
-with ``sigwait`` without a race.
+so the signals reach the main thread, where a blocked node waits for the end
+with ``sigtimedwait``.
 """
 
 from __future__ import annotations
@@ -64,9 +64,12 @@ class FaultSwitch:
         sig = SIGNALS[kind]
         signal.pthread_sigmask(signal.SIG_BLOCK, {sig})
         try:
-            if kind in self._queue:  # it ended already
+            # taken here, or (sent to a thread started before the shield, e.g. a
+            # BLAS worker) handled and queued by the handler once this returns
+            while kind not in self._queue and signal.sigtimedwait({sig}, 0.5) is None:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {sig})  # let the handler run
+                signal.pthread_sigmask(signal.SIG_BLOCK, {sig})
+            if kind in self._queue:
                 self._queue.remove(kind)
-                return
-            signal.sigwait({sig})
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {sig})

@@ -70,8 +70,10 @@ class RobotProcess(RobotNode):
         if not self.lockstep.member(clock):
             self.say_rejoining()
             return
-        for gone in self.lockstep.left(clock):
-            self.alliance.lost(gone, clock.t - clock.dt)
+        gone, back = self.lockstep.changes(clock)
+        for robot in gone:
+            self.alliance.lost(robot, clock.t - clock.dt)
+        self.inbox.welcome(clock, back)
         if self.lockstep.returning(clock):
             if not self._rejoin(clock):
                 return
@@ -103,10 +105,9 @@ class RobotProcess(RobotNode):
             resume(self.body, s)
             self.replans, self.takeovers, self.team_sent = s.replans, s.takeovers, s.team_sent
             self.emit("resumed", tick=s.tick, pose=s.pose, distance=s.distance, energy=s.energy)
-        handed = self.inbox.due(clock)
-        for inbound in handed:
+        self.inbox.welcome(clock, list(clock.sent))
+        for inbound in self.inbox.due(clock):
             self._take_in(inbound)
-        self.inbox.resync(clock, handed)
         return True
 
     def _obey_faults(self) -> None:
