@@ -52,3 +52,20 @@ def test_the_grammar_lists_every_kind():
 def test_malformed_kill_shorthand(text):
     with pytest.raises(ValueError, match="--kill expects ROBOT@SECONDS"):
         parse_kill(text)
+
+
+def test_the_new_kinds_take_a_duration():
+    for kind in ("hang", "freeze", "mute", "partition"):
+        assert parse_fault(f"r2@1.5:{kind}:3") == Fault("r2", 1.5, kind, 3.0)
+        with pytest.raises(ValueError, match="DURATION"):
+            parse_fault(f"r2@1:{kind}")
+
+
+@pytest.mark.parametrize("text", ["0", "-1", "nan", "inf", "x", ""])
+def test_lockstep_seconds_must_be_positive_and_finite(text):
+    import argparse
+
+    from cams.cli.mission import seconds
+
+    with pytest.raises(argparse.ArgumentTypeError, match="expected seconds > 0"):
+        seconds(text)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -121,13 +122,24 @@ def add_control(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_control)
 
 
+def seconds(text: str) -> float:
+    """A finite number of wall seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, found {text!r}")
+    return value
+
+
 def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
     """``--ack-timeout`` and ``--rejoin-grace`` (``cams run`` passes them on to control)."""
     from cams.runtime.mission_control import REJOIN_GRACE
 
     p.add_argument(
         "--ack-timeout",
-        type=float,
+        type=seconds,
         default=10.0 if defaults else None,
         metavar="S",
         help="wall seconds a robot may take to acknowledge a tick before it is "
@@ -135,7 +147,7 @@ def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
     )
     p.add_argument(
         "--rejoin-grace",
-        type=float,
+        type=seconds,
         default=REJOIN_GRACE if defaults else None,
         metavar="S",
         help="wall seconds to wait for a robot to come back once none is left "
