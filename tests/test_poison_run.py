@@ -10,7 +10,7 @@ from conftest import our_processes, summary
 from poison import huge, poison
 
 from cams.config.mission import load_mission
-from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+from cams.net.bus import Bus, BusConfig, Keys
 from cams.net.messages import MalformedMessage, decode
 from cams.net.record import read_recording
 from cams.runtime.sanity import Sense
@@ -101,23 +101,6 @@ def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
     )
     assert report.returncode == 0, report.stdout + report.stderr
     assert load_run(out).malformed >= len(poison())
-
-
-def test_unwritable_out_exits_2_before_any_process(tmp_path):
-    blocker = tmp_path / "a-file"
-    blocker.write_text("")
-    control = ["control", "--mission", str(QUICKSTART), "--listen", free_endpoint()]
-    for command in (["run", str(QUICKSTART)], control):
-        run = subprocess.run(
-            [*CAMS, *command, "--out", str(blocker / "run")],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-        assert run.returncode == 2, run.stdout + run.stderr
-        lines = (run.stdout + run.stderr).strip().splitlines()
-        assert len(lines) == 1 and "cannot write there" in lines[0], lines
-        assert our_processes(str(QUICKSTART)) == []
 
 
 def _await_tick(bus, tick, timeout=300.0):

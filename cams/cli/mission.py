@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -20,12 +21,12 @@ from cams.cli.common import (
     setup_logging,
     speed,
     speed_options,
-    unwritable,
     zenoh_config_option,
 )
 from cams.cli.foxglove import foxglove_option, spawn_viewer, start_live, stop_viewer
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
+from cams.net.record import unwritable
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
 from cams.team.learning import Performance
 from cams.team.offline import phi_warnings
@@ -105,6 +106,7 @@ def cmd_control(args: argparse.Namespace) -> int:
             speed=args.speed,
             ack_timeout=args.ack_timeout,
             join_timeout=args.join_timeout,
+            rejoin_grace=args.rejoin_grace,
         )
     except BusRefused as exc:
         print(f"cams control: {exc}", file=sys.stderr, flush=True)
@@ -129,13 +131,7 @@ def add_control(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--out", type=Path, metavar="DIR", help="run directory (recording, summary)")
-    p.add_argument(
-        "--ack-timeout",
-        type=float,
-        default=10.0,
-        metavar="S",
-        help="wall seconds to wait for a robot's tick acknowledgement (10)",
-    )
+    lockstep_options(p)
     p.add_argument(
         "--join-timeout",
         type=float,
@@ -149,9 +145,42 @@ def add_control(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_control)
 
 
+def seconds(text: str) -> float:
+    """A finite number of wall seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, found {text!r}")
+    return value
+
+
+def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
+    """``--ack-timeout`` and ``--rejoin-grace`` (``cams run`` passes them on to control)."""
+    from cams.runtime.mission_control import REJOIN_GRACE
+
+    p.add_argument(
+        "--ack-timeout",
+        type=seconds,
+        default=10.0 if defaults else None,
+        metavar="S",
+        help="wall seconds a robot may take to acknowledge a tick before it is "
+        "declared failed and leaves the lockstep (10)",
+    )
+    p.add_argument(
+        "--rejoin-grace",
+        type=seconds,
+        default=REJOIN_GRACE if defaults else None,
+        metavar="S",
+        help="wall seconds to wait for a robot to come back once none is left "
+        f"before the mission fails ({REJOIN_GRACE:g})",
+    )
+
+
 def cmd_robot(args: argparse.Namespace) -> int:
     """Run one robot node until mission control ends the mission."""
-    from cams.runtime import robot_node
+    from cams.runtime import robot_process
 
     mission = load(args.mission)
     if mission is None:
@@ -169,7 +198,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     setup_logging()
     try:
-        return EXIT_OK if robot_node.main(mission, args.id, config, performance) else EXIT_FAILED
+        return EXIT_OK if robot_process.main(mission, args.id, config, performance) else EXIT_FAILED
     except BusRefused as exc:
         print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
         return EXIT_FAILED
@@ -218,6 +247,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if (why := unwritable(run_dir)) is not None:
         print(f"cams run: {why}", file=sys.stderr)
         return EXIT_INVALID
+    passed = [
+        f"--{name.replace('_', '-')}={value:g}"
+        for name in ("ack_timeout", "rejoin_grace")
+        if (value := getattr(args, name)) is not None
+    ]
     throwaway = args.secure == ""  # --secure without a directory
     secure = None if throwaway else security_dir(args, mission)
     try:
@@ -243,6 +277,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             throwaway=throwaway,
             zenoh_config=args.zenoh_config,
             learn=args.learn,
+            control_args=passed,
         )
     finally:
         if live is not None:
@@ -285,6 +320,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--quiet", action="store_true", help="no live progress view while it runs")
+    lockstep_options(p, defaults=False)
     p.add_argument(
         "--secure",
         nargs="?",

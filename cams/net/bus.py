@@ -81,6 +81,10 @@ class Keys:
         """``robot/<id>/event``: obstacle_seen, stop_inserted, replanned, startup, takeover."""
         return f"{self.prefix}/robot/{robot}/event"
 
+    def admit(self, robot: str = "*") -> str:
+        """``robot/<id>/admit``: control takes the robot back, with its last known state."""
+        return f"{self.prefix}/robot/{robot}/admit"
+
     def progress(self, robot: str = "*", task: str = "*") -> str:
         """``robot/<id>/progress/<task-id>``: progress 0..1 of a task, from its holder.
 

@@ -56,6 +56,21 @@ class TeamInbox:
             self.applied[robot] = self.applied.get(robot, 0) + 1
         return [p[4] for p in due]
 
+    def welcome(self, clock: Clock, robots: list[str]) -> None:
+        """Teammates (back) in the lockstep at ``clock``: count from what the tick promises.
+
+        What a robot sent while it was cut off, or while this one was, cannot
+        come, so waiting for it would cost every tick the hearing timeout. Call
+        before :meth:`due`: afterwards every message of theirs the tick promises
+        counts as taken in, the held ones that :meth:`due` hands out included
+        (each was sent in an earlier tick, so the tick's counts include it).
+        """
+        for m in robots:
+            if m == self.robot_id:
+                continue
+            held = sum(1 for p in self._pending if p[1] == m and _before(p, clock))
+            self.applied[m] = clock.sent.get(m, 0) - held
+
 
 def _before(held: tuple[float, str, str, int, Inbound], clock: Clock) -> bool:
     """Whether a held message was sent in a tick before ``clock``'s (see the module docstring).

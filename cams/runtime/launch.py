@@ -7,7 +7,9 @@ the robots to end), then each robot, escalating from waiting to SIGTERM to
 SIGKILL. Control listens on a free loopback port and the robots connect to it.
 The launcher opens its own zenoh session, after spawning, only to inject faults
 (``--fault ROBOT@SECONDS:KIND[:ARG]``, :mod:`cams.runtime.faults`, strikes when the
-simulated clock reaches it).
+simulated clock reaches it) and to show progress. Each kind is carried out by
+the signals in :data:`STRIKES`: one when it strikes, one when its DURATION is
+over (robot-side kinds by :mod:`cams.runtime.robot_faults`).
 """
 
 from __future__ import annotations
@@ -16,11 +18,12 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any, Protocol
 
@@ -31,9 +34,17 @@ from cams.net.messages import Clock, Control, Event, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
 from cams.runtime.faults import Fault
 from cams.runtime.live import LiveView
+from cams.runtime.robot_faults import SIGNALS
 from cams.team.learning import Performance
 
 GRACE = 10.0  # wall seconds a process gets to end by itself before SIGTERM, then SIGKILL
+
+#: fault kind -> (signal when it strikes, signal when its DURATION is over, or None)
+STRIKES: dict[str, tuple[int, int | None]] = {
+    "kill": (signal.SIGKILL, None),
+    "hang": (signal.SIGSTOP, signal.SIGCONT),
+    **{kind: (sig, sig) for kind, sig in SIGNALS.items()},  # freeze, mute, partition
+}
 
 
 class Watcher(Protocol):
@@ -117,6 +128,7 @@ def run(
     throwaway: bool = False,
     zenoh_config: Path | None = None,
     learn: Path | None = None,
+    control_args: Sequence[str] = (),
 ) -> str:
     """Run ``mission`` with one process per robot and print the summary.
 
@@ -129,6 +141,7 @@ def run(
     ``zenoh_config`` is every process's base zenoh configuration.
     With ``learn`` (a learning file, :mod:`cams.team.learning`) the robots start
     from its experience and the run's performance samples are added to it.
+    ``control_args`` are passed on to ``cams control`` (e.g. ``--ack-timeout``).
     """
     for f in faults:
         mission.robot(f.robot)  # KeyError names an unknown robot before anything starts
@@ -166,6 +179,7 @@ def run(
                 str(run_dir),
                 *speed_args,
                 *common,
+                *control_args,
             ],
             env,
         )
@@ -184,6 +198,7 @@ def run(
             flush=True,
         )
         pending = sorted(faults, key=lambda f: f.at)
+        ending: list[tuple[float, Fault]] = []  # faults struck, with when they end
         view = None if quiet else LiveView(mission)
         views: list[Watcher] = ([] if view is None else [view]) + list(watchers)
         if pending or views:
@@ -204,7 +219,9 @@ def run(
         control = team.procs["control"]
         reported: set[str] = set()
         while control.poll() is None:
-            team.report_exits(reported, killed={f.robot for f in faults if f not in pending})
+            team.report_exits(
+                reported, killed={f.robot for f in faults if f not in pending and f.kind == "kill"}
+            )
             if interrupted:
                 team.stop("control", signal.SIGINT)
                 break
@@ -217,19 +234,29 @@ def run(
                 v.feed(got)
                 v.refresh()
             if got is not None and isinstance(got.message, Clock):
-                while pending and got.message.t >= pending[0].at:
+                now = got.message.t
+                notes = []
+                while pending and now >= pending[0].at:
                     fault = pending.pop(0)
-                    done = inject(team, fault, bus)
-                    note = f"cams run: fault injected: {done} at t={got.message.t:.2f} s"
+                    notes.append(f"fault injected: {inject(team, fault, bus)} at t={now:.2f} s")
+                    if STRIKES.get(fault.kind, (0, None))[1] is not None:
+                        ending.append((now + (fault.arg or 0.0), fault))
+                for end in [e for e in ending if now >= e[0] - 1e-9]:
+                    ending.remove(end)
+                    done = inject(team, end[1], bus, end=True)
+                    notes.append(f"fault ended: {done} at t={now:.2f} s")
+                for note in notes:
                     if view is not None:
-                        view.say(note)  # above the live view, not into it
+                        view.say(f"cams run: {note}")  # above the live view, not into it
                     else:
-                        print(note, flush=True)
-                if not pending and not views:
+                        print(f"cams run: {note}", flush=True)
+                if not pending and not ending and not views:
                     bus.close()
                     bus = None
         for v in views:
             v.close()
+        for _, fault in ending:  # let a robot still under a fault end by itself
+            inject(team, fault, bus, end=True)
         for r in mission.robots:  # robots end by themselves on control/end
             team.stop(r.id)
         wall = time.monotonic() - wall0
@@ -248,31 +275,30 @@ def run(
     return "succeeded" if code == 0 else "failed"
 
 
-def _kill(team: Team, fault: Fault, bus: Bus) -> str:
-    team.procs[fault.robot].send_signal(signal.SIGKILL)
-    return f"SIGKILL to {fault.robot}"
+#: Kinds the robot node carries out itself (its wheels), told on ``control/fault``.
+TOLD = ("stall", "slow")
 
 
-def _tell_robot(team: Team, fault: Fault, bus: Bus) -> str:
-    """The node carries out wheel faults itself: ``control/fault`` names robot and kind."""
-    bus.put(bus.keys.control("fault"), Control(sender="launcher", t=fault.at, reason=str(fault)))
-    return f"{fault} told to {fault.robot}"
+def inject(team: Team, fault: Fault, bus: Bus | None, *, end: bool = False) -> str:
+    """Strike (or, with ``end``, end) one fault on its robot; what was done, for the console.
 
-
-#: How each kind of :data:`cams.runtime.faults.KINDS` is carried out.
-CARRY_OUT: dict[str, Callable[[Team, Fault, Bus], str]] = {
-    "kill": _kill,
-    "stall": _tell_robot,
-    "slow": _tell_robot,
-}
-
-
-def inject(team: Team, fault: Fault, bus: Bus) -> str:
-    """Carry out one fault on its robot; returns what was done, for the console."""
-    carry_out = CARRY_OUT.get(fault.kind)
-    if carry_out is None:
-        raise AssertionError(f"fault kind {fault.kind!r} is in KINDS but not carried out")
-    return carry_out(team, fault, bus)
+    Process faults are the signals of :data:`STRIKES`; the wheel faults of
+    :data:`TOLD` go to the node as a ``control/fault`` message naming robot and kind.
+    """
+    if fault.kind in TOLD:
+        assert bus is not None, "wheel faults travel on the bus"
+        bus.put(
+            bus.keys.control("fault"), Control(sender="launcher", t=fault.at, reason=str(fault))
+        )
+        return f"{fault} told to {fault.robot}"
+    sig = STRIKES[fault.kind][1 if end else 0]
+    assert sig is not None, f"fault kind {fault.kind!r} has no end"
+    with contextlib.suppress(ProcessLookupError):
+        team.procs[fault.robot].send_signal(sig)
+    name = (
+        f"SIGRTMIN+{sig - signal.SIGRTMIN}" if sig >= signal.SIGRTMIN else signal.Signals(sig).name
+    )
+    return f"{name} to {fault.robot} ({fault})"
 
 
 def learned(run_dir: Path, mission: Mission, path: Path) -> str:
@@ -300,10 +326,15 @@ def learned(run_dir: Path, mission: Mission, path: Path) -> str:
 def report(run_dir: Path, wall: float) -> str:
     """The readable summary of a finished run (or why there is none)."""
     path = run_dir / SUMMARY
+    try:
+        meta = read_meta(run_dir)
+    except (OSError, ValueError):
+        meta = {}
+    truncated = meta.get("truncated") or _full_disk(run_dir)
     if not path.is_file():
-        return f"cams run: no summary was written; see the logs in {run_dir / 'logs'}"
+        why = f" (the recording is truncated: {truncated})" if truncated else ""
+        return f"cams run: no summary was written{why}; see the logs in {run_dir / 'logs'}"
     s = json.loads(path.read_text())
-    meta = read_meta(run_dir)
     rate = s["sim_time"] / wall if wall > 0 else math.inf
     lines = [
         f"mission {s['mission']}: {s['result']} at t={s['sim_time']:.1f} s simulated "
@@ -342,5 +373,16 @@ def report(run_dir: Path, wall: float) -> str:
         f"{m['dropped_malformed']} malformed dropped, "
         f"{m.get('dropped_unauthorized', 0)} unauthorized dropped"
     )
+    if truncated:
+        lines.append(f"  recording: TRUNCATED: {truncated}")
     lines.append(f"  run directory: {run_dir}")
     return "\n".join(lines)
+
+
+def _full_disk(run_dir: Path) -> str | None:
+    """Why the run directory's disk cannot take more (None if it still has room)."""
+    try:
+        free = shutil.disk_usage(run_dir).free
+    except OSError:
+        return None
+    return f"no space left on the disk of {run_dir} ({free} bytes free)" if free < 65536 else None

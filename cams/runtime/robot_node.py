@@ -23,7 +23,8 @@ one input taken as it comes: it is a fault, not part of the plan. So that a
 merely slow first tick is not taken for a hung robot (control's ack timeout, a
 fault too), the node loads PP's compiled search before it joins.
 
-The node is the production :class:`cams.behavior.RobotHandle`.
+The node is the production :class:`cams.behavior.RobotHandle`; the loop that
+serves it as a process is :mod:`cams.runtime.robot_process`.
 """
 
 from __future__ import annotations
@@ -40,14 +41,24 @@ from cams.config.registry import load_behavior
 from cams.config.robot_model import RobotModel
 from cams.motion.navigation import Navigator
 from cams.motion.segments import COLUMNS
-from cams.net.bus import CONTROL_ID, Bus, BusConfig, Inbound, Keys
-from cams.net.messages import Activity, Clock, Event, Obstacles, Plan, Progress, State, plain
-from cams.net.senders import SenderCheck
-from cams.planning import warm_up
+from cams.net.bus import CONTROL_ID, Bus, Inbound, Keys
+from cams.net.messages import (
+    Activity,
+    Admit,
+    Clock,
+    Event,
+    Message,
+    Obstacles,
+    Plan,
+    Progress,
+    State,
+    plain,
+)
 from cams.runtime.estimates import TeamEstimator
 from cams.runtime.faults import wheel_scale
 from cams.runtime.inbox import TeamInbox
 from cams.runtime.ledger import Holders
+from cams.runtime.rejoin import Lockstep
 from cams.runtime.sanity import Sense
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, Status, StepResult
@@ -58,9 +69,6 @@ from cams.world.site import Clearance, SiteMaps, site_maps
 from cams.world.terrain import CellLookup, terrain_from_mission
 
 log = logging.getLogger("cams.robot")
-
-JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear
-HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by a tick
 
 
 class RobotNode:
@@ -119,8 +127,10 @@ class RobotNode:
         self.inbox = TeamInbox(robot_id)
         self.holders = Holders(mission)  # a teammate's progress counts only from the holder
         self._finished: list[tuple[str, float]] = []  # ended tasks: progress after the activity
-        self.last_tick = 0  # the last clock tick taken: the first must be tick 1
         self.sense = Sense(mission, terrain.shape)
+        self.lockstep = Lockstep(robot_id)
+        self.muted = False  # the mute fault: publish nothing
+        self.control_lost: float | None = None  # wall time control's token went away
 
     # -- RobotHandle -------------------------------------------------------------------
     @property
@@ -192,7 +202,9 @@ class RobotNode:
 
     def sensible(self, inbound: Inbound) -> bool:
         """Whether a decoded message makes sense here; nonsense is dropped and counted."""
-        why = self.sense.nonsense(inbound, self.last_tick)
+        last = self.lockstep.last_tick  # a tick may jump ahead only to re-admit (the lockstep)
+        tick = inbound.message.tick if isinstance(inbound.message, Clock) else last + 1
+        why = self.sense.nonsense(inbound, last if tick <= last else None)
         if why is not None:
             self.bus.drop(inbound.key, why)
         return why is None
@@ -203,7 +215,10 @@ class RobotNode:
             if inbound.ident == CONTROL_ID:
                 self.control_seen = self.control_seen or bool(inbound.alive)
                 if not inbound.alive and self.control_seen:
-                    self.ended = "mission control is gone"
+                    self.control_lost = time.monotonic()  # the process ends after a grace
+                elif inbound.alive and self.control_lost is not None:
+                    self.control_lost = None  # the link healed: ask to be taken back
+                    self.say_rejoining(force=True)
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
         elif isinstance(msg, Activity) and msg.robot != self._id:
@@ -229,6 +244,8 @@ class RobotNode:
             self.estimates.saw(msg)
         elif isinstance(msg, Obstacles) and msg.robot != self._id:
             self._learn(msg.cells)
+        elif isinstance(msg, Admit):
+            self.lockstep.take(msg)
         elif inbound.kind == "control" and inbound.ident in ("end", "abort"):
             self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
         elif inbound.kind == "control" and inbound.ident == "fault":  # cams run --fault
@@ -237,7 +254,6 @@ class RobotNode:
     # -- one quantum -------------------------------------------------------------------
     def tick(self, clock: Clock) -> None:
         """Advance from ``clock.t - clock.dt`` to ``clock.t`` and publish; then acknowledge."""
-        self.last_tick = clock.tick
         t0 = clock.t - clock.dt
         self._time = t0
         self._pose = self.body.measured_pose()
@@ -385,17 +401,30 @@ class RobotNode:
             ),
         )
 
+    def _put(self, key: str, message: Message) -> None:
+        """Publish, unless the mute fault is on."""
+        if not self.muted:
+            self.bus.put(key, message)
+
     def _team_put(self, key: str, message: Activity | Progress | Obstacles) -> None:
         """Publish a message teammates listen to, and count it (see :class:`Clock`)."""
-        self.bus.put(key, message)
-        self.team_sent += 1
+        if not self.muted:
+            self.bus.put(key, message)
+            self.team_sent += 1
+
+    def say_rejoining(self, force: bool = False) -> None:
+        """Ask mission control to take this robot back into the lockstep."""
+        if self.lockstep.say_rejoining(force):
+            detail = {"tick": self.lockstep.last_tick}
+            ev = Event(robot=self._id, t=self._time, event="rejoining", task=None, detail=detail)
+            self._put(self.keys.event(self._id), ev)
 
     def _publish(self, clock: Clock) -> None:
         k, c = self.keys, self.bus.counters
         plan = self._navigator.trajectory
         if plan is not None and plan is not self._last_plan:
             self._last_plan = plan
-            self.bus.put(
+            self._put(
                 k.plan(self._id),
                 Plan(
                     robot=self._id,
@@ -408,7 +437,7 @@ class RobotNode:
                 ),
             )
         for ev in self._events:
-            self.bus.put(k.event(self._id), ev)
+            self._put(k.event(self._id), ev)
         self._events.clear()
         decided = clock.t - clock.dt  # the activity is as of this tick's ALLIANCE update,
         if self.alliance.due_broadcast(decided):  # so claims made at one instant tie exactly
@@ -433,7 +462,7 @@ class RobotNode:
         self._finished.clear()
         x, y, th = self.body.pose
         wl, wr = self._wheels
-        self.bus.put(
+        self._put(
             k.state(self._id),
             State(  # last of the tick: acknowledges it
                 robot=self._id,
@@ -456,63 +485,3 @@ class RobotNode:
                 refused=c.dropped_unauthorized,
             ),
         )
-
-    # -- the loop ----------------------------------------------------------------------
-    def run(self) -> str:
-        """Serve ticks until mission control ends the mission; the reason it ended."""
-        b, k = self.bus, self.keys
-        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles(), k.state()):
-            b.subscribe(key)
-        b.watch_liveliness(k.alive())
-        warm_up()  # before joining: covered by the join timeout, not a tick's
-        b.token(k.alive(self._id))
-        joined = time.monotonic()
-        while self.ended is None:
-            got = b.poll(1.0)
-            if got is None:
-                if not self.control_seen and time.monotonic() - joined > JOIN_TIMEOUT:
-                    return f"no mission control within {JOIN_TIMEOUT:g} s"
-                continue
-            if not isinstance(got.message, Clock):
-                self.handle(got)
-            elif self.sensible(got):
-                self._hear_all(got.message)
-                self.tick(got.message)
-        return self.ended
-
-    def _hear_all(self, clock: Clock) -> None:
-        """Take in every teammate message sent before this tick, all that the tick promises.
-
-        Wait (up to HEAR_TIMEOUT) until the inbox holds every message ``clock.sent``
-        promises, then take them in in the inbox's fixed order.
-        """
-        deadline = time.monotonic() + HEAR_TIMEOUT
-        while (late := self.inbox.missing(clock)) and self.ended is None:
-            left = deadline - time.monotonic()
-            got = self.bus.poll(left) if left > 0 else None
-            if got is None:
-                log.warning(
-                    "tick %d: messages from %s still missing after %g s; going on",
-                    clock.tick,
-                    ", ".join(late),
-                    HEAR_TIMEOUT,
-                )
-                break
-            if isinstance(got.message, Clock):  # cannot come before our acknowledgement
-                if self.sensible(got):
-                    log.warning("tick %d came while tick %d waits", got.message.tick, clock.tick)
-                continue
-            self.handle(got)
-        for inbound in self.inbox.due(clock):
-            self._take_in(inbound)
-
-
-def main(
-    mission: Mission, robot_id: str, config: BusConfig, performance: Performance | None = None
-) -> bool:
-    """``cams robot``: run one node until the mission ends; whether control ended it."""
-    with Bus(Keys(mission.id), config, SenderCheck(r.id for r in mission.robots)) as bus:
-        node = RobotNode(mission, robot_id, bus, performance)
-        reason = node.run()
-    print(f"cams robot {robot_id}: {reason}", flush=True)
-    return reason.startswith("control/end")
