@@ -20,8 +20,9 @@ class PathPlanner(Behavior):
     name: ClassVar[str] = "path_planner"
     requires: ClassVar[tuple[str, ...]] = ("goal",)
 
-    failed: bool = False  # set once the goal proved unreachable; ALLIANCE then lets go
+    failed: bool = False  # set once the goal proved unreachable or missed; ALLIANCE then lets go
     _goal: tuple[float, ...] | None = None
+    _reported: object = None  # the navigator's last Arrival already emitted
 
     def applicable(self, task: TaskSpec) -> bool:
         """Not done, dependencies done, and not found unreachable by this robot."""
@@ -57,9 +58,25 @@ class PathPlanner(Behavior):
         robot = self.robot
         if robot.navigator.arrived(robot.time, robot.pose):
             robot.drive(0.0, 0.0)
+            self._report()
             return True
         robot.drive(*robot.navigator.step(robot.time, robot.pose, dt))
+        self._report()
         return False
+
+    def _report(self) -> None:
+        """Emit PP's goal-checker outcome once per leg: ``arrived`` or ``missed`` and residual.
+
+        A missed goal (an obstacle took it, or corrections ran out) fails the task.
+        """
+        arrival = getattr(self.robot.navigator, "arrival", None)
+        if arrival is None or arrival is self._reported:
+            return
+        self._reported = arrival
+        kind, fields = arrival.event()
+        self.robot.emit(kind, task=self.task.id, **fields)
+        if kind == "missed":
+            self.failed = True
 
     def leg_share(self) -> float:
         """Share (0..1) of the current leg's planned time that has passed."""
@@ -78,6 +95,8 @@ class PathPlanner(Behavior):
         if self.travel(dt):
             self.progress = 1.0
             return StepResult(Status.SUCCESS, 1.0)
+        if self.failed:  # missed
+            return self.failure()
         share = min(0.99, self.leg_share())
         self.progress = max(self.progress, self._resumed_at + (1.0 - self._resumed_at) * share)
         return StepResult(Status.RUNNING, self.progress)

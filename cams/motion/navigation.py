@@ -80,6 +80,7 @@ class Navigator:
         self.goal: tuple[float, ...] | None = None
         self.arrival: Arrival | None = None  # the goal checker's outcome (cams.motion.arrival)
         self._attempts = 0
+        self._unreachable: str | None = None  # why the last replan found no way to the goal
         self.set_site(site)
 
     def set_site(self, site: SiteMaps) -> None:
@@ -134,7 +135,7 @@ class Navigator:
         except NoPath as exc:
             raise in_metres(exc, start[:2], goal[:2]) from None
         self.goal = tuple(goal)
-        self.arrival, self._attempts = None, 0
+        self.arrival, self._attempts, self._unreachable = None, 0, None
         self.trajectory = self._follow(path, start, t, old.rest_until(t) if joined else None)
         return self.trajectory
 
@@ -240,8 +241,7 @@ class Navigator:
         try:
             path = self._planner(rest_cell, goal_cell).plan()
         except NoPath as exc:
-            why = str(in_metres(exc, rest[:2], self.goal[:2]))
-            self.arrival = Arrival("missed", t, *residual(self.goal, rest), self._attempts, why)
+            why = self._unreachable = str(in_metres(exc, rest[:2], self.goal[:2]))
             return ReplanResult(**result, seconds=prep + time.perf_counter() - tic, unreachable=why)
         seconds = prep + time.perf_counter() - tic
         self.trajectory = self._follow(
@@ -327,11 +327,17 @@ class Navigator:
         """Whether the reference has reached its final rest and ``pose`` is within tolerance.
 
         The tolerance is the robot file's ``[tracking] goal_tolerance``; heading
-        counts only if the goal gave one (x, y, θ).
+        counts only if the goal gave one (x, y, θ). Once the goal checker has
+        decided (``arrival``), that decision stands; a first yes here decides it.
         """
         if self.trajectory is None or self.goal is None or t < self.trajectory.t_end:
             return False
-        return within(self.model.tracking.goal_tolerance, self.goal, pose)
+        if self.arrival is not None:
+            return self.arrival.status == "arrived"
+        if not within(self.model.tracking.goal_tolerance, self.goal, pose):
+            return False
+        self.arrival = Arrival("arrived", t, *residual(self.goal, pose), self._attempts)
+        return True
 
     def _check_goal(self, t: float, pose: Pose) -> None:
         """The goal checker: decide ``arrived``, correct from ``pose``, or decide ``missed``.
@@ -344,8 +350,12 @@ class Navigator:
         traj, goal = self.trajectory, self.goal
         if traj is None or goal is None or self.arrival is not None or t < traj.t_end:
             return
-        if math.dist(traj.end_pose[:2], goal[:2]) > 1e-9:
-            return  # a stop (stop(), or a replan that found no way) is no arrival
+        if math.dist(traj.end_pose[:2], goal[:2]) > 1e-9:  # a stop is no arrival
+            if self._unreachable is not None:  # a replan found no way: missed, now at rest
+                self.arrival = Arrival(
+                    "missed", t, *residual(goal, pose), self._attempts, self._unreachable
+                )
+            return
         distance, heading = residual(goal, pose)
         if within(self.model.tracking.goal_tolerance, goal, pose):
             self.arrival = Arrival("arrived", t, distance, heading, self._attempts)
