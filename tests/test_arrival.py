@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from cams.cli import EXIT_INVALID, EXIT_MISSED, EXIT_OK, main
@@ -93,7 +93,7 @@ def drive_until_decided(nav, body, site, drop_at=None):
 
 
 @settings(
-    max_examples=16,
+    max_examples=20,
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.function_scoped_fixture],
@@ -103,20 +103,25 @@ def drive_until_decided(nav, body, site, drop_at=None):
     length=st.floats(3.0, 20.0),
     bend=st.sampled_from([0.0]) | st.floats(0.25, 0.6) | st.floats(-0.6, -0.25),
     heading=st.none() | st.floats(-math.pi, math.pi),
-    error=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)).filter(
-        lambda e: math.hypot(e[0], e[1]) <= 1.0
-    ),
-    drop=st.none() | st.floats(0.5, 1.2),
+    offset=st.floats(0.0, 1.0),
+    bearing=st.floats(-math.pi, math.pi),
+    turn=st.floats(-1.0, 1.0),
+    drop=st.sampled_from([None, None, None, 0.7, 1.1]),  # share of the trajectory's time
     seed=st.integers(0, 2**16),
 )
+@example("atrv-mini", 5.0, 0.0, None, 1.0, -math.pi / 4, 1.0, None, 1)  # the 5 m case
+@example("atrv-mini", 3.0, 0.5, 1.5, 1.0, math.pi / 2, -1.0, None, 2)
+@example("hauler", 4.0, -0.4, -2.0, 1.0, math.pi, 1.0, None, 3)
+@example("hauler", 6.0, 0.0, 0.0, 1.0, 0.3, -1.0, 1.1, 4)  # the goal taken after the end
 def test_pp_arrives_within_tolerance_from_any_initial_error_or_says_missed(
-    mission, model_name, length, bend, heading, error, drop, seed
+    mission, model_name, length, bend, heading, offset, bearing, turn, drop, seed
 ):
     model = mission.model_of(model_name)
     site = site_maps(mission, model, include_hidden=False)
     nav = Navigator(model, site, mission.file.planner)
     goal = goal_of(length, bend, heading)
     traj = nav.go_to(START, goal, 0.0)
+    error = (offset * math.cos(bearing), offset * math.sin(bearing), turn)
     body = Body(model, tuple(s + e for s, e in zip(START, error, strict=True)), seed=seed)
     drop_at = None if drop is None else drop * traj.t_end
     t = drive_until_decided(nav, body, site, drop_at)
