@@ -58,7 +58,7 @@ def node(tmp_path):
     bus.close()
 
 
-def test_hidden_obstacle_stops_replans_and_goes_around(node):
+def test_hidden_obstacle_is_replanned_on_the_move_and_gone_around(node):
     robot, sent = node
     tick = 0
     while "cross" not in robot.done and tick < 2000:
@@ -66,11 +66,12 @@ def test_hidden_obstacle_stops_replans_and_goes_around(node):
         robot.tick(Clock(tick=tick, t=round(tick * 0.1, 9), dt=0.1, sent={}))
     assert "cross" in robot.done, "the robot never reached its goal"
     kinds = [m.event for m in sent if isinstance(m, Event)]
-    assert kinds.index("obstacle_seen") < kinds.index("stop_inserted") < kinds.index("replanned")
-    assert kinds.index("replanned") < kinds.index("startup")
-    assert robot.replans >= 1
+    assert kinds.index("obstacle_seen") < kinds.index("replanned") < kinds.index("arrived")
+    replans = [m for m in sent if isinstance(m, Event) and m.event == "replanned"]
+    assert replans[0].detail["on_the_move"] and "stop_inserted" not in kinds  # seen from afar
+    assert robot.replans == len(replans) >= 1
     assert any(isinstance(m, Obstacles) and m.cells for m in sent)  # shared with the team
-    assert sum(isinstance(m, Plan) for m in sent) >= 3  # first plan, stop, revised plan
+    assert sum(isinstance(m, Plan) for m in sent) >= 2  # first plan, revised plan
     states = [m for m in sent if isinstance(m, State)]
     assert [s.tick for s in states] == list(range(1, tick + 1))  # one state per tick
     assert min(s.clearance for s in states) > 0.0  # never inside the rock (true map)
