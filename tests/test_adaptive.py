@@ -256,9 +256,9 @@ def test_stall_and_slow_fault_kinds():
 
 def test_every_fault_kind_is_carried_out():
     from cams.runtime.faults import KINDS
-    from cams.runtime.launch import CARRY_OUT
+    from cams.runtime.launch import STRIKES, TOLD
 
-    assert set(KINDS) <= set(CARRY_OUT)
+    assert set(KINDS) == set(STRIKES) | set(TOLD) and not set(STRIKES) & set(TOLD)
 
 
 def state(robot, t, task):

@@ -149,11 +149,9 @@ def known_plugins():
     time, and it is not what these tests are about."""
     import cams.config.mission as mission_module
 
-    installed = mission_module.installed_behaviors()
-    classes = {name: mission_module.load_behavior(name) for name in installed}
+    classes = mission_module.behavior_classes()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(mission_module, "installed_behaviors", lambda: installed)
-        mp.setattr(mission_module, "load_behavior", classes.__getitem__)
+        mp.setattr(mission_module, "behavior_classes", lambda: classes)
         yield
 
 
