@@ -42,7 +42,7 @@ def state(robot: str = "ghost", **over) -> dict:
         robot=robot, tick=1, t=0.1, pose=[1.0, 1.0, 0.0], v=0.0, omega=0.0, wheels=[0.0, 0.0]
     )
     fields |= dict(distance=0.0, energy=0.0, clearance=None, task=None, replans=0, takeovers=0)
-    fields |= dict(team_sent=0, sent=0, received=0, dropped=0)
+    fields |= dict(team_sent=0, sent=0, received=0, dropped=0, refused=0)
     return fields | over
 
 

@@ -282,6 +282,7 @@ def state(robot, t, task):
         sent=0,
         received=0,
         dropped=0,
+        refused=0,
     )
 
 

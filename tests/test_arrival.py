@@ -198,7 +198,9 @@ def test_final_pose_heading_is_wrapped(theta):
     """summary.json's final_pose carries θ in (−π, π] however far the body has turned."""
     entry = RobotEntry("hauler-a")
     fields = dict(v=0.0, omega=0.0, wheels=[0.0, 0.0], distance=1.0, energy=1.0, clearance=None)
-    counters = dict(task=None, replans=0, takeovers=0, team_sent=0, sent=0, received=0, dropped=0)
+    counters = dict(
+        task=None, replans=0, takeovers=0, team_sent=0, sent=0, received=0, dropped=0, refused=0
+    )
     entry.update(
         State(robot="hauler-a", tick=1, t=0.1, pose=[1.0, 2.0, theta], **fields, **counters)
     )

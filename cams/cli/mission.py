@@ -244,9 +244,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     run_dir = args.out or launch.default_run_dir(mission)
-    if (why := unwritable(run_dir)) is not None:
-        print(f"cams run: {why}", file=sys.stderr)
-        return EXIT_INVALID
     passed = [
         f"--{name.replace('_', '-')}={value:g}"
         for name in ("ack_timeout", "rejoin_grace")
@@ -264,6 +261,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     live = start_live(args.foxglove, mission, "cams run") if args.foxglove else None
     if args.foxglove and live is None:
+        return EXIT_INVALID
+    if (why := unwritable(run_dir)) is not None:
+        print(f"cams run: {why}", file=sys.stderr)
+        if live is not None:
+            live.close()
         return EXIT_INVALID
     try:
         outcome = launch.run(
