@@ -139,7 +139,7 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
         "cams/fleet/control/start",
     ]
     assert sorted(writes["publish:operator"]) == [
-        f"cams/fleet/control/{c}" for c in ("abort", "pause", "resume")
+        f"cams/fleet/control/{c}" for c in ("abort", "fault", "pause", "resume")
     ]
     conf = json.loads((sec_dir / "zenoh" / "r1.json5").read_text())
     assert conf["transport"]["link"]["tls"]["enable_mtls"] is True

@@ -4,7 +4,7 @@ Mission control is the zenoh router every robot connects to, so it enforces the
 access-control list generated from the mission (:func:`acl`): robot X may
 publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
 control only ``clock``, ``control/start``, ``control/end`` and ``alive/control``,
-the ``operator`` only ``control/pause|resume|abort``; everyone may subscribe.
+the ``operator`` only ``control/pause|resume|abort|fault``; everyone may subscribe.
 Everything else is denied. Progress travels under the holder's own key space
 (``robot/<id>/progress/<task>``, schema version 2) so that this list can say it.
 """
@@ -18,7 +18,7 @@ from typing import Any
 from cams.net.credentials import CONTROL_ID, OPERATOR_ID, SecurityDir
 
 #: The control commands each non-robot identity may publish.
-COMMANDS = {CONTROL_ID: ("start", "end"), OPERATOR_ID: ("pause", "resume", "abort")}
+COMMANDS = {CONTROL_ID: ("start", "end"), OPERATOR_ID: ("pause", "resume", "abort", "fault")}
 _READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 
 
