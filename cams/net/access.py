@@ -75,8 +75,8 @@ def acl(sec: SecurityDir, robots: list[str]) -> dict[str, Any]:
             own = [f"{prefix}/robot/{ident}/**"]
         else:
             own = [f"{prefix}/control/{c}" for c in COMMANDS[ident]]
-            if ident == CONTROL_ID:
-                own.append(f"{prefix}/clock")
+            if ident == CONTROL_ID:  # the clock, and re-admissions of robots (issue 14)
+                own += [f"{prefix}/clock", f"{prefix}/robot/*/admit"]
         rules.append(_publish(f"publish:{ident}", own))
         rules.append(
             {

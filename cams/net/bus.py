@@ -34,7 +34,7 @@ log = logging.getLogger("cams.bus")
 
 MODES = ("peer", "client", "router")
 ROOT = "cams"
-ROBOT_KINDS = ("state", "activity", "plan", "event", "obstacles")  # robot/<id>/<kind>
+ROBOT_KINDS = ("state", "activity", "plan", "event", "obstacles", "admit")  # robot/<id>/<kind>
 __all__ = ["CONTROL_ID", "OPERATOR_ID"]  # re-exported: the ids every process names
 #: Quality of service of every CAMS publisher (a raw peer in a benchmark uses the same);
 #: zenoh-python's own default reliability is best effort.
