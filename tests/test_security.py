@@ -36,7 +36,12 @@ PATIENT_R2 = {"r2": "[robots.alliance.dwell]\ndelta_fast = 1.0\n"}
 
 
 def fleet(directory, **kw):
-    """The mission every run here uses (and its undisturbed twin)."""
+    """The mission every run here uses (and its undisturbed twin).
+
+    Parker's fixed phi (``adaptive = false``): the attacks need a task r1 never holds,
+    and adaptive impatience would let r1 take job1 too.
+    """
+    kw["extra"] = "adaptive = false\n" + kw.get("extra", "")
     return dwell_mission(
         directory, work=WORK, speed=SPEED, mission_id="fleet", robot_extra=PATIENT_R2, **kw
     )

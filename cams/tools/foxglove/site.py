@@ -33,6 +33,7 @@ from foxglove.messages import (
 )
 
 from cams.config.mission import Mission
+from cams.config.params import task_points
 from cams.world.site import zone_mask
 from cams.world.terrain import Terrain
 
@@ -165,12 +166,10 @@ def site_update(
         entities.append(world_entity(stamp(t), "prohibited", lines=lines))
     cylinders, texts = [], []
     for task in mission.tasks:
-        for xy, color in ((task.site, BROWN), (task.goal, BROWN), (task.dump, BLUE)):
-            if xy is not None:
-                cylinders.append(_marker(terrain, xy, color, 0.6))
-        for xy in task.points or []:
-            cylinders.append(_marker(terrain, xy, BLUE, 0.3))
-        where = [p for p in (task.site, task.goal, *(task.points or [])) if p is not None]
+        where = [xy for _, xy in task_points(task)]  # site, goal, then the params' points
+        for key, xy in task_points(task):
+            site = key in ("site", "goal")
+            cylinders.append(_marker(terrain, xy, BROWN if site else BLUE, 0.6 if site else 0.3))
         if where:  # the task's name at its first place
             texts.append(_label(terrain, where[0], task.id))
         if task.dump is not None:
