@@ -107,7 +107,7 @@ BATCH_TASK = '[[tasks]]\nid = "batch"\nbehavior = "batch"\nsite = [5.0, 1.0]\nwo
 
 
 @pytest.mark.xfail(
-    reason="failed after the end-of-session merge of issues 11-20; cause not yet known (see the session note)",
+    reason="failed after the end-of-session merge of issues 11-20; cause not yet known",
     strict=False,
 )
 @pytest.mark.parametrize("adaptive", [True, False])

@@ -160,7 +160,7 @@ def test_garbage_on_every_key_is_dropped_and_counted(tmp_path, launch, child_env
 
 
 @pytest.mark.xfail(
-    reason="failed after the end-of-session merge of issues 11-20; cause not yet known (see the session note)",
+    reason="failed after the end-of-session merge of issues 11-20; cause not yet known",
     strict=False,
 )
 def test_sigkill_mid_task_teammate_resumes(tmp_path, launch, child_env):
