@@ -172,8 +172,9 @@ def site_update(
             cylinders.append(_marker(terrain, xy, BROWN if site else BLUE, 0.6 if site else 0.3))
         if where:  # the task's name at its first place
             texts.append(_label(terrain, where[0], task.id))
-        if task.dump is not None:
-            texts.append(_label(terrain, task.dump, f"{task.id} dump"))
+        for key, xy in task_points(task):
+            if key.startswith("params.") and "[" not in key:  # a single named point, e.g. dump
+                texts.append(_label(terrain, xy, f"{task.id} {key.removeprefix('params.')}"))
     entities.append(world_entity(stamp(t), "tasks", cylinders=cylinders, texts=texts))
     res = terrain.resolution
     cubes = []
