@@ -221,6 +221,7 @@ VALID = {
     "progress": dict(task="dig-pit", t=1.0, robot="scout1", progress=0.5, done=False),
     "obstacles": dict(robot="scout1", t=1.0, cells=[[1, 2]]),
     "control": dict(sender="me", t=1.0, reason=""),
+    "admit": dict(robot="scout1", tick=3, t=0.3, state=None, progress={"dig-pit": 0.5}),
 }
 
 
@@ -229,7 +230,7 @@ def payload(pick: Drawn) -> tuple[str, bytes]:
     kind = pick.one(sorted(messages.TYPES))
     if pick.int(0, 9) == 0:
         return kind, pick.bytes(0, 64)
-    fields = {"schema": 1, **VALID[kind]}
+    fields = {"schema": messages.SCHEMA_VERSION, **VALID[kind]}
     for _ in range(pick.int(0, 3)):
         key = pick.one([*fields, "extra"])
         if pick.int(0, 1):

@@ -47,6 +47,7 @@ Text = Annotated[str, msgspec.Meta(max_length=MAX_TEXT)]
 MAX_COUNT = 2**63 - 1
 Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_COUNT)]
 MAX_ROBOTS = 1024  # entries of Clock.sent and Activity.motivation
+MAX_TASKS = 100_000  # entries of Admit.progress: one per task, as many as a mission file may list
 MAX_CELLS = 65536  # cells in one Obstacles message
 MAX_CELL = 2**31 - 1  # a grid index; the receiver checks it against its grid
 MAX_ROWS = 100_000  # rows of a Plan table
@@ -232,11 +233,11 @@ class Admit(Message):
     """
 
     kind: ClassVar[str] = "admit"
-    robot: str
-    tick: int
-    t: Finite
+    robot: Id
+    tick: Count
+    t: NonNegative
     state: State | None
-    progress: dict[str, Finite]
+    progress: Annotated[dict[Id, Fraction], _at_most(MAX_TASKS)]
 
 
 TYPES: dict[str, type[Message]] = {
