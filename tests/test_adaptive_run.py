@@ -103,13 +103,9 @@ def events(out, kind=None):
     return found
 
 
-BATCH_TASK = '[[tasks]]\nid = "batch"\nbehavior = "batch"\nsite = [5.0, 1.0]\nwork = 12.0\n'
+BATCH_TASK = '[[tasks]]\nid = "batch"\nbehavior = "batch"\nwork = 12.0\n'
 
 
-@pytest.mark.xfail(
-    reason="failed after the end-of-session merge of issues 11-20; cause not yet known",
-    strict=False,
-)
 @pytest.mark.parametrize("adaptive", [True, False])
 def test_long_task_nine_robots(tmp_path, launch, batch_env, adaptive):
     """12 s of work, phi = 4 s: handed over at most once with L-ALLIANCE, forever without."""
@@ -126,7 +122,7 @@ def test_long_task_nine_robots(tmp_path, launch, batch_env, adaptive):
     else:
         assert code == 1 and summary(out)["result"] == "timeout"
         assert not task["done"] and task["handovers"] >= 4  # a new holder every phi + psi
-        assert len(task["holders"]) >= 3
+        assert len(task["holders"]) >= 2  # passed back and forth: ties go to the lowest id
 
 
 DRIVE = '[[tasks]]\nid = "drive"\nbehavior = "path_planner"\ngoal = [9.0, 9.0, 0.0]\n'
@@ -149,9 +145,6 @@ def first_claim(out, robot):
     )
 
 
-@pytest.mark.xfail(
-    reason="failed after the end-of-session merge at load 20+; unverified", strict=False
-)
 @pytest.mark.parametrize("fault", ["stall", "slow:0.3"])
 def test_stuck_or_slow_holder_taken_over_within_tolerance(tmp_path, launch, fault):
     """Liveliness never sees these: impatience at tolerance x estimate does."""

@@ -44,7 +44,10 @@ def test_without_the_plugin_the_mission_fails_listing_installed_behaviours():
     with pytest.raises(ValidationError) as err:
         load_mission(MISSION)
     problems = [p for p in err.value.problems if "unknown behaviour 'deploy_beacon'" in p]
-    assert problems and "installed: excavate, haul, path_planner" in problems[0]
+    assert problems, err.value.problems
+    listed = problems[0].split("(installed: ")[1].rstrip(")").split(", ")
+    assert listed == sorted(listed)  # other tests' plug-ins (dwell) may be installed too
+    assert {"excavate", "haul", "path_planner", "return_to_base", "survey"} <= set(listed)
     with pytest.raises(UnknownBehavior, match="deploy_beacon"):
         load_behavior("deploy_beacon")
 

@@ -331,7 +331,12 @@ def _handlers_case(receivers, case) -> None:
     keys, node, control = receivers
     kind, message = case
     key = _key(keys, kind, message)
-    before = (node.known.sum(), dict(node.alliance.motivation), set(node.done), node.last_tick)
+    before = (
+        node.known.sum(),
+        dict(node.alliance.motivation),
+        set(node.done),
+        node.lockstep.last_tick,
+    )
     ledger = [dict(e.__dict__) for e in control.ledger.tasks.values()]
     dropped = node.bus.counters.dropped_malformed
     inbound = Inbound(key, kind, None, message, time.time())
@@ -340,7 +345,12 @@ def _handlers_case(receivers, case) -> None:
     else:
         node.handle(inbound)
     assert node.bus.counters.dropped_malformed == dropped + 1
-    after = (node.known.sum(), dict(node.alliance.motivation), set(node.done), node.last_tick)
+    after = (
+        node.known.sum(),
+        dict(node.alliance.motivation),
+        set(node.done),
+        node.lockstep.last_tick,
+    )
     assert after == before
     assert not node.inbox._pending  # nothing held for a later tick either
     dropped = control.bus.counters.dropped_malformed

@@ -191,6 +191,29 @@ def test_join_timeout_names_missing_robot(tmp_path, control_run):
     assert result == "failed" and "r2" in reason
 
 
+def test_clock_waits_for_the_operator_it_was_told_to(tmp_path, control_run):
+    """``cams run`` strikes faults from its own session: tick 1 must not pass it by."""
+    path = dwell_mission(tmp_path, work=(1.0,), time_limit=1.0)
+    buses, keys, control, outcome, thread = control_run(
+        path, wait_for=("operator",), join_timeout=1.0
+    )
+    thread.join(30)
+    result, reason = outcome["r"]
+    assert result == "failed" and reason.endswith(": operator")  # the robots had joined
+    assert control.tick == 0  # not one tick went out without it
+
+
+def test_clock_starts_once_the_operator_is_there(tmp_path, control_run):
+    path = dwell_mission(tmp_path, work=(1.0,), time_limit=1.0)
+    buses, keys, control, outcome, thread = control_run(path, wait_for=("operator",))
+    ticks = []
+    with Bus(keys, BusConfig(mode="client", connect=control.bus.config.listen)) as operator:
+        operator.token(keys.alive("operator"))
+        serve(buses, keys, lambda r, bus, clock: ticks.append(clock.tick), lambda: False)
+    thread.join(30)
+    assert outcome["r"][0] == "timeout" and ticks[0] == 1
+
+
 def test_pause_resume_and_abort_from_any_client(tmp_path, control_run):
     path = dwell_mission(tmp_path, work=(1.0,), time_limit=3.0)
     buses, keys, control, outcome, thread = control_run(path)

@@ -107,6 +107,7 @@ def cmd_control(args: argparse.Namespace) -> int:
             ack_timeout=args.ack_timeout,
             join_timeout=args.join_timeout,
             rejoin_grace=args.rejoin_grace,
+            wait_for=args.wait_for,
         )
     except BusRefused as exc:
         print(f"cams control: {exc}", file=sys.stderr, flush=True)
@@ -138,6 +139,14 @@ def add_control(sub: argparse._SubParsersAction) -> None:
         default=60.0,
         metavar="S",
         help="wall seconds to wait for every robot to join (60)",
+    )
+    p.add_argument(
+        "--wait-for",
+        action="append",
+        default=[],
+        metavar="ID",
+        help="also wait for ID's alive token before the first tick (repeatable; "
+        "cams run passes 'operator' when it strikes faults or shows the live view)",
     )
     speed_options(p)
     foxglove_option(p)

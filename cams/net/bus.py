@@ -130,6 +130,11 @@ class Keys:
         raise ValueError(f"not a CAMS key of mission {self.prefix!r}: {key!r}")
 
 
+#: How often to retry a connect endpoint: zenoh's default backs off to 4 s, longer than a
+#: short mission at full speed lasts, and slows every start.
+RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+
+
 @dataclass(frozen=True)
 class BusConfig:
     """How a process joins the bus: zenoh mode, endpoints, scouting, extra config.
@@ -181,6 +186,8 @@ class BusConfig:
         # keep trying while the peer we connect to is starting (up to connect_timeout)
         wait = -1 if self.connect_timeout is None else round(1000 * self.connect_timeout)
         conf.insert_json5("connect/timeout_ms", json.dumps(wait))
+        if conf.get_json("connect/retry") == "null":  # unless the file says how often
+            conf.insert_json5("connect/retry", json.dumps(RETRY))
         return conf
 
     def endpoints(self) -> list[str]:

@@ -23,12 +23,21 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any, Protocol
 
 from cams.config.mission import Mission
-from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, Inbound, Keys, free_endpoint
+from cams.net.bus import (
+    CONTROL_ID,
+    OPERATOR_ID,
+    Bus,
+    BusConfig,
+    BusRefused,
+    Inbound,
+    Keys,
+    free_endpoint,
+)
 from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock, Control, Event, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
@@ -164,6 +173,12 @@ def run(
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
     bus = None
+    pending = sorted(faults, key=lambda f: f.at)
+    ending: list[tuple[float, Fault]] = []  # faults struck, with when they end
+    view = None if quiet else LiveView(mission)
+    views: list[Watcher] = ([] if view is None else [view]) + list(watchers)
+    # with faults to strike or views to feed, control waits for our session before tick 1
+    wait_args = ["--wait-for", OPERATOR_ID] if pending or views else []
     try:
         mission_file = str(mission.path)
         speed_args = ["--speed", "max" if speed == math.inf else f"{speed:g}"] if speed else []
@@ -180,6 +195,7 @@ def run(
                 *speed_args,
                 *common,
                 *control_args,
+                *wait_args,
             ],
             env,
         )
@@ -197,26 +213,26 @@ def run(
             + (f"; identities from {secure}" if secure is not None else ""),
             flush=True,
         )
-        pending = sorted(faults, key=lambda f: f.at)
-        ending: list[tuple[float, Fault]] = []  # faults struck, with when they end
-        view = None if quiet else LiveView(mission)
-        views: list[Watcher] = ([] if view is None else [view]) + list(watchers)
-        if pending or views:
-            bus = Bus(
-                Keys(mission.id),
+        control = team.procs["control"]
+        if wait_args:
+            bus = _join(
                 BusConfig(
                     mode="client",
                     connect=(endpoint,),
                     zenoh_config=zenoh_config,
                     security=secure,
                     identity=OPERATOR_ID if secure is not None else None,
+                    connect_timeout=1.0,
                 ),
+                Keys(mission.id),
+                lambda: control.poll() is None and not interrupted,
             )
+        if bus is not None:
             if pending:
                 bus.subscribe(bus.keys.clock())
             for v in views:
                 v.subscribe(bus)
-        control = team.procs["control"]
+            bus.token(bus.keys.alive(OPERATOR_ID))  # what control waits for
         reported: set[str] = set()
         while control.poll() is None:
             team.report_exits(
@@ -277,6 +293,18 @@ def run(
 
 #: Kinds the robot node carries out itself (its wheels), told on ``control/fault``.
 TOLD = ("stall", "slow")
+
+
+def _join(config: BusConfig, keys: Keys, waiting: Callable[[], bool]) -> Bus | None:
+    """Our session with control's router, tried each second while ``waiting()`` holds.
+
+    None if it stops holding first (control ended or we were interrupted): a
+    blocking open could outlive a short mission and hang the launcher.
+    """
+    while waiting():
+        with contextlib.suppress(BusRefused):
+            return Bus(keys, config)
+    return None
 
 
 def inject(team: Team, fault: Fault, bus: Bus | None, *, end: bool = False) -> str:

@@ -28,6 +28,7 @@ import os
 import queue
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +63,7 @@ class MissionControl:
         ack_timeout: float = 10.0,
         join_timeout: float = 60.0,
         rejoin_grace: float = REJOIN_GRACE,
+        wait_for: Sequence[str] = (),
     ):
         self.mission = mission
         self.bus = bus
@@ -71,6 +73,9 @@ class MissionControl:
         self.ack_timeout = ack_timeout
         self.join_timeout = join_timeout
         self.rejoin_grace = rejoin_grace
+        # others whose alive token the clock waits for, besides the robots (the launcher's
+        # session when it strikes faults or draws views: it must see the first tick)
+        self.wait_for = {i: False for i in wait_for}
         self._admit: set[str] = set()  # robots to take back into the lockstep at the next tick
         self.ledger = TaskLedger(mission)
         self.sense = Sense(mission)
@@ -120,6 +125,8 @@ class MissionControl:
         msg = inbound.message
         if inbound.kind == "alive":
             robot = self.robots.get(inbound.ident or "")
+            if inbound.ident in self.wait_for and inbound.alive:
+                self.wait_for[inbound.ident] = True
             if robot is not None:
                 robot.alive = bool(inbound.alive)
                 if robot.alive and robot.joined and self.tick > 0:
@@ -224,12 +231,14 @@ class MissionControl:
 
     def _run(self) -> tuple[str, str]:
         deadline = time.monotonic() + self.join_timeout
-        while not all(r.joined for r in self.robots.values()):
+        while missing := [r.id for r in self.robots.values() if not r.joined] + [
+            i for i, here in self.wait_for.items() if not here
+        ]:
             if self.aborted:
                 return FAILED, self.aborted
             if time.monotonic() > deadline:
-                missing = ", ".join(r.id for r in self.robots.values() if not r.joined)
-                return FAILED, f"robots did not join within {self.join_timeout:g} s: {missing}"
+                who = ", ".join(missing)
+                return FAILED, f"robots did not join within {self.join_timeout:g} s: {who}"
             self._pump(0.05)
         info = self.mission.file.mission
         for r in self.robots.values():
@@ -341,6 +350,7 @@ def main(
     ack_timeout: float = 10.0,
     join_timeout: float = 60.0,
     rejoin_grace: float = REJOIN_GRACE,
+    wait_for: Sequence[str] = (),
 ) -> tuple[str, str]:
     """``cams control``: open the bus, run the mission; (result, reason)."""
     with Bus(Keys(mission.id), config, SenderCheck(r.id for r in mission.robots)) as bus:
@@ -352,6 +362,7 @@ def main(
             ack_timeout=ack_timeout,
             join_timeout=join_timeout,
             rejoin_grace=rejoin_grace,
+            wait_for=wait_for,
         )
         result, reason = control.run()
     try:
