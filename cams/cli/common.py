@@ -130,6 +130,17 @@ def bus_options(p: argparse.ArgumentParser, mode: str) -> None:
     )
 
 
+def join_timeout_option(p: argparse._ActionsContainer, default: float, what: str) -> None:
+    """``--join-timeout S``: how long this process waits for the bus before it exits 1."""
+    p.add_argument(
+        "--join-timeout",
+        type=float,
+        default=default,
+        metavar="S",
+        help=f"wall seconds to {what} before giving up, exit 1 ({default:g})",
+    )
+
+
 def zenoh_config_option(g: argparse._ActionsContainer) -> None:
     """``--zenoh-config FILE``."""
     g.add_argument(
@@ -182,7 +193,7 @@ def bus_config(
         zenoh_config=args.zenoh_config,
         security=security,
         identity=(identity or role) if security else None,
-        connect_timeout=getattr(args, "join_timeout", None) if role == "robot" else None,
+        connect_timeout=getattr(args, "join_timeout", None),  # every wait for a router is bounded
     )
     endpoints = config.endpoints()
     if not endpoints:

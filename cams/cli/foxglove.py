@@ -14,7 +14,15 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cams.cli.common import EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK, command, load
+from cams.cli.common import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    command,
+    join_timeout_option,
+    load,
+)
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission
@@ -101,7 +109,7 @@ def add_export(sub: argparse._SubParsersAction) -> None:
 
 def cmd_foxglove(args: argparse.Namespace) -> int:
     """Serve a running mission to Foxglove until mission control ends it."""
-    from cams.net.bus import Bus, BusConfig, Keys
+    from cams.net.bus import Bus, BusConfig, BusRefused, Keys
     from cams.net.messages import Control
 
     mission = load(args.mission)
@@ -111,7 +119,10 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
     if live is None:
         return EXIT_INVALID
     try:
-        with Bus(Keys(mission.id), BusConfig(mode="client", connect=tuple(args.connect))) as bus:
+        config = BusConfig(
+            mode="client", connect=tuple(args.connect), connect_timeout=args.join_timeout
+        )
+        with Bus(Keys(mission.id), config) as bus:
             try:
                 bus.subscribe(bus.keys.control())
                 live.subscribe(bus)
@@ -122,6 +133,9 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
                         break
             finally:
                 live.close()  # while the bus is open: it takes the last samples
+    except BusRefused as exc:
+        print(f"cams foxglove: {exc}", file=sys.stderr, flush=True)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     finally:
@@ -144,8 +158,9 @@ def add_foxglove(sub: argparse._SubParsersAction) -> None:
         action="append",
         required=True,
         metavar="EP",
-        help="zenoh endpoint of mission control, e.g. tcp/10.0.0.1:7500 (repeatable)",
+        help="zenoh endpoint of mission control or a router, e.g. tcp/10.0.0.1:7500 (repeatable)",
     )
+    join_timeout_option(p, 60.0, "reach an endpoint")
     foxglove_option(p)
     p.set_defaults(handler=cmd_foxglove)
 

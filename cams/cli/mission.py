@@ -16,6 +16,7 @@ from cams.cli.common import (
     bus_options,
     check_security,
     command,
+    join_timeout_option,
     load,
     security_dir,
     setup_logging,
@@ -138,7 +139,7 @@ def add_control(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=60.0,
         metavar="S",
-        help="wall seconds to wait for every robot to join (60)",
+        help="wall seconds to reach a router (with --connect) and for every robot to join (60)",
     )
     p.add_argument(
         "--wait-for",
@@ -224,13 +225,7 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--id", required=True, help="robot id from the mission")
-    p.add_argument(
-        "--join-timeout",
-        type=float,
-        default=120.0,
-        metavar="S",
-        help="wall seconds to reach mission control's endpoint before giving up, exit 1 (120)",
-    )
+    join_timeout_option(p, 120.0, "reach a router (or control's endpoint), then see control")
     p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
     bus_options(p, "client")
     p.set_defaults(handler=cmd_robot)
@@ -410,6 +405,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             zenoh_config=args.zenoh_config,
             security=args.secure,
             identity=CONTROL_ID if args.secure else None,  # it stands in for the mission
+            connect_timeout=args.join_timeout,
         )
         if args.secure:
             check_security(args.secure, meta["mission"], CONTROL_ID, config.endpoints())
@@ -459,6 +455,7 @@ def add_replay(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dir", type=Path, metavar="DIR", help="run directory")
     p.add_argument("--publish", action="store_true", help="republish instead of printing")
     p.add_argument("--speed", type=speed, metavar="X", help="pace factor or 'max' (1)")
+    join_timeout_option(p, 60.0, "reach a --connect endpoint (with --publish)")
     foxglove_option(p)
     bus_options(p, "peer")
     p.set_defaults(handler=cmd_replay)

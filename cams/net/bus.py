@@ -259,6 +259,14 @@ class Bus:
         self._queue: queue.SimpleQueue[tuple[str, bytes | None, float, bool | None]] = (
             queue.SimpleQueue()
         )
+        if config.connect:  # the one place a process may wait on the network: say where
+            limit = config.connect_timeout
+            log.info(
+                "joining %s as zenoh %s (%s)",
+                ", ".join(config.connect),
+                config.mode,
+                f"giving up after {limit:g} s" if limit else "waiting without a time limit",
+            )
         try:
             self._session = zenoh.open(config.to_zenoh())
         except zenoh.ZError as exc:

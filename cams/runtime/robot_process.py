@@ -27,7 +27,7 @@ from cams.team.learning import Performance
 
 log = logging.getLogger("cams.robot")
 
-JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear
+JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear (--join-timeout)
 HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by a tick
 CONTROL_GRACE = 30.0  # wall seconds mission control may be unreachable before the robot ends
 
@@ -36,6 +36,7 @@ class RobotProcess(RobotNode):
     """The node of ``cams robot``: served from the bus until the mission ends."""
 
     switch: FaultSwitch | None = None  # fault signals (None: not obeyed)
+    join_timeout: float = JOIN_TIMEOUT  # wall seconds control's token may take to appear
     reopen: Callable[[], Bus] | None = None  # a new session after a partition
 
     def _declare(self) -> None:
@@ -52,6 +53,7 @@ class RobotProcess(RobotNode):
         warm_up()  # before joining: covered by the join timeout, not a tick's
         self._declare()
         joined = time.monotonic()
+        log.info("on the bus; waiting up to %g s for mission control", self.join_timeout)
         while self.ended is None:
             self._obey_faults()
             got = self.bus.poll(1.0)
@@ -60,8 +62,8 @@ class RobotProcess(RobotNode):
             ):
                 return f"mission control is gone (unreachable for {CONTROL_GRACE:g} s)"
             if got is None:
-                if not self.control_seen and time.monotonic() - joined > JOIN_TIMEOUT:
-                    return f"no mission control within {JOIN_TIMEOUT:g} s"
+                if not self.control_seen and time.monotonic() - joined > self.join_timeout:
+                    return f"no mission control within {self.join_timeout:g} s"
                 continue
             if not isinstance(got.message, Clock):
                 self.handle(got)
@@ -167,6 +169,7 @@ def main(
 
     node = RobotProcess(mission, robot_id, open_bus(), performance)
     node.switch, node.reopen = switch, open_bus
+    node.join_timeout = config.connect_timeout or JOIN_TIMEOUT
     try:
         reason = node.run()
     finally:
