@@ -73,6 +73,28 @@ def speed(text: str) -> float:
     return value
 
 
+def count(text: str) -> int:
+    """A whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, found {text!r}")
+    return value
+
+
+def seconds(text: str) -> float:
+    """A finite number of wall seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, found {text!r}")
+    return value
+
+
 def speed_options(p: argparse.ArgumentParser) -> None:
     """The --speed / --realtime pair."""
     group = p.add_mutually_exclusive_group()
@@ -92,14 +114,18 @@ def speed_options(p: argparse.ArgumentParser) -> None:
 
 
 def bus_options(p: argparse.ArgumentParser, mode: str) -> None:
-    """The zenoh option group (mode, endpoints, scouting, config file)."""
+    """The zenoh option group (mode, endpoints, scouting, config file).
+
+    ``mode`` is the default; ``router`` (mission control's) becomes ``client`` when the
+    process only connects, i.e. joins separate routers.
+    """
     g = p.add_argument_group("zenoh bus")
     g.add_argument(
         "--mode",
         choices=("peer", "client", "router"),
-        default=mode,
         help=f"zenoh mode (default {mode})",
     )
+    p.set_defaults(default_mode=mode)
     g.add_argument(
         "--listen",
         action="append",
@@ -179,14 +205,25 @@ def check_security(directory: Path, mission_id: str, identity: str, endpoints: l
 def bus_config(
     args: argparse.Namespace, mission: Mission, role: str, identity: str | None = None
 ) -> BusConfig:
-    """CLI endpoints, else the mission's ``[bus] control``, else the config file's; security."""
+    """CLI endpoints, else the mission's ``[bus]`` routers or control, else the config file's.
+
+    Every process joins all of ``[bus] routers`` as a client; without routers,
+    control listens on ``[bus] control`` as the router and the others connect to it.
+    """
     listen, connect = list(args.listen), list(args.connect)
-    if not listen and not connect and mission.file.bus.control:
-        (listen if role == "control" else connect).append(mission.file.bus.control)
-    multicast = mission.file.bus.multicast if args.multicast is None else args.multicast
+    bus = mission.file.bus
+    if not listen and not connect:
+        if bus.routers:
+            connect += bus.routers
+        elif bus.control:
+            (listen if role == "control" else connect).append(bus.control)
+    multicast = bus.multicast if args.multicast is None else args.multicast
     security = security_dir(args, mission)
+    mode = args.mode or args.default_mode
+    if args.mode is None and mode == "router" and connect and not listen:
+        mode = "client"  # routing is done by separate routers
     config = BusConfig(
-        mode=args.mode,
+        mode=mode,
         listen=tuple(listen),
         connect=tuple(connect),
         multicast=multicast,
@@ -198,7 +235,7 @@ def bus_config(
     endpoints = config.endpoints()
     if not endpoints:
         raise ValueError(
-            f"{role}: no zenoh endpoint: give --listen/--connect, set [bus] control in "
+            f"{role}: no zenoh endpoint: give --listen/--connect, set [bus] routers or control in "
             f"{mission.path} or endpoints in the --zenoh-config file"
         )
     if security is not None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -16,8 +15,10 @@ from cams.cli.common import (
     bus_options,
     check_security,
     command,
+    count,
     join_timeout_option,
     load,
+    seconds,
     security_dir,
     setup_logging,
     speed,
@@ -29,6 +30,7 @@ from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
 from cams.net.record import unwritable
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
+from cams.runtime.layout import check_faults, check_secure
 from cams.team.learning import Performance
 from cams.team.offline import phi_warnings
 
@@ -155,17 +157,6 @@ def add_control(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_control)
 
 
-def seconds(text: str) -> float:
-    """A finite number of wall seconds > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected seconds > 0, found {text!r}")
-    return value
-
-
 def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
     """``--ack-timeout`` and ``--rejoin-grace`` (``cams run`` passes them on to control)."""
     from cams.runtime.mission_control import REJOIN_GRACE
@@ -240,8 +231,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     try:
         faults = [parse_kill(k) for k in args.kill] + [parse_fault(f) for f in args.fault]
-        for f in faults:
-            mission.robot(f.robot)
+        check_faults(mission, faults, args.routers)
         if args.learn:
             Performance.load(args.learn)  # a bad file is refused before anything starts
     except (KeyError, ValueError) as exc:
@@ -256,6 +246,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     throwaway = args.secure == ""  # --secure without a directory
     secure = None if throwaway else security_dir(args, mission)
     try:
+        check_secure(args.routers, secure is not None or throwaway)
         if args.zenoh_config is not None:
             BusConfig(zenoh_config=args.zenoh_config).endpoints()  # a readable file
         if secure is not None:
@@ -284,6 +275,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             zenoh_config=args.zenoh_config,
             learn=args.learn,
             control_args=passed,
+            routers=args.routers,
         )
     finally:
         if live is not None:
@@ -336,6 +328,15 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         "(cams secure init); without DIR, throwaway ones made in the run directory",
     )
     zenoh_config_option(p)
+    p.add_argument(
+        "--routers",
+        type=count,
+        default=1,
+        metavar="N",
+        help="routers on loopback: 1 = mission control is the router (default); N >= 2 = N "
+        "'cams router' processes apart from control, linked to each other, that every process "
+        "joins as a client (a fault may name router.1 .. router.N: kill or hang)",
+    )
     p.add_argument(
         "--learn",
         type=Path,
@@ -398,7 +399,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 print(record.describe(rec, keys, t0))
             return EXIT_OK
         config = BusConfig(
-            mode=args.mode,
+            mode=args.mode or args.default_mode,
             listen=tuple(args.listen),
             connect=tuple(args.connect),
             multicast=bool(args.multicast),

@@ -129,6 +129,9 @@ class BusSpec:
     control: str | None = spec(
         None, pattern=r"[a-z]+/.+", doc="endpoint, e.g. tcp/10.0.0.1:7500; cams run picks loopback"
     )
+    routers: list[str] = spec(
+        factory=list, doc="endpoints of `cams router` processes every process connects to"
+    )
     multicast: bool = spec(False, doc="zenoh multicast scouting")
     security: str | None = spec(None, doc="cams secure init directory, relative to the file")
 
@@ -226,6 +229,8 @@ def load_mission(path: str | Path) -> Mission:
         offered = {b for r in robots for b in r.behaviors} if robots is not None else None
         sections["tasks"] = check_tasks(tasks, offered, classes, problems, extent)
     checks.check_budgets(sections.get("mission"), terrain, shape, robots or [], models, problems)
+    if "bus" in sections:
+        checks.check_routers(sections["bus"], problems)
     problems.raise_if_any()
     mf = MissionFile(**sections)
     assert extent is not None

@@ -7,6 +7,7 @@ checked against :mod:`cams.config.limits` before anything is built.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,6 +18,10 @@ from cams.config.schema import Problems
 # module, so importing them back would be a circle.
 Extent = tuple[float, float, float, float]
 MAX_POLYGON = 1000  # points of one polygon (its self-intersection check is quadratic)
+#: A zenoh endpoint: ``proto/address``; the IP protocols need ``host:port``.
+ENDPOINT = re.compile(r"[a-z][a-z0-9-]*/\S+")
+IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+PORTED = re.compile(rf"({'|'.join(IP_PROTOCOLS)})/(?P<host>.+):(?P<port>[0-9]{{1,5}})")
 
 
 def check_budgets(
@@ -169,3 +174,35 @@ def _cross(a: Any, b: Any, c: Any, d: Any) -> bool:
         or (d3 == 0 and on(a, b, c))
         or (d4 == 0 and on(a, b, d))
     )
+
+
+def check_routers(bus: Any, problems: Problems) -> None:
+    """``[bus] routers``: distinct endpoints, and no role they cannot play with routers apart.
+
+    Mission control joins separate routers as a client, so it listens nowhere
+    (``control`` would be ignored); the access-control list of ``security`` is
+    enforced by control as the router, which separate routers do not carry.
+    """
+    seen: set[str] = set()
+    for i, ep in enumerate(bus.routers):
+        where = f"bus.routers[{i}]"
+        ported = PORTED.fullmatch(ep)
+        if not ENDPOINT.fullmatch(ep) or (ep.split("/")[0] in IP_PROTOCOLS and not ported):
+            problems.add(where, f"expected an endpoint proto/host:port, found {ep!r}")
+        elif ported and not 0 < int(ported["port"]) < 65536:
+            problems.add(where, f"expected a port in 1..65535, found {ported['port']} in {ep!r}")
+        elif ep in seen:
+            problems.add(where, f"expected each router once, found {ep!r} again")
+        seen.add(ep)
+    if bus.routers and bus.control:
+        problems.add(
+            "bus.control",
+            "expected no control endpoint with bus.routers (control joins the routers as a "
+            f"client and listens nowhere), found {bus.control!r}",
+        )
+    if bus.routers and bus.security:
+        problems.add(
+            "bus.security",
+            "expected no security with bus.routers: the access-control list is enforced by "
+            "mission control as the router, and separate routers do not carry it yet",
+        )

@@ -24,7 +24,7 @@ from typing import Any
 
 import zenoh
 
-from cams.net import messages
+from cams.net import failover, messages
 from cams.net.access import zenoh_settings
 from cams.net.credentials import CONTROL_ID, OPERATOR_ID, open_dir
 from cams.net.messages import MalformedMessage, Message
@@ -190,6 +190,11 @@ class BusConfig:
             conf.insert_json5("connect/retry", json.dumps(RETRY))
         return conf
 
+    @property
+    def failover(self) -> bool:
+        """A client that knows several routers: it moves to the next when one is lost."""
+        return self.mode == "client" and len(self.connect) > 1
+
     def endpoints(self) -> list[str]:
         """The endpoints this process will use: the command line's, else the file's."""
         if self.listen or self.connect or self.zenoh_config is None:
@@ -271,7 +276,8 @@ class Bus:
             self._session = zenoh.open(config.to_zenoh())
         except zenoh.ZError as exc:
             raise BusRefused(config, exc) from None
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._relink = failover.Relink() if config.failover else None
+        self._publishers: dict[str, Any] = {}
         self._declared: list[Any] = []
         self._kinds: dict[str, tuple[str, str | None, Callable[[bytes], Message]]] = {}
 
@@ -289,7 +295,11 @@ class Bus:
         """Publish bytes as they are (the recorder's replay and the garbage tests use it)."""
         pub = self._publishers.get(key)
         if pub is None:
-            pub = self._session.declare_publisher(key, **PUBLISH_QOS)
+            pub = (
+                failover.publisher(self._session, key, PUBLISH_QOS)
+                if self.config.failover
+                else self._session.declare_publisher(key, **PUBLISH_QOS)
+            )
             self._publishers[key] = pub
         pub.put(payload)
         self.counters.sent += 1
@@ -306,7 +316,11 @@ class Bus:
         def enqueue(sample: zenoh.Sample) -> None:
             put((str(sample.key_expr), sample.payload.to_bytes(), now(), None))
 
-        self._declared.append(self._session.declare_subscriber(key_expr, enqueue))
+        self._declared.append(
+            failover.subscriber(self._session, key_expr, enqueue)
+            if self.config.failover
+            else self._session.declare_subscriber(key_expr, enqueue)
+        )
 
     def watch_liveliness(self, key_expr: str) -> None:
         """Queue appearance and loss of liveliness tokens, those present now included."""
@@ -321,6 +335,8 @@ class Bus:
 
     def raw(self, timeout: float | None = None) -> tuple[str, bytes | None, float, bool | None]:
         """The next queued sample undecoded; raises queue.Empty after ``timeout``."""
+        if self._relink is not None:
+            return self._relink.take(self._queue, timeout)
         if timeout is not None and timeout <= 0:
             return self._queue.get_nowait()
         return self._queue.get(timeout=timeout)

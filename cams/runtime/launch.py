@@ -4,7 +4,9 @@ Every process is a plain subprocess (``python -m cams.cli ...``) in its own
 session, so a Ctrl-C in the terminal reaches only the launcher, which then shuts
 the team down in order: mission control first (it writes the summary and tells
 the robots to end), then each robot, escalating from waiting to SIGTERM to
-SIGKILL. Control listens on a free loopback port and the robots connect to it.
+SIGKILL. Control listens on a free loopback port and the robots connect to it,
+or, with ``routers`` >= 2, every process joins that many ``cams router``
+processes started first (:mod:`cams.runtime.layout`).
 The launcher opens its own zenoh session, after spawning, only to inject faults
 (``--fault ROBOT@SECONDS:KIND[:ARG]``, :mod:`cams.runtime.faults`, strikes when the
 simulated clock reaches it) and to show progress. Each kind is carried out by
@@ -28,20 +30,12 @@ from pathlib import Path
 from typing import IO, Any, Protocol
 
 from cams.config.mission import Mission
-from cams.net.bus import (
-    CONTROL_ID,
-    OPERATOR_ID,
-    Bus,
-    BusConfig,
-    BusRefused,
-    Inbound,
-    Keys,
-    free_endpoint,
-)
+from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, BusRefused, Inbound, Keys
 from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock, Control, Event, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
 from cams.runtime.faults import Fault
+from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
 from cams.runtime.robot_faults import SIGNALS
 from cams.team.learning import Performance
@@ -104,16 +98,17 @@ class Team:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 proc.wait(GRACE)
 
-    def report_exits(self, reported: set[str], killed: set[str]) -> None:
-        """Say once which robot process ended early, and where its log is."""
+    def report_exits(self, reported: set[str], killed: set[str], routers: list[str]) -> None:
+        """Say once which robot or router process ended early, and where its log is."""
         for name, proc in self.procs.items():
             code = proc.poll()
             if name == "control" or name in reported or code is None:
                 continue
             reported.add(name)
             why = "killed as asked (--kill)" if name in killed else f"exited with code {code}"
+            what = "" if name in routers else "robot "
             print(
-                f"cams run: robot {name} {why}; its log: {self.logs / (name + '.log')}", flush=True
+                f"cams run: {what}{name} {why}; its log: {self.logs / (name + '.log')}", flush=True
             )
 
     def close(self) -> None:
@@ -138,6 +133,7 @@ def run(
     zenoh_config: Path | None = None,
     learn: Path | None = None,
     control_args: Sequence[str] = (),
+    routers: int = 1,
 ) -> str:
     """Run ``mission`` with one process per robot and print the summary.
 
@@ -151,17 +147,19 @@ def run(
     With ``learn`` (a learning file, :mod:`cams.team.learning`) the robots start
     from its experience and the run's performance samples are added to it.
     ``control_args`` are passed on to ``cams control`` (e.g. ``--ack-timeout``).
+    With ``routers`` >= 2, that many ``cams router`` processes route apart from
+    control (not with ``secure``: the access-control list lives in control's router).
     """
-    for f in faults:
-        mission.robot(f.robot)  # KeyError names an unknown robot before anything starts
+    check_faults(mission, faults, routers)  # ValueError before anything starts
+    check_secure(routers, secure is not None or throwaway)
     run_dir.mkdir(parents=True, exist_ok=True)
     if throwaway:
         ids = [r.id for r in mission.robots] + [CONTROL_ID, OPERATOR_ID]
         secure = issue(run_dir / "security", mission.id, ids).root
     mtls = secure is not None and open_dir(secure).auth == "mtls"
-    endpoint = free_endpoint().replace("tcp/", "tls/" if mtls else "tcp/")
-    common = ["--secure", str(secure)] if secure is not None else []
-    common += ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
+    layout = Layout.loopback(routers, tls=mtls)
+    zenoh_args = ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
+    common = (["--secure", str(secure)] if secure is not None else []) + zenoh_args
     env = {**os.environ, **(extra_env or {})}
     team = Team(run_dir)
     interrupted = False
@@ -182,14 +180,15 @@ def run(
     try:
         mission_file = str(mission.path)
         speed_args = ["--speed", "max" if speed == math.inf else f"{speed:g}"] if speed else []
+        for i, name in enumerate(layout.names):  # routing first: everyone else joins it
+            team.spawn(name, layout.router_args(i) + zenoh_args, env)
         team.spawn(
             "control",
             [
                 "control",
                 "--mission",
                 mission_file,
-                "--listen",
-                endpoint,
+                *layout.control_args(),
                 "--out",
                 str(run_dir),
                 *speed_args,
@@ -200,16 +199,16 @@ def run(
             env,
         )
         learn_args = ["--learn", str(learn)] if learn is not None else []
-        for r in mission.robots:
+        for i, r in enumerate(mission.robots):
             team.spawn(
                 r.id,
-                ["robot", "--mission", mission_file, "--id", r.id, "--connect", endpoint, *common]
+                ["robot", "--mission", mission_file, "--id", r.id, *layout.robot_args(i), *common]
                 + learn_args,
                 env,
             )
         print(
             f"cams run: {mission.id}: control and {len(mission.robots)} robot(s) on "
-            f"{endpoint}; recording to {run_dir}"
+            f"{layout.describe()}; recording to {run_dir}"
             + (f"; identities from {secure}" if secure is not None else ""),
             flush=True,
         )
@@ -218,7 +217,7 @@ def run(
             bus = _join(
                 BusConfig(
                     mode="client",
-                    connect=(endpoint,),
+                    connect=layout.connect(),
                     zenoh_config=zenoh_config,
                     security=secure,
                     identity=OPERATOR_ID if secure is not None else None,
@@ -236,7 +235,9 @@ def run(
         reported: set[str] = set()
         while control.poll() is None:
             team.report_exits(
-                reported, killed={f.robot for f in faults if f not in pending and f.kind == "kill"}
+                reported,
+                killed={f.robot for f in faults if f not in pending and f.kind == "kill"},
+                routers=layout.names,
             )
             if interrupted:
                 team.stop("control", signal.SIGINT)
@@ -275,6 +276,8 @@ def run(
             inject(team, fault, bus, end=True)
         for r in mission.robots:  # robots end by themselves on control/end
             team.stop(r.id)
+        for name in layout.names:  # routing last: the robots' goodbyes travel on it
+            team.stop(name, signal.SIGTERM)
         wall = time.monotonic() - wall0
         code = control.returncode
     finally:
