@@ -7,8 +7,9 @@ import os
 import subprocess
 
 import pytest
-from conftest import CAMS, ROOT, dwell_mission
+from conftest import CAMS, ROOT, dwell_mission, our_processes, summary
 
+from cams.cli import EXIT_INVALID, main
 from cams.net.bus import free_endpoint
 
 
@@ -37,3 +38,194 @@ def test_no_reachable_router_exits_1_naming_the_endpoints(tmp_path, child_env, c
     assert line.startswith(f"{who}: could not join {first}, {second} within 3 s"), line
     # it said where it was going before it waited, not only after
     assert f"joining {first}, {second} as zenoh client (giving up after 3 s)" in done.stdout
+
+
+def fleet(directory, extra="", **kw):
+    """Two robots, two dwell jobs; r2 less impatient, so r1 takes job0 and r2 job1."""
+    return dwell_mission(
+        directory,
+        work=(6.0, 3.0),
+        speed=5.0,
+        mission_id="fleet",
+        extra="adaptive = false\n" + extra,
+        robot_extra={"r2": "[robots.alliance.dwell]\ndelta_fast = 1.0\n"},
+        **kw,
+    )
+
+
+def outcome(out):
+    """What a run must keep whatever happens to the routers: result, end, who did what."""
+    s = summary(out)
+    tasks = [(t["id"], t["done_by"], t["holders"], t["finished"]) for t in s["tasks"]]
+    distances = [(r["id"], r["distance"], r["alive"]) for r in s["robots"]]
+    return s["result"], s["sim_time"], tasks, distances
+
+
+@pytest.mark.slow
+def test_two_routers_one_killed_mid_mission_same_summary(tmp_path, launch, child_env):
+    """SIGKILL the router mission control and r1 are on: they move to the other one.
+
+    The lockstep misses nothing (no tick goes on without every acknowledgement and
+    promised message, no robot is taken for lost), so the run ends exactly as an
+    undisturbed run of the same seed on the same two routers, and as the classic
+    layout where control is the router.
+    """
+    mission = fleet(tmp_path)
+    runs = {}
+    for name, args in (
+        ("classic", []),
+        ("undisturbed", ["--routers", "2"]),
+        ("killed", ["--routers", "2", "--fault", "router.1@1.5:kill"]),
+    ):
+        out = tmp_path / name
+        run = launch(mission, out, "--quiet", *args, env=child_env)
+        assert run.wait() == 0, run.output
+        assert our_processes(str(mission)) == []
+        end = summary(out)["sim_time"]
+        for log in (out / "logs").iterdir():
+            text = log.read_text()
+            assert "going on" not in text and "failed at" not in text, f"{name}: {log.name}"
+            lost = [float(t.split()[0]) for t in text.split(" lost at t=")[1:]]
+            assert all(t >= end for t in lost), f"{name}: {log.name} took a robot for lost"
+        runs[name] = (outcome(out), run.output)
+    (classic, _), (undisturbed, _), (killed, printed) = (
+        runs[k] for k in ("classic", "undisturbed", "killed")
+    )
+    assert classic[0] == "succeeded" and all(t[1] for t in classic[2])
+    assert killed == undisturbed == classic
+    struck = [
+        line for line in printed.splitlines() if "fault injected: SIGKILL to router.1" in line
+    ]
+    assert len(struck) == 1, printed
+    assert float(struck[0].rsplit("t=", 1)[1].split()[0]) < killed[1]  # mid-mission
+    logs = tmp_path / "killed" / "logs"
+    assert {p.name for p in logs.iterdir()} >= {"router.1.log", "router.2.log"}
+    assert "router.1 killed as asked" in printed
+
+
+def routers_table(endpoints):
+    """The ``[bus]`` table naming these routers (TOML)."""
+    return "\n[bus]\nrouters = [" + ", ".join(f'"{ep}"' for ep in endpoints) + "]\n"
+
+
+class Processes:
+    """`cams` child processes of one test, each logging to a file; all stopped at the end."""
+
+    def __init__(self, directory, env):
+        self.directory, self.env, self.procs, self.files = directory, env, {}, []
+
+    def start(self, name, *args):
+        log = open(self.directory / f"{name}.log", "w")  # noqa: SIM115 (closed in close)
+        self.files.append(log)
+        self.procs[name] = subprocess.Popen(
+            [*CAMS, *args], stdout=log, stderr=subprocess.STDOUT, env=self.env, cwd=ROOT
+        )
+        return self.procs[name]
+
+    def log(self, name):
+        return (self.directory / f"{name}.log").read_text()
+
+    def close(self):
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        for f in self.files:
+            f.close()
+
+
+@pytest.fixture
+def processes(tmp_path, child_env):
+    made = Processes(tmp_path, {**os.environ, **child_env})
+    yield made
+    made.close()
+
+
+@pytest.mark.slow
+def test_mission_file_routers_serve_control_and_robots(tmp_path, processes):
+    """`[bus] routers` alone: control and robots take their endpoints from the file, join
+    both routers as clients, and the routers end cleanly on SIGTERM; a robot that finds
+    the routers but never mission control gives up after its --join-timeout."""
+    eps = [free_endpoint(), free_endpoint()]
+    mission = fleet(tmp_path, extra=routers_table(eps))
+    out = tmp_path / "run"
+    for i, ep in enumerate(eps):
+        processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
+    alone = processes.start(
+        "alone", "robot", "--mission", str(mission), "--id", "r1", "--join-timeout", "3"
+    )
+    assert alone.wait(300) == 1, processes.log("alone")
+    assert "no mission control within 3 s" in processes.log("alone")
+    control = processes.start("control", "control", "--mission", str(mission), "--out", str(out))
+    robots = [
+        processes.start(r, "robot", "--mission", str(mission), "--id", r) for r in ("r1", "r2")
+    ]
+    assert control.wait(300) == 0, processes.log("control")
+    for r, proc in zip(("r1", "r2"), robots, strict=True):
+        assert proc.wait(120) == 0, processes.log(r)
+        assert f"joining {eps[0]}, {eps[1]} as zenoh client" in processes.log(r)
+    assert f"joining {eps[0]}, {eps[1]} as zenoh client" in processes.log("control")
+    s = summary(out)
+    assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"])
+    for i in range(2):
+        router = processes.procs[f"router{i}"]
+        assert router.poll() is None  # it outlived the mission: routing is not control's
+        router.terminate()
+        assert router.wait(60) == 0, processes.log(f"router{i}")
+        assert "stopping" in processes.log(f"router{i}")
+
+
+@pytest.mark.parametrize(
+    ("routers", "problem"),
+    [
+        ('["tcp/127.0.0.1:7447", "tcp/127.0.0.1:7447"]', "bus.routers[1]: expected each router"),
+        ('["tcp/10.0.0.2"]', "bus.routers[0]: expected an endpoint proto/host:port, found"),
+        ('["10.0.0.2:7447"]', "bus.routers[0]: expected an endpoint proto/host:port, found"),
+        ('["tcp/10.0.0.2:99999"]', "bus.routers[0]: expected a port in 1..65535, found 99999"),
+        ('"tcp/10.0.0.2:7447"', "bus.routers: expected an array of strings, found a string"),
+    ],
+)
+def test_bad_routers_in_the_mission_file_exit_2_saying_where(
+    tmp_path, capsys, plugin_path, routers, problem
+):
+    mission = fleet(tmp_path, extra=f"\n[bus]\nrouters = {routers}\n")
+    assert main(["validate", str(mission)]) == EXIT_INVALID
+    err = capsys.readouterr().err
+    assert f"{mission}: {problem}" in err, err
+    assert "1 problem(s)" in err, err  # the rest of the file is fine
+
+
+def test_routers_with_control_or_security_in_the_file_exit_2(tmp_path, capsys, plugin_path):
+    mission = fleet(
+        tmp_path,
+        extra=routers_table(["tcp/10.0.0.2:7447"]) + 'control = "tcp/10.0.0.1:7500"\n'
+        'security = "sec"\n',
+    )
+    assert main(["validate", str(mission)]) == EXIT_INVALID
+    err = capsys.readouterr().err
+    assert f"{mission}: bus.control: expected no control endpoint with bus.routers" in err
+    assert f"{mission}: bus.security: expected no security with bus.routers" in err
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["--routers", "0"], "argument --routers: expected a whole number >= 1, found '0'"),
+        (["--routers", "2", "--secure"], "--routers 2 with --secure: the access-control list"),
+        (["--routers", "2", "--fault", "router.1@1:mute:2"], "a router takes only kill or hang"),
+        (["--routers", "2", "--kill", "router.3@1"], "has no robot 'router.3' or router"),
+        (["--kill", "router.1@1"], "mission fleet has no robot 'router.1'"),
+    ],
+)
+def test_run_refuses_what_routers_cannot_do_exit_2(tmp_path, capsys, plugin_path, args, said):
+    """Checked before anything starts: no process, no run directory."""
+    mission = fleet(tmp_path)
+    out = tmp_path / "run"
+    try:
+        code = main(["run", str(mission), "--out", str(out), "--quiet", *args])
+    except SystemExit as exc:  # argparse's own usage error
+        code = exc.code
+    assert code == EXIT_INVALID
+    err = capsys.readouterr().err
+    assert said in err and "Traceback" not in err, err
+    assert not out.exists()
