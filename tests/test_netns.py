@@ -210,3 +210,85 @@ def test_link_outages_short_costs_delay_long_drops_and_readmits(tmp_path, namesp
     assert {ident for t, ident in admits if t >= long[1]} == {"r1", "r2"}, said()
     for task in s["tasks"]:
         assert len([e for e in events if e.event == "finished" and e.task == task["id"]]) == 1
+
+
+def test_two_routers_across_namespaces_one_killed(tmp_path, namespaces, child_env):
+    """Robots on their own machine with two routers: router A beside control, router B
+    beside the robots, linked over the veth. Control knows both from the mission's
+    ``[bus] routers`` (A first); the robots are on B first. SIGKILL A mid-mission:
+    control moves to B across the link and the mission goes on in lockstep."""
+    ns_control, ns_robots, address = namespaces
+    near = f"tcp/{address}:7610"  # router A, in control's namespace
+    far = f"tcp/{address.rsplit('.', 1)[0]}.2:7610"  # router B, in the robots'
+    mission = dwell_mission(
+        tmp_path,
+        work=(12.0, 6.0),
+        speed=2.0,
+        mission_id="routers",
+        extra=f'\n[bus]\nrouters = ["{near}", "{far}"]\n',
+    )
+    out = tmp_path / "run"
+    env = {**os.environ, **child_env}
+    cams = [sys.executable, "-m", "cams.cli"]
+    names = ("router-a", "router-b", "control", "r1", "r2")
+    logs = {name: tmp_path / f"{name}.log" for name in names}
+    commands = {
+        "router-a": [ns_control, *cams, "router", "--listen", near, "--connect", far],
+        "router-b": [ns_robots, *cams, "router", "--listen", far, "--connect", near],
+        "control": [ns_control, *cams, "control", "--mission", str(mission), "--out", str(out)]
+        + ["--join-timeout", "300"],
+        **{
+            r: [ns_robots, *cams, "robot", "--mission", str(mission), "--id", r]
+            + ["--connect", far, "--connect", near, "--join-timeout", "300"]
+            for r in ("r1", "r2")
+        },
+    }
+
+    def said():
+        return "".join(f"--- {n}\n{logs[n].read_text()}" for n in names if logs[n].exists())
+
+    def running():
+        return logs["control"].exists() and ": activate" in logs["control"].read_text()
+
+    procs, files = {}, []
+    try:
+        for name in names:
+            files.append(open(logs[name], "w"))  # noqa: SIM115 (closed below)
+            procs[name] = subprocess.Popen(
+                ["ip", "netns", "exec", *commands[name]],
+                env=env,
+                stdout=files[-1],
+                stderr=subprocess.STDOUT,
+            )
+        started = time.monotonic()
+        while not running():  # the log is the only window into the other namespace
+            assert procs["control"].poll() is None and time.monotonic() - started < 300, said()
+            time.sleep(0.2)
+        assert procs["control"].poll() is None, said()  # mid-mission
+        procs["router-a"].kill()
+        procs["router-a"].wait()
+        killed = time.time()
+        assert procs["control"].wait(240) == 0, said()
+        for r in ("r1", "r2"):
+            assert procs[r].wait(90) == 0, said()
+        assert procs["router-b"].poll() is None, said()  # routing outlives the mission
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for f in files:
+            f.close()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["result"] == "succeeded", said()
+    assert all(t["done"] for t in s["tasks"])
+    assert {r["id"] for r in s["robots"] if r["alive"]} == {"r1", "r2"}
+    text = said()
+    assert "going on" not in text and "failed at" not in text, text  # lockstep intact
+    assert f"joining {near}, {far} as zenoh client" in logs["control"].read_text()
+    keys = Keys("routers")
+    records = [(r, *keys.kind_of(r.key)) for r in read_recording(out)]
+    clocks = [messages.decode("clock", r.payload).t for r, kind, _ in records if kind == "clock"]
+    assert clocks == [round(0.1 * (i + 1), 9) for i in range(len(clocks))]  # no tick lost
+    after = [r for r, kind, _ in records if kind == "clock" and r.received > killed]
+    assert len(after) > 10, said()  # the mission went on well past the kill

@@ -15,7 +15,7 @@ from cams.net.bus import free_endpoint
 
 @pytest.mark.parametrize(
     ("command", "who"),
-    [(["robot", "--id", "r1"], "cams robot r1"), (["control", "--mode", "client"], "cams control")],
+    [(["robot", "--id", "r1"], "cams robot r1"), (["control"], "cams control")],
 )
 def test_no_reachable_router_exits_1_naming_the_endpoints(tmp_path, child_env, command, who):
     """Nobody listens on either endpoint: the process says where it tried, and gives up."""
