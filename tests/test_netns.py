@@ -58,6 +58,25 @@ def namespaces():
         ip("netns", "del", b)
 
 
+def stop(procs, files):
+    """Kill whatever still runs and close the log files."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    for f in files:
+        f.close()
+
+
+def succeeded(out, said):
+    """The summary of a run in which every task was done and both robots lived."""
+    s = json.loads((out / "summary.json").read_text())
+    assert s["result"] == "succeeded", said
+    assert all(t["done"] for t in s["tasks"])
+    assert {r["id"] for r in s["robots"] if r["alive"]} == {"r1", "r2"}
+    return s
+
+
 def test_control_and_robots_in_separate_namespaces(tmp_path, namespaces, child_env):
     ns_control, ns_robots, address = namespaces
     mission = dwell_mission(tmp_path, work=(2.0, 1.0), mission_id="netns")
@@ -120,14 +139,8 @@ def test_control_and_robots_in_separate_namespaces(tmp_path, namespaces, child_e
             robot_out, _ = p.communicate(timeout=60)
             assert p.returncode == 0, robot_out
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-    s = json.loads((out / "summary.json").read_text())
-    assert s["result"] == "succeeded"
-    assert all(t["done"] for t in s["tasks"])
-    assert {r["id"] for r in s["robots"] if r["alive"]} == {"r1", "r2"}
+        stop(procs, [])
+    succeeded(out, control_out)
 
 
 def test_link_outages_short_costs_delay_long_drops_and_readmits(tmp_path, namespaces, child_env):
@@ -184,16 +197,8 @@ def test_link_outages_short_costs_delay_long_drops_and_readmits(tmp_path, namesp
         for p in procs[1:]:
             assert p.wait(90) == 0, said()
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        for f in files:
-            f.close()
-    s = json.loads((out / "summary.json").read_text())
-    assert s["result"] == "succeeded", said()
-    assert all(t["done"] for t in s["tasks"])
-    assert {r["id"] for r in s["robots"] if r["alive"]} == {"r1", "r2"}
+        stop(procs, files)
+    s = succeeded(out, said())
     keys = Keys("outage")
     records = [(r, *keys.kind_of(r.key)) for r in read_recording(out)]
     (short, long) = outages
@@ -273,16 +278,8 @@ def test_two_routers_across_namespaces_one_killed(tmp_path, namespaces, child_en
             assert procs[r].wait(90) == 0, said()
         assert procs["router-b"].poll() is None, said()  # routing outlives the mission
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        for f in files:
-            f.close()
-    s = json.loads((out / "summary.json").read_text())
-    assert s["result"] == "succeeded", said()
-    assert all(t["done"] for t in s["tasks"])
-    assert {r["id"] for r in s["robots"] if r["alive"]} == {"r1", "r2"}
+        stop(procs.values(), files)
+    succeeded(out, said())
     text = said()
     assert "going on" not in text and "failed at" not in text, text  # lockstep intact
     assert f"joining {near}, {far} as zenoh client" in logs["control"].read_text()

@@ -6,7 +6,9 @@ import argparse
 import logging
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from cams.config.mission import Mission, load_mission
 from cams.config.schema import ValidationError
@@ -60,39 +62,32 @@ def load(path: str, *, feasible: bool = False) -> Mission | None:
         return None
 
 
+def _number(text: str, kind: type[int] | type[float], ok: Callable[[Any], bool], what: str) -> Any:
+    """``text`` as a ``kind`` that is ``ok``, else argparse's error expecting ``what``."""
+    try:
+        value = kind(text)
+    except ValueError:
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f"expected {what}, found {text!r}")
+    return value
+
+
 def speed(text: str) -> float:
     """``--speed``: simulated seconds per wall second, or ``max`` for as fast as possible."""
     if text.lower() in ("max", "inf"):
         return math.inf
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0 or 'max', found {text!r}")
-    return value
+    return float(_number(text, float, lambda v: v > 0, "a number > 0 or 'max'"))
 
 
 def count(text: str) -> int:
     """A whole number >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, found {text!r}")
-    return value
+    return int(_number(text, int, lambda v: v >= 1, "a whole number >= 1"))
 
 
 def seconds(text: str) -> float:
     """A finite number of wall seconds > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected seconds > 0, found {text!r}")
-    return value
+    return float(_number(text, float, lambda v: v > 0 and math.isfinite(v), "seconds > 0"))
 
 
 def speed_options(p: argparse.ArgumentParser) -> None:
