@@ -18,6 +18,7 @@ from cams.net.messages import Activity, Clock, Event, Obstacles, Progress
 ROBOTS = ("scout1", "scout2", "hauler1")
 TASKS = ("survey-plot", "dig-pit", "haul-spoil")
 DEEP = 1000
+SCHEMA = messages.SCHEMA_VERSION  # so that only the poison makes them malformed
 
 
 def _deep(inner: bytes = b"\x01") -> bytes:
@@ -28,7 +29,7 @@ def _deep(inner: bytes = b"\x01") -> bytes:
 def _map(fields: dict, raw: dict[str, bytes] | None = None) -> bytes:
     """A msgpack map with the schema version, then ``fields``, then ``raw`` pre-packed values."""
     raw = raw or {}
-    out = msgpack.packb({"schema": 1, **fields})
+    out = msgpack.packb({"schema": SCHEMA, **fields})
     n = 1 + len(fields) + len(raw)
     body = out[1:]  # a fixmap header: fewer than 16 entries here
     assert n < 16
@@ -54,13 +55,13 @@ def poison(mission_id: str = "quickstart") -> list[tuple[str, bytes]]:
     row = dict.fromkeys(messages.PLAN_COLUMNS, 0.0) | {"seg": 0, "type": 0, "kind": "path"}
     bad: list[tuple[str, bytes]] = [
         # map/obstacles that crashed every robot
-        (k.obstacles(), enc(Obstacles(robot="scout1", t=1.0, cells=[[1, 2, 3]]))),
-        (k.obstacles(), enc(Obstacles(robot="scout1", t=1.0, cells=[[1]]))),
-        (k.obstacles(), enc(Obstacles(robot="scout1", t=1.0, cells=[[2**64 - 1, 0]]))),
-        (k.obstacles(), enc(Obstacles(robot="scout1", t=1.0, cells=[[-1, 0]]))),
+        (k.obstacles("scout1"), enc(Obstacles(robot="scout1", t=1.0, cells=[[1, 2, 3]]))),
+        (k.obstacles("scout1"), enc(Obstacles(robot="scout1", t=1.0, cells=[[1]]))),
+        (k.obstacles("scout1"), enc(Obstacles(robot="scout1", t=1.0, cells=[[2**64 - 1, 0]]))),
+        (k.obstacles("scout1"), enc(Obstacles(robot="scout1", t=1.0, cells=[[-1, 0]]))),
         # decodes, but off the 64 x 64 grid / from a robot the mission does not have
-        (k.obstacles(), enc(Obstacles(robot="scout1", t=1.0, cells=[[64, 3]]))),
-        (k.obstacles(), enc(Obstacles(robot="ghost", t=1.0, cells=[[3, 3]]))),
+        (k.obstacles("scout1"), enc(Obstacles(robot="scout1", t=1.0, cells=[[64, 3]]))),
+        (k.obstacles("ghost"), enc(Obstacles(robot="ghost", t=1.0, cells=[[3, 3]]))),
         # clocks that do not advance by one tick
         (k.clock(), enc(Clock(tick=2, t=0.2, dt=0.1, sent={}))),  # once the run is past it
         (k.clock(), enc(Clock(tick=100000, t=0.1, dt=0.1, sent={}))),
@@ -71,22 +72,22 @@ def poison(mission_id: str = "quickstart") -> list[tuple[str, bytes]]:
         (k.event("scout1"), _map(dict(robot="scout1", t=1.0, event="x", task=None), {"detail": b"\x81\xa1d" + _deep()})),
         (k.plan("scout1"), _map(dict(robot="scout1", t=1.0, task=None, duration=1.0), {"table": b"\x91\x81\xa1x" + _deep()})),
         # shapes and ranges the README's table refuses
-        (k.state("scout1"), msgpack.packb({"schema": 1, **state("scout1", pose=[1.0, 2.0, 3.0, 4.0])})),
-        (k.state("scout1"), msgpack.packb({"schema": 1, **state("scout1", wheels=[1.0])})),
-        (k.state("scout1"), msgpack.packb({"schema": 1, **state("scout1", tick=-1)})),
-        (k.state("ghost"), msgpack.packb({"schema": 1, **state("ghost", tick=10**6)})),
-        (k.progress("dig-pit"), enc(Progress(task="dig-pit", t=1.0, robot="scout1", progress=7.5, done=True))),
-        (k.progress("dig-pit"), enc(Progress(task="dig-pit", t=-1.0, robot="scout1", progress=1.0, done=True))),
-        (k.progress("nope"), enc(Progress(task="nope", t=1.0, robot="scout1", progress=1.0, done=True))),
+        (k.state("scout1"), msgpack.packb({"schema": SCHEMA, **state("scout1", pose=[1.0, 2.0, 3.0, 4.0])})),
+        (k.state("scout1"), msgpack.packb({"schema": SCHEMA, **state("scout1", wheels=[1.0])})),
+        (k.state("scout1"), msgpack.packb({"schema": SCHEMA, **state("scout1", tick=-1)})),
+        (k.state("ghost"), msgpack.packb({"schema": SCHEMA, **state("ghost", tick=10**6)})),
+        (k.progress("scout1", "dig-pit"), enc(Progress(task="dig-pit", t=1.0, robot="scout1", progress=7.5, done=True))),
+        (k.progress("scout1", "dig-pit"), enc(Progress(task="dig-pit", t=-1.0, robot="scout1", progress=1.0, done=True))),
+        (k.progress("scout1", "nope"), enc(Progress(task="nope", t=1.0, robot="scout1", progress=1.0, done=True))),
         (k.activity("scout1"), enc(Activity(robot="", t=1.0, task=None, behavior=None, progress=0.0, motivation={}))),
         (k.activity("scout1"), enc(Activity(robot="a/b", t=1.0, task=None, behavior=None, progress=0.0, motivation={}))),
         (k.activity("scout1"), enc(Activity(robot="*", t=1.0, task=None, behavior=None, progress=0.0, motivation={}))),
         (k.activity("ghost"), enc(Activity(robot="ghost", t=1.0, task="dig-pit", behavior="excavate", progress=0.5, motivation={"dig-pit": 99.0}))),
         (k.activity("scout1"), enc(Activity(robot="scout1", t=1.0, task="no-such-task", behavior="x", progress=0.5, motivation={}))),
         (k.event("scout1"), enc(Event(robot="scout1", t=1.0, event="e", task=None, detail={"x": float("nan")}))),
-        (k.event("scout1"), msgpack.packb({"schema": 1, "robot": "scout1", "t": 1.0, "event": "e", "task": None, "detail": {"b": b"\x00"}})),
-        (k.plan("scout1"), msgpack.packb({"schema": 1, "robot": "scout1", "t": 1.0, "task": None, "duration": 1.0, "table": [[1, 2]]})),
-        (k.plan("scout1"), msgpack.packb({"schema": 1, "robot": "scout1", "t": 1.0, "task": None, "duration": 1.0, "table": [{**row, "extra": 1}]})),
+        (k.event("scout1"), msgpack.packb({"schema": SCHEMA, "robot": "scout1", "t": 1.0, "event": "e", "task": None, "detail": {"b": b"\x00"}})),
+        (k.plan("scout1"), msgpack.packb({"schema": SCHEMA, "robot": "scout1", "t": 1.0, "task": None, "duration": 1.0, "table": [[1, 2]]})),
+        (k.plan("scout1"), msgpack.packb({"schema": SCHEMA, "robot": "scout1", "t": 1.0, "task": None, "duration": 1.0, "table": [{**row, "extra": 1}]})),
         (k.control("pause"), enc(messages.Control(sender="a b", t=1.0, reason=""))),
     ]  # fmt: skip
     return bad

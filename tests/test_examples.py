@@ -13,6 +13,7 @@ MISSIONS = sorted((ROOT / "missions").glob("*.toml"))
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # mars-site-prep simulates about half an hour
 @pytest.mark.parametrize("mission", MISSIONS, ids=lambda p: p.stem)
 def test_shipped_mission_succeeds(tmp_path, launch, mission):
     if mission.stem.startswith("fleet-"):  # the quick form: the same generator, 8 robots

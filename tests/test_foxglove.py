@@ -30,6 +30,7 @@ from mcap.reader import make_reader
 from cams.net.bus import free_endpoint
 
 CAMS = [sys.executable, "-m", "cams.cli"]
+SCHEMA = 2  # the recorded payloads' schema version (README, bus contract)
 # The Foxglove WebSocket protocol by its first name and by the one foxglove-sdk 0.30 accepts
 # (it answers a client offering only foxglove.websocket.v1 with HTTP 400).
 PROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
@@ -67,12 +68,12 @@ def recorded(run_dir):
                 body = msgpack.unpackb(payload, raw=False)
             except Exception:
                 continue
-            if not isinstance(body, dict) or body.get("schema") != 1 or "t" not in body:
+            if not isinstance(body, dict) or body.get("schema") != SCHEMA or "t" not in body:
                 continue
             if key.endswith("/state") and not {"robot", "pose"} <= body.keys():
                 continue
-            parts = key.split("/")
-            kind = parts[-1] if parts[2] in ("robot", "task", "map") else parts[2]
+            parts = key.split("/")  # cams/<mission>/robot/<id>/<kind>[/<task>], or cams/<m>/<kind>
+            kind = parts[4] if parts[2] == "robot" else parts[2]
             out[kind].append(body)
     return out
 
@@ -95,9 +96,6 @@ def export(run_dir, path):
     )
 
 
-@pytest.mark.xfail(
-    reason="after the merge with schema 2 keys (issue 12): counts differ", strict=False
-)
 @pytest.mark.slow
 def test_exported_mcap_matches_the_recording(recorded_run, tmp_path):
     run_dir = tmp_path / "run"
@@ -231,7 +229,6 @@ def poses_are_states(seen, run_dir):
     assert after, "the server went on after malformed payloads"
 
 
-@pytest.mark.xfail(reason="after the merge with schema 2 keys (issue 12)", strict=False)
 @pytest.mark.slow
 def test_live_server_serves_the_robots_poses(tmp_path):
     mission = tmp_path / "short.toml"
@@ -256,7 +253,6 @@ def test_live_server_serves_the_robots_poses(tmp_path):
     assert {m.child_frame_id for _, m, _ in seen["/tf"]} == {"r1", "r2"}
 
 
-@pytest.mark.xfail(reason="after the merge with schema 2 keys (issue 12)", strict=False)
 @pytest.mark.slow
 def test_control_foxglove_serves_from_a_process_of_its_own(tmp_path):
     mission = tmp_path / "short.toml"

@@ -40,9 +40,6 @@ def test_every_poison_message_is_refused_by_the_codec_or_makes_no_sense():
         assert why is not None, (key, message)
 
 
-@pytest.mark.xfail(
-    reason="failed after the end-of-session merge at load 20+; unverified", strict=False
-)
 @pytest.mark.slow
 def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
     runs = {}
@@ -81,12 +78,16 @@ def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
         # a small nondeterminism in distances is known and being looked at elsewhere
         assert b["distance"] == pytest.approx(a["distance"], rel=1e-3)
     assert clean["messages"]["dropped_malformed"] == 0
-    assert poisoned["messages"]["dropped_malformed"] >= len(poison())
+    dropped = (
+        poisoned["messages"]["dropped_malformed"] + poisoned["messages"]["dropped_unauthorized"]
+    )
+    assert dropped >= len(poison())
     out = tmp_path / "poisoned"
     control_log = (out / "logs" / "control.log").read_text()
-    ghost = "dropped a malformed message on cams/quickstart/robot/ghost/state"
-    assert control_log.count(ghost) == 1  # logged once per key, then only counted
-    assert "is not in the mission" in control_log
+    state = "dropped a malformed message on cams/quickstart/robot/scout1/state"
+    assert control_log.count(state) == 1  # three poisons there: logged once, then counted
+    assert "sender 'ghost' is not a robot of the mission" in control_log
+    assert "task 'nope' is not in the mission" in control_log
     for robot in ("scout1", "scout2", "hauler1"):
         text = (out / "logs" / f"{robot}.log").read_text()
         assert "Traceback" not in text

@@ -159,10 +159,6 @@ def test_garbage_on_every_key_is_dropped_and_counted(tmp_path, launch, child_env
     assert recorded, "the recording keeps malformed payloads too"
 
 
-@pytest.mark.xfail(
-    reason="failed after the end-of-session merge of issues 11-20; cause not yet known",
-    strict=False,
-)
 def test_sigkill_mid_task_teammate_resumes(tmp_path, launch, child_env):
     # r2 is less impatient, so r1 takes the task first and r2 waits while r1 works
     mission = dwell_mission(
@@ -230,7 +226,6 @@ def _records(out):
         return []
 
 
-@pytest.mark.xfail(reason="overran its wait at load 20+ after the merge; unverified", strict=False)
 def test_timeout_exits_nonzero_with_the_reason(tmp_path, launch, child_env):
     mission = dwell_mission(tmp_path, work=(50.0,), time_limit=3.0, speed=1000.0, mission_id="late")
     out = tmp_path / "run"
