@@ -165,10 +165,10 @@ def add_foxglove(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_foxglove)
 
 
-def spawn_viewer(args: argparse.Namespace, listen: tuple[str, ...]) -> subprocess.Popen[bytes]:
-    """``cams foxglove`` beside ``cams control``, joining it on its own listen endpoints."""
+def spawn_viewer(args: argparse.Namespace, where: tuple[str, ...]) -> subprocess.Popen[bytes]:
+    """``cams foxglove`` beside ``cams control``: on control's listen endpoints, or its routers."""
     host, port = args.foxglove
-    connect = [ep.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]") for ep in listen]
+    connect = [ep.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]") for ep in where]
     return subprocess.Popen(
         [sys.executable, "-m", "cams.cli", "foxglove", "--mission", args.mission]
         + [a for ep in connect for a in ("--connect", ep)]

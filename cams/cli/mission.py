@@ -89,9 +89,10 @@ def cmd_control(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"cams control: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    if args.foxglove and not config.listen:
+    if args.foxglove and not config.listen and not config.connect:
         print(
-            "cams control: --foxglove: the viewer joins on a --listen endpoint; give one",
+            "cams control: --foxglove: the viewer joins on a --listen or --connect endpoint; "
+            "give one",
             file=sys.stderr,
         )
         return EXIT_INVALID
@@ -100,7 +101,7 @@ def cmd_control(args: argparse.Namespace) -> int:
         print(f"cams control: {why}", file=sys.stderr)
         return EXIT_INVALID
     setup_logging()
-    viewer = spawn_viewer(args, config.listen) if args.foxglove else None
+    viewer = spawn_viewer(args, config.listen or config.connect) if args.foxglove else None
     try:
         result, reason = mission_control.main(
             mission,

@@ -216,8 +216,10 @@ class RobotNode:
                 self.control_seen = self.control_seen or bool(inbound.alive)
                 if not inbound.alive and self.control_seen:
                     self.control_lost = time.monotonic()  # the process ends after a grace
+                    log.warning("mission control's token went away; waiting for it")
                 elif inbound.alive and self.control_lost is not None:
                     self.control_lost = None  # the link healed: ask to be taken back
+                    log.warning("mission control is back; asking to be taken back")
                     self.say_rejoining(force=True)
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
