@@ -5,6 +5,7 @@ Every process here is real and talks over real zenoh on 127.0.0.1.
 
 import os
 import subprocess
+import time
 
 import pytest
 from conftest import CAMS, ROOT, dwell_mission, our_processes, summary
@@ -229,3 +230,36 @@ def test_run_refuses_what_routers_cannot_do_exit_2(tmp_path, capsys, plugin_path
     err = capsys.readouterr().err
     assert said in err and "Traceback" not in err, err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_robots_outlive_a_killed_control_on_routers_apart_then_give_up(tmp_path, processes):
+    """Routing is not control's: SIGKILL control mid-mission and the robots stay on the
+    bus, say they keep their state and wait, and exit 1 after --control-timeout."""
+    eps = [free_endpoint(), free_endpoint()]
+    mission = dwell_mission(
+        tmp_path, work=(60.0,), speed=2.0, time_limit=300.0, extra=routers_table(eps)
+    )
+    for i, ep in enumerate(eps):
+        processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
+    control = processes.start(
+        "control", "control", "--mission", str(mission), "--out", str(tmp_path / "run")
+    )
+    robots = {
+        r: processes.start(
+            r, "robot", "--mission", str(mission), "--id", r, "--control-timeout", "3"
+        )
+        for r in ("r1", "r2")
+    }
+    started = time.monotonic()
+    while ": activate" not in processes.log("control"):  # the mission is under way
+        assert control.poll() is None and time.monotonic() - started < 300, processes.log("control")
+        time.sleep(0.2)
+    control.kill()
+    control.wait()
+    for r, proc in robots.items():
+        assert proc.wait(300) == 1, processes.log(r)
+        said = processes.log(r)
+        assert "mission control's token went away; keeping state, waiting for it" in said
+        assert f"cams robot {r}: mission control is gone (unreachable for 3 s)" in said
+    assert all(processes.procs[f"router{i}"].poll() is None for i in range(2))

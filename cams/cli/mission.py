@@ -200,7 +200,8 @@ def cmd_robot(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     setup_logging()
     try:
-        return EXIT_OK if robot_process.main(mission, args.id, config, performance) else EXIT_FAILED
+        ended = robot_process.main(mission, args.id, config, performance, args.control_timeout)
+        return EXIT_OK if ended else EXIT_FAILED
     except BusRefused as exc:
         print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
         return EXIT_FAILED
@@ -218,6 +219,14 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--id", required=True, help="robot id from the mission")
     join_timeout_option(p, 120.0, "reach a router (or control's endpoint), then see control")
+    p.add_argument(
+        "--control-timeout",
+        type=seconds,
+        default=60.0,
+        metavar="S",
+        help="wall seconds to keep state and wait for mission control once its token is gone "
+        "(a link outage, a restart) before giving up, exit 1 (60)",
+    )
     p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
     bus_options(p, "client")
     p.set_defaults(handler=cmd_robot)

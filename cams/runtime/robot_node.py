@@ -216,7 +216,7 @@ class RobotNode:
                 self.control_seen = self.control_seen or bool(inbound.alive)
                 if not inbound.alive and self.control_seen:
                     self.control_lost = time.monotonic()  # the process ends after a grace
-                    log.warning("mission control's token went away; waiting for it")
+                    log.warning("mission control's token went away; keeping state, waiting for it")
                 elif inbound.alive and self.control_lost is not None:
                     self.control_lost = None  # the link healed: ask to be taken back
                     log.warning("mission control is back; asking to be taken back")

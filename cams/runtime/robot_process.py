@@ -5,8 +5,9 @@ stepped (:meth:`RobotProcess.tick`) once every teammate message it promises has
 come; a tick that leaves this robot out, or its first tick back, goes through
 :mod:`cams.runtime.rejoin`. Fault signals from the launcher
 (:mod:`cams.runtime.robot_faults`) are obeyed between messages. If mission
-control's liveliness token goes away the robot waits ``CONTROL_GRACE`` for it
-to come back (a link outage) before it ends.
+control's liveliness token goes away the robot keeps its state and waits
+``control_timeout`` (``--control-timeout``) for it to come back (a link outage, or
+control restarted) before it ends.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ log = logging.getLogger("cams.robot")
 
 JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear (--join-timeout)
 HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by a tick
-CONTROL_GRACE = 30.0  # wall seconds mission control may be unreachable before the robot ends
+CONTROL_TIMEOUT = 60.0  # wall seconds mission control may be unreachable before the robot ends
 
 
 class RobotProcess(RobotNode):
@@ -37,6 +38,7 @@ class RobotProcess(RobotNode):
 
     switch: FaultSwitch | None = None  # fault signals (None: not obeyed)
     join_timeout: float = JOIN_TIMEOUT  # wall seconds control's token may take to appear
+    control_timeout: float = CONTROL_TIMEOUT  # wall seconds control's token may be gone
     reopen: Callable[[], Bus] | None = None  # a new session after a partition
 
     def _declare(self) -> None:
@@ -58,9 +60,9 @@ class RobotProcess(RobotNode):
             self._obey_faults()
             got = self.bus.poll(1.0)
             if self.control_lost is not None and time.monotonic() > (
-                self.control_lost + CONTROL_GRACE
+                self.control_lost + self.control_timeout
             ):
-                return f"mission control is gone (unreachable for {CONTROL_GRACE:g} s)"
+                return f"mission control is gone (unreachable for {self.control_timeout:g} s)"
             if got is None:
                 if not self.control_seen and time.monotonic() - joined > self.join_timeout:
                     return f"no mission control within {self.join_timeout:g} s"
@@ -158,7 +160,11 @@ class RobotProcess(RobotNode):
 
 
 def main(
-    mission: Mission, robot_id: str, config: BusConfig, performance: Performance | None = None
+    mission: Mission,
+    robot_id: str,
+    config: BusConfig,
+    performance: Performance | None = None,
+    control_timeout: float = CONTROL_TIMEOUT,
 ) -> bool:
     """``cams robot``: run one node until the mission ends; whether control ended it."""
     switch = FaultSwitch().install()
@@ -170,6 +176,7 @@ def main(
     node = RobotProcess(mission, robot_id, open_bus(), performance)
     node.switch, node.reopen = switch, open_bus
     node.join_timeout = config.connect_timeout or JOIN_TIMEOUT
+    node.control_timeout = control_timeout
     try:
         reason = node.run()
     finally:
