@@ -65,7 +65,7 @@ def test_the_new_kinds_take_a_duration():
 def test_lockstep_seconds_must_be_positive_and_finite(text):
     import argparse
 
-    from cams.cli.mission import seconds
+    from cams.cli.common import seconds
 
     with pytest.raises(argparse.ArgumentTypeError, match="expected seconds > 0"):
         seconds(text)

@@ -11,7 +11,9 @@ import pytest
 from conftest import CAMS, ROOT, dwell_mission, our_processes, summary
 
 from cams.cli import EXIT_INVALID, main
-from cams.net.bus import free_endpoint
+from cams.net import messages
+from cams.net.bus import Keys, free_endpoint
+from cams.net.record import read_recording
 
 
 @pytest.mark.parametrize(
@@ -263,3 +265,89 @@ def test_robots_outlive_a_killed_control_on_routers_apart_then_give_up(tmp_path,
         assert "mission control's token went away; keeping state, waiting for it" in said
         assert f"cams robot {r}: mission control is gone (unreachable for 3 s)" in said
     assert all(processes.procs[f"router{i}"].poll() is None for i in range(2))
+
+
+@pytest.mark.slow
+def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes):
+    """Part 2 of the issue: SIGKILL control mid-mission (routers apart keep the robots on
+    the bus, keeping their state), then `cams control --resume RUN_DIR`: the mission goes
+    on from its last tick and succeeds, every task done exactly once, each robot's
+    energy continuous, one recording with one start, one resume and no tick twice. The
+    finished run then refuses a new recording and a second resume (exit 2)."""
+    eps = [free_endpoint(), free_endpoint()]
+    mission = dwell_mission(
+        tmp_path, work=(8.0, 4.0), speed=2.0, time_limit=300.0, extra=routers_table(eps)
+    )
+    out = tmp_path / "run"
+    for i, ep in enumerate(eps):
+        processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
+    first = processes.start("control", "control", "--mission", str(mission), "--out", str(out))
+    robots = {
+        r: processes.start(r, "robot", "--mission", str(mission), "--id", r) for r in ("r1", "r2")
+    }
+    started = time.monotonic()
+    while ": activate" not in processes.log("control"):  # the mission is under way
+        assert first.poll() is None and time.monotonic() - started < 300, processes.log("control")
+        time.sleep(0.2)
+    first.kill()
+    first.wait()
+    killed_at = max(clock_ticks(out))
+    again = processes.start("resumed", "control", "--mission", str(mission), "--resume", str(out))
+    assert again.wait(300) == 0, processes.log("resumed")
+    for r, proc in robots.items():
+        assert proc.wait(120) == 0, processes.log(r)
+        assert "mission control is back" in processes.log(r)
+    s = summary(out)
+    assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"]), s
+    assert s["sim_time"] > killed_at * 0.1
+    keys, records = Keys("dwell"), read_recording(out)
+    kinds = [(r, *keys.kind_of(r.key)) for r in records]
+    commands = [ident for _, kind, ident in kinds if kind == "control"]
+    assert commands.count("start") == 1 and commands.count("resume") == 1, commands
+    ticks = clock_ticks(out)
+    assert ticks == list(range(1, len(ticks) + 1)), "a tick twice, or the clock restarted"
+    assert len(ticks) > killed_at  # it went on past the kill
+    events = [messages.decode("event", r.payload) for r, kind, _ in kinds if kind == "event"]
+    for task in s["tasks"]:
+        done = [e for e in events if e.event == "finished" and e.task == task["id"]]
+        assert len(done) == 1, (task["id"], done)
+    for robot in s["robots"]:
+        energies = [
+            messages.decode("state", r.payload).energy
+            for r, kind, ident in kinds
+            if kind == "state" and ident == robot["id"]
+        ]
+        assert energies == sorted(energies) and energies[-1] == robot["energy"]
+    refused = subprocess.run(
+        [*CAMS, "control", "--mission", str(mission), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=processes.env,
+        timeout=300,
+    )
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == (
+        f"cams control: {out}: already holds a recording (bus.msgpack); give another --out, "
+        f"or resume it with cams control --resume {out}"
+    )
+    over = subprocess.run(
+        [*CAMS, "control", "--mission", str(mission), "--resume", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=processes.env,
+        timeout=300,
+    )
+    assert over.returncode == 2
+    assert over.stderr.startswith(f"cams control: --resume: {out}: the mission already ended")
+
+
+def clock_ticks(out):
+    """The clock ticks recorded in a run directory, in order."""
+    keys = Keys("dwell")
+    return [
+        messages.decode("clock", r.payload).tick
+        for r in read_recording(out)
+        if keys.kind_of(r.key)[0] == "clock"
+    ]

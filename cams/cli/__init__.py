@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import foxglove, mission, plugins, router, secure, tools
+from cams.cli import foxglove, mission, nodes, plugins, router, secure, tools
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -46,8 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     tools.add_motivation(sub)
     tools.add_plan(sub)
     mission.add_run(sub)
-    mission.add_control(sub)
-    mission.add_robot(sub)
+    nodes.add_control(sub)
+    nodes.add_robot(sub)
     router.add_router(sub)
     mission.add_replay(sub)
     mission.add_report(sub)

@@ -238,6 +238,40 @@ def bus_config(
     return config
 
 
+def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
+    """``--ack-timeout`` and ``--rejoin-grace`` (``cams run`` passes them on to control)."""
+    from cams.runtime.mission_control import REJOIN_GRACE
+
+    p.add_argument(
+        "--ack-timeout",
+        type=seconds,
+        default=10.0 if defaults else None,
+        metavar="S",
+        help="wall seconds a robot may take to acknowledge a tick before it is "
+        "declared failed and leaves the lockstep (10)",
+    )
+    p.add_argument(
+        "--rejoin-grace",
+        type=seconds,
+        default=REJOIN_GRACE if defaults else None,
+        metavar="S",
+        help="wall seconds to wait for a robot to come back once none is left "
+        f"before the mission fails ({REJOIN_GRACE:g})",
+    )
+
+
+def already_recorded(run_dir: Path, resume: bool) -> str | None:
+    """Why a run directory cannot take a new recording: it holds one (None with resume)."""
+    from cams.runtime.resume import recorded  # only the commands that record need it
+
+    if resume or not recorded(run_dir):
+        return None
+    return (
+        f"{run_dir}: already holds a recording (bus.msgpack); give another --out, or resume it "
+        f"with cams control --resume {run_dir}"
+    )
+
+
 def setup_logging() -> None:
     """Log lines on stdout, which the launcher sends to logs/<process>.log."""
     logging.basicConfig(

@@ -1,4 +1,4 @@
-"""The sub-commands that run or inspect a mission: validate, run, control, robot, report, replay."""
+"""The sub-commands that run or inspect a whole mission: validate, run, report, replay."""
 
 from __future__ import annotations
 
@@ -11,21 +11,20 @@ from cams.cli.common import (
     EXIT_INTERRUPTED,
     EXIT_INVALID,
     EXIT_OK,
-    bus_config,
+    already_recorded,
     bus_options,
     check_security,
     command,
     count,
     join_timeout_option,
     load,
-    seconds,
+    lockstep_options,
     security_dir,
-    setup_logging,
     speed,
     speed_options,
     zenoh_config_option,
 )
-from cams.cli.foxglove import foxglove_option, spawn_viewer, start_live, stop_viewer
+from cams.cli.foxglove import foxglove_option, start_live
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
 from cams.net.record import unwritable
@@ -77,161 +76,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return status
 
 
-def cmd_control(args: argparse.Namespace) -> int:
-    """Run mission control until the mission ends."""
-    from cams.runtime import mission_control
-
-    mission = load(args.mission)
-    if mission is None:
-        return EXIT_INVALID
-    try:
-        config = bus_config(args, mission, "control")
-    except ValueError as exc:
-        print(f"cams control: {exc}", file=sys.stderr)
-        return EXIT_INVALID
-    if args.foxglove and not config.listen and not config.connect:
-        print(
-            "cams control: --foxglove: the viewer joins on a --listen or --connect endpoint; "
-            "give one",
-            file=sys.stderr,
-        )
-        return EXIT_INVALID
-    out = args.out or Path("runs") / f"{mission.id}-control"
-    if (why := unwritable(out)) is not None:
-        print(f"cams control: {why}", file=sys.stderr)
-        return EXIT_INVALID
-    setup_logging()
-    viewer = spawn_viewer(args, config.listen or config.connect) if args.foxglove else None
-    try:
-        result, reason = mission_control.main(
-            mission,
-            config,
-            out,
-            speed=args.speed,
-            ack_timeout=args.ack_timeout,
-            join_timeout=args.join_timeout,
-            rejoin_grace=args.rejoin_grace,
-            wait_for=args.wait_for,
-        )
-    except BusRefused as exc:
-        print(f"cams control: {exc}", file=sys.stderr, flush=True)
-        return EXIT_FAILED
-    finally:
-        if viewer is not None:
-            stop_viewer(viewer, grace=10.0)
-    if reason == mission_control.INTERRUPTED:
-        return EXIT_INTERRUPTED
-    return EXIT_OK if result == mission_control.SUCCEEDED else EXIT_FAILED
-
-
-def add_control(sub: argparse._SubParsersAction) -> None:
-    """Add ``cams control`` to the sub-commands."""
-    p = command(
-        sub,
-        "control",
-        help="run mission control: clock, task ledger, summary",
-        description="Mission control: publishes the simulated clock in lockstep "
-        "with the live robots, keeps the task ledger, records the bus and writes "
-        "DIR/summary.json.",
-    )
-    p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="run directory (recording, summary)")
-    lockstep_options(p)
-    p.add_argument(
-        "--join-timeout",
-        type=float,
-        default=60.0,
-        metavar="S",
-        help="wall seconds to reach a router (with --connect) and for every robot to join (60)",
-    )
-    p.add_argument(
-        "--wait-for",
-        action="append",
-        default=[],
-        metavar="ID",
-        help="also wait for ID's alive token before the first tick (repeatable; "
-        "cams run passes 'operator' when it strikes faults or shows the live view)",
-    )
-    speed_options(p)
-    foxglove_option(p)
-    bus_options(p, "router")
-    p.set_defaults(handler=cmd_control)
-
-
-def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
-    """``--ack-timeout`` and ``--rejoin-grace`` (``cams run`` passes them on to control)."""
-    from cams.runtime.mission_control import REJOIN_GRACE
-
-    p.add_argument(
-        "--ack-timeout",
-        type=seconds,
-        default=10.0 if defaults else None,
-        metavar="S",
-        help="wall seconds a robot may take to acknowledge a tick before it is "
-        "declared failed and leaves the lockstep (10)",
-    )
-    p.add_argument(
-        "--rejoin-grace",
-        type=seconds,
-        default=REJOIN_GRACE if defaults else None,
-        metavar="S",
-        help="wall seconds to wait for a robot to come back once none is left "
-        f"before the mission fails ({REJOIN_GRACE:g})",
-    )
-
-
-def cmd_robot(args: argparse.Namespace) -> int:
-    """Run one robot node until mission control ends the mission."""
-    from cams.runtime import robot_process
-
-    mission = load(args.mission)
-    if mission is None:
-        return EXIT_INVALID
-    try:
-        mission.robot(args.id)
-        config = bus_config(args, mission, "robot", args.id)
-    except (KeyError, ValueError) as exc:
-        print(f"cams robot: {exc.args[0]}", file=sys.stderr)
-        return EXIT_INVALID
-    try:
-        performance = Performance.load(args.learn) if args.learn else None
-    except ValueError as exc:
-        print(f"cams robot: {exc}", file=sys.stderr)
-        return EXIT_INVALID
-    setup_logging()
-    try:
-        ended = robot_process.main(mission, args.id, config, performance, args.control_timeout)
-        return EXIT_OK if ended else EXIT_FAILED
-    except BusRefused as exc:
-        print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
-        return EXIT_FAILED
-
-
-def add_robot(sub: argparse._SubParsersAction) -> None:
-    """Add ``cams robot`` to the sub-commands."""
-    p = command(
-        sub,
-        "robot",
-        help="run one robot node (body, behaviours, ALLIANCE)",
-        description="One robot: the simulated body, its behaviours and its "
-        "ALLIANCE engine, stepping on mission control's clock.",
-    )
-    p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
-    p.add_argument("--id", required=True, help="robot id from the mission")
-    join_timeout_option(p, 120.0, "reach a router (or control's endpoint), then see control")
-    p.add_argument(
-        "--control-timeout",
-        type=seconds,
-        default=60.0,
-        metavar="S",
-        help="wall seconds to keep state and wait for mission control once its token is gone "
-        "(a link outage, a restart) before giving up, exit 1 (60)",
-    )
-    p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
-    bus_options(p, "client")
-    p.set_defaults(handler=cmd_robot)
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     """Launch control and every robot on this machine and supervise them."""
     from cams.runtime import launch
@@ -267,7 +111,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     live = start_live(args.foxglove, mission, "cams run") if args.foxglove else None
     if args.foxglove and live is None:
         return EXIT_INVALID
-    if (why := unwritable(run_dir)) is not None:
+    if (why := unwritable(run_dir) or already_recorded(run_dir, False)) is not None:
         print(f"cams run: {why}", file=sys.stderr)
         if live is not None:
             live.close()

@@ -38,6 +38,7 @@ from cams.net.messages import Admit, Clock, Control, Event
 from cams.net.record import Recorder, write_summary
 from cams.net.senders import SenderCheck
 from cams.runtime.ledger import RobotEntry, TaskLedger
+from cams.runtime.resume import rebuild
 from cams.runtime.sanity import Sense
 from cams.runtime.stranded import stranded
 
@@ -88,6 +89,8 @@ class MissionControl:
         self.tick = 0
         self.paused = False
         self.aborted: str | None = None
+        self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
+        self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
 
     # -- inbound -----------------------------------------------------------------------
     def _take(self, timeout: float) -> bool:
@@ -102,13 +105,15 @@ class MissionControl:
     def receive(self, item: tuple[str, bytes | None, float, bool | None]) -> None:
         """Record one sample, then act on it if it decodes and makes sense (else count it)."""
         key, payload, received, alive = item
+        if self.replayed and payload is not None and hash((key, payload)) in self.replayed:
+            return  # recorded before a restart: zenoh-ext recovery hands a new subscriber caches
         self.recorder.write(received, key, payload, alive)
         inbound = self.bus.decode(item)
         if inbound is None:
             return
         why = self.sense.nonsense(inbound)
         if why is None:
-            self._handle(inbound)
+            self.handle(inbound)
         else:
             self.bus.drop(key, why)
 
@@ -121,7 +126,8 @@ class MissionControl:
             pass
         self.recorder.flush()
 
-    def _handle(self, inbound: Any) -> None:
+    def handle(self, inbound: Any) -> None:
+        """Act on one decoded, sensible message (a live one, or one replayed on resume)."""
         msg = inbound.message
         if inbound.kind == "alive":
             robot = self.robots.get(inbound.ident or "")
@@ -243,8 +249,12 @@ class MissionControl:
         info = self.mission.file.mission
         for r in self.robots.values():
             r.member = r.alive
-        self._say("start")
-        wall0 = time.monotonic()
+        if self.resumed:
+            self._say("resume", f"mission control restarted at tick {self.tick} (t={self.t:g} s)")
+        else:
+            self._say("start")
+        # paced from t = 0 (a resumed clock does not wait for the time already run)
+        wall0 = time.monotonic() - (self.t / self.speed if math.isfinite(self.speed) else 0.0)
         while True:
             if self.aborted:
                 return FAILED, self.aborted
@@ -351,8 +361,13 @@ def main(
     join_timeout: float = 60.0,
     rejoin_grace: float = REJOIN_GRACE,
     wait_for: Sequence[str] = (),
+    resume: bool = False,
 ) -> tuple[str, str]:
-    """``cams control``: open the bus, run the mission; (result, reason)."""
+    """``cams control``: open the bus, run the mission; (result, reason).
+
+    With ``resume``, the mission is rebuilt from ``run_dir``'s recording first and goes
+    on from its last tick (:mod:`cams.runtime.resume`; CannotResume if it cannot).
+    """
     with Bus(Keys(mission.id), config, SenderCheck(r.id for r in mission.robots)) as bus:
         control = MissionControl(
             mission,
@@ -364,6 +379,10 @@ def main(
             rejoin_grace=rejoin_grace,
             wait_for=wait_for,
         )
+        if resume:
+            n = rebuild(control, run_dir)
+            control.resumed = True
+            log.warning("resuming from %d recorded samples at tick %d", n, control.tick)
         result, reason = control.run()
     try:
         print(f"cams control: {mission.id}: {result}: {reason}", flush=True)
