@@ -268,22 +268,34 @@ def test_robots_outlive_a_killed_control_on_routers_apart_then_give_up(tmp_path,
 
 
 @pytest.mark.slow
-def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes):
-    """Part 2 of the issue: SIGKILL control mid-mission (routers apart keep the robots on
-    the bus, keeping their state), then `cams control --resume RUN_DIR`: the mission goes
-    on from its last tick and succeeds, every task done exactly once, each robot's
-    energy continuous, one recording with one start, one resume and no tick twice. The
-    finished run then refuses a new recording and a second resume (exit 2)."""
+@pytest.mark.parametrize("apart", [True, False], ids=["routers-apart", "control-routes"])
+def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes, apart):
+    """Part 2 of the issue: SIGKILL control mid-mission (the robots keep their state and
+    wait: on the routers apart, or reconnecting to control's endpoint), then `cams control
+    --resume RUN_DIR`: the mission goes on from its last tick and succeeds, every task
+    done exactly once, each robot's energy continuous, one recording with one start, one
+    resume and no tick twice. The finished run then refuses a new recording and a second
+    resume (exit 2)."""
     eps = [free_endpoint(), free_endpoint()]
     mission = dwell_mission(
-        tmp_path, work=(8.0, 4.0), speed=2.0, time_limit=300.0, extra=routers_table(eps)
+        tmp_path,
+        work=(8.0, 4.0),
+        speed=2.0,
+        time_limit=300.0,
+        extra=routers_table(eps) if apart else "",
     )
     out = tmp_path / "run"
-    for i, ep in enumerate(eps):
-        processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
-    first = processes.start("control", "control", "--mission", str(mission), "--out", str(out))
+    if apart:
+        for i, ep in enumerate(eps):
+            processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
+    routes = [] if apart else ["--listen", eps[0]]
+    joins = [] if apart else ["--connect", eps[0]]
+    first = processes.start(
+        "control", "control", "--mission", str(mission), "--out", str(out), *routes
+    )
     robots = {
-        r: processes.start(r, "robot", "--mission", str(mission), "--id", r) for r in ("r1", "r2")
+        r: processes.start(r, "robot", "--mission", str(mission), "--id", r, *joins)
+        for r in ("r1", "r2")
     }
     started = time.monotonic()
     while ": activate" not in processes.log("control"):  # the mission is under way
@@ -292,7 +304,9 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
     first.kill()
     first.wait()
     killed_at = max(clock_ticks(out))
-    again = processes.start("resumed", "control", "--mission", str(mission), "--resume", str(out))
+    again = processes.start(
+        "resumed", "control", "--mission", str(mission), "--resume", str(out), *routes
+    )
     assert again.wait(300) == 0, processes.log("resumed")
     for r, proc in robots.items():
         assert proc.wait(120) == 0, processes.log(r)
@@ -319,7 +333,7 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
         ]
         assert energies == sorted(energies) and energies[-1] == robot["energy"]
     refused = subprocess.run(
-        [*CAMS, "control", "--mission", str(mission), "--out", str(out)],
+        [*CAMS, "control", "--mission", str(mission), "--out", str(out), *routes],
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -332,7 +346,7 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
         f"or resume it with cams control --resume {out}"
     )
     over = subprocess.run(
-        [*CAMS, "control", "--mission", str(mission), "--resume", str(out)],
+        [*CAMS, "control", "--mission", str(mission), "--resume", str(out), *routes],
         capture_output=True,
         text=True,
         cwd=ROOT,
