@@ -29,7 +29,6 @@ from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
 from cams.net.record import unwritable
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
 from cams.team.learning import Performance
-from cams.team.offline import phi_warnings
 
 
 def _summary(mission: Mission) -> str:
@@ -59,6 +58,8 @@ def _summary(mission: Mission) -> str:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Validate each mission file; print a summary or every problem."""
+    from cams.team.offline import phi_warnings  # plans paths: only for a valid mission
+
     status = EXIT_OK
     for i, path in enumerate(args.files):
         if i:

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage, signal, spatial
+from scipy import ndimage, spatial
 
 from cams.config.mission import Mission, PlannerSpec, Zone
 from cams.config.robot_model import RobotModel
@@ -47,6 +47,8 @@ def _correlate(a: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     """Σ over the window of kernel × a, zero outside the grid (truncated discs at borders)."""
     if kernel.size <= _DIRECT_KERNEL_MAX:
         return ndimage.correlate(a, kernel, mode="constant", cval=0.0)
+    from scipy import signal  # a second of imports, for large kernels only
+
     return signal.fftconvolve(a, kernel[::-1, ::-1], mode="same")
 
 
