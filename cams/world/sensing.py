@@ -30,6 +30,7 @@ class RangeSensor:
         self.cells = np.argwhere(truth.hidden & ~prior.forbidden)
         xs, ys = truth.terrain.cell_to_world(self.cells[:, 0], self.cells[:, 1])
         self.xy = np.column_stack([xs, ys]).reshape(-1, 2)
+        self._last: tuple[float, float, float] | None = None  # the pose of the last look
 
     def forget(self, cells: np.ndarray) -> None:
         """Stop looking for ``cells`` (M, 2), e.g. obstacles a teammate already shared."""
@@ -44,12 +45,16 @@ class RangeSensor:
 
     def sense(self, pose: tuple[float, float, float]) -> np.ndarray:
         """Cells (M, 2) seen for the first time from the true ``pose`` (x, y, θ)."""
-        if not len(self.cells):
-            return self.cells
+        if not len(self.cells) or pose == self._last:  # standing still: nothing new to see
+            return self.cells[:0]
+        self._last = pose
         x, y, th = pose
         dx, dy = self.xy[:, 0] - x, self.xy[:, 1] - y
+        near = np.flatnonzero((np.abs(dx) <= self.range) & (np.abs(dy) <= self.range))
+        dx, dy = dx[near], dy[near]
         bearing = np.abs((np.arctan2(dy, dx) - th + np.pi) % (2 * np.pi) - np.pi)
-        seen = (np.hypot(dx, dy) <= self.range) & (bearing <= self.half_fov + 1e-12)
+        seen = np.zeros(len(self.cells), bool)
+        seen[near] = (np.hypot(dx, dy) <= self.range) & (bearing <= self.half_fov + 1e-12)
         out = self.cells[seen]
         self.cells, self.xy = self.cells[~seen], self.xy[~seen]
         return out
