@@ -19,7 +19,7 @@ _EPS = 1e-9
 class HaulParams:
     """A haul task's parameters (``[tasks.params]``)."""
 
-    source: str = spec(kind=SOURCE, doc="the excavate task whose spoil is moved")
+    source: str = spec(kind=SOURCE, of=("excavate",), doc="the excavate task whose spoil is moved")
     dump: tuple[float, ...] = spec(length=2, kind=POINT, doc="x, y where the spoil is unloaded")
 
 

@@ -46,5 +46,6 @@ def test_broken_file_exits_2_naming_the_key(path):
     assert run.returncode == 2, output
     assert "Traceback" not in output
     want = _expected(path)
-    lines = [line.strip() for line in output.splitlines() if line.strip().startswith(f"{path}: ")]
-    assert any(want in line for line in lines), f"{want!r} not in:\n{output}"
+    assert f"{path}: invalid, 1 problem(s):" in output  # one broken thing, one problem
+    lines = [line.strip() for line in output.splitlines() if line.startswith(f"  {path}: ")]
+    assert len(lines) == 1 and want in lines[0], f"{want!r} not in:\n{output}"

@@ -58,7 +58,7 @@ STRING = Limit("string", 10_000, "characters in a string")
 LIST = Limit("list", 100_000, "entries in an array or table")
 DEPTH = Limit("depth", 32, "nested arrays and tables")
 FILE_BYTES = Limit("file_bytes", 16 * 2**20, "bytes in a mission or robot file")
-COORDINATE = Limit("coordinate", 1e9, "m from the origin for any coordinate")
+COORDINATE = Limit("coordinate", 1e9, "from the origin for any coordinate")
 
 ALL = (
     CELLS,

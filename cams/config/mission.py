@@ -206,8 +206,8 @@ def load_mission(path: str | Path) -> Mission:
     sections = _load_sections(table, problems)
     terrain, robots, tasks = sections.get("terrain"), sections.get("robots"), sections.get("tasks")
     shape, extent = _check_terrain(terrain, path, problems) if terrain else (None, None)
-    if terrain is not None:
-        checks.check_terrain_ranges(terrain, problems)
+    if terrain is not None and not checks.check_terrain_ranges(terrain, problems):
+        extent = None  # far off already said; the extent would only say it again
     if extent is not None and not checks.check_extent(extent, problems):
         extent = None
     zones: list[tuple[str, Zone]] = []

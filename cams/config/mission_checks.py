@@ -31,7 +31,7 @@ def check_budgets(
 
     ``shape`` is the grid's (rows, cols): the generator's size or the file's header.
     """
-    ok = True
+    ok = tick_ok = True
     if info is not None:
         low, high = limits.TICK_MIN.value, limits.TICK_MAX.value
         if not low <= info.tick <= high:
@@ -40,7 +40,7 @@ def check_budgets(
                 f"expected a tick in [{low:g}, {high:g}] s, found {info.tick:g} (change the "
                 f"range with {limits.TICK_MIN.env} and {limits.TICK_MAX.env})",
             )
-            ok = False
+            ok = tick_ok = False
     if terrain is not None and terrain.generator == "mars":
         for key, limit in (("craters", limits.CRATERS), ("boulders", limits.BOULDERS)):
             count = getattr(terrain.mars, key)
@@ -59,7 +59,7 @@ def check_budgets(
             ok = False
     for i, robot in enumerate(robots):
         model = models.get(robot.model)
-        if info is None or model is None:
+        if info is None or model is None or not tick_ok:  # a bad tick is one problem
             continue
         steps = info.tick * model.tracking.control_rate
         if steps > limits.SUBSTEPS.value:
@@ -68,15 +68,15 @@ def check_budgets(
     return ok
 
 
-def check_terrain_ranges(terrain: Any, problems: Problems) -> None:
-    """The generator's min-max pairs are in order and the origin is a sane coordinate."""
+def check_terrain_ranges(terrain: Any, problems: Problems) -> bool:
+    """The generator's min-max pairs are in order; False if the origin is no sane coordinate."""
     for key in ("crater_radius", "boulder_radius"):
         low, high = getattr(terrain.mars, key)
         if low > high:
             problems.add(
                 f"terrain.mars.{key}", f"expected [min, max] with min <= max, found [{low}, {high}]"
             )
-    _coordinates(terrain.origin, "terrain.origin", problems)
+    return _coordinates(terrain.origin, "terrain.origin", problems)
 
 
 def check_extent(extent: Extent, problems: Problems) -> bool:

@@ -60,14 +60,14 @@ def param_keys(cls: type) -> list[str]:
     return [f.metadata.get("key") or f.name for f in dataclasses.fields(params_of(cls))]
 
 
-def of_kind(params: Any, kind: str) -> Iterator[tuple[str, Any]]:
-    """(key, value) of every given parameter of this kind in a typed ``Params``."""
+def of_kind(params: Any, kind: str) -> Iterator[tuple[str, Any, dict[str, Any]]]:
+    """(key, value, spec metadata) of every given parameter of this kind in a typed ``Params``."""
     if not dataclasses.is_dataclass(params) or isinstance(params, type):
         return
     for f in dataclasses.fields(params):
         value = getattr(params, f.name)
         if f.metadata.get("kind") == kind and value is not None:
-            yield f.metadata.get("key") or f.name, value
+            yield f.metadata.get("key") or f.name, value, dict(f.metadata)
 
 
 def task_points(task: Any) -> Iterator[tuple[str, tuple[float, ...]]]:
@@ -76,7 +76,7 @@ def task_points(task: Any) -> Iterator[tuple[str, tuple[float, ...]]]:
         point = getattr(task, key)
         if point is not None:
             yield key, point
-    for key, value in of_kind(task.params, POINT):
+    for key, value, _ in of_kind(task.params, POINT):
         if value and isinstance(value[0], (tuple, list)):
             for j, point in enumerate(value):
                 yield f"params.{key}[{j}]", tuple(point)
@@ -86,7 +86,7 @@ def task_points(task: Any) -> Iterator[tuple[str, tuple[float, ...]]]:
 
 def task_sources(task: Any) -> list[str]:
     """Ids of the tasks whose output this task consumes (params of kind source)."""
-    return [value for _, value in of_kind(task.params, SOURCE)]
+    return [value for _, value, _ in of_kind(task.params, SOURCE)]
 
 
 def load_capabilities(

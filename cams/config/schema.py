@@ -87,6 +87,7 @@ def spec(
     pattern: str | None = None,
     key: str | None = None,
     kind: str | None = None,
+    of: tuple[str, ...] | None = None,
     doc: str = "",
     factory: Any = _MISSING,
     compare: bool = True,
@@ -94,10 +95,12 @@ def spec(
     """Declare a dataclass field with its validation constraints.
 
     ``compare=False`` keeps a field out of equality and hashing (a table of
-    free-form values in a model that caches key on).
+    free-form values in a model that caches key on). ``of`` (with
+    ``kind=SOURCE``) names the behaviours the source task may have.
     """
     meta = {
         "kind": kind,
+        "of": of,
         "min": min,
         "max": max,
         "min_exclusive": min_exclusive,

@@ -113,6 +113,7 @@ def check_tasks(
     if not tasks:
         problems.add("tasks", "expected at least one task")
     ids = {t.id for t in tasks}
+    behavior_of = {t.id: t.behavior for t in tasks}
     typed = []
     for place, task in zip(places, tasks, strict=True):
         cls = classes.get(task.behavior)
@@ -138,7 +139,7 @@ def check_tasks(
                 problems.add(f"{place}.depends_on[{j}]", f"unknown task id {dep!r}")
             elif dep == task.id:
                 problems.add(f"{place}.depends_on[{j}]", "a task cannot depend on itself")
-        _check_sources(task, place, ids, problems)
+        _check_sources(task, place, behavior_of, problems)
         typed.append(task)
     graph = {t.id: [d for d in t.depends_on if d in ids and d != t.id] for t in tasks}
     cycle = find_cycle(graph)
@@ -171,12 +172,21 @@ def _check_locations(task: TaskSpec, cls: type, place: str, problems: Problems) 
             )
 
 
-def _check_sources(task: TaskSpec, place: str, ids: set[str], problems: Problems) -> None:
-    for key, value in of_kind(task.params, SOURCE):
-        if value not in ids:
+def _check_sources(
+    task: TaskSpec, place: str, behavior_of: dict[str, str], problems: Problems
+) -> None:
+    for key, value, meta in of_kind(task.params, SOURCE):
+        allowed = meta.get("of")
+        if value not in behavior_of:
             problems.add(f"{place}.params.{key}", f"unknown task id {value!r}")
         elif value == task.id:
             problems.add(f"{place}.params.{key}", "a task cannot consume its own output")
+        elif allowed and behavior_of[value] not in allowed:
+            problems.add(
+                f"{place}.params.{key}",
+                f"expected a task of behaviour {' or '.join(map(repr, allowed))}, "
+                f"found {value!r} ({behavior_of[value]})",
+            )
 
 
 def find_cycle(graph: dict[str, list[str]]) -> list[str] | None:
