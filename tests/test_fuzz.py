@@ -4,6 +4,7 @@ Each property runs a few hundred inputs here (a few seconds); the same propertie
 marked ``fuzz`` run 100 000 inputs each: ``pytest -m fuzz tests/test_fuzz.py``.
 """
 
+import io
 import math
 import os
 import random
@@ -23,6 +24,7 @@ from cams.config.schema import ValidationError
 from cams.net import messages
 from cams.net.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
 from cams.net.messages import Activity, Clock, MalformedMessage, Obstacles, Progress
+from cams.runtime.live import LiveView
 from cams.runtime.mission_control import MissionControl
 from cams.runtime.robot_node import RobotNode
 
@@ -311,7 +313,8 @@ def receivers(tmp_path_factory):
     try:
         node = RobotNode(mission, "scout1", buses[0])
         control = MissionControl(mission, buses[1], tmp_path_factory.mktemp("control"))
-        yield keys, node, control
+        view = LiveView(mission, out=io.StringIO(), tty=False)
+        yield keys, node, control, view
         control.recorder.close()
     finally:
         for bus in buses:
@@ -321,14 +324,14 @@ def receivers(tmp_path_factory):
 def _key(keys: Keys, kind: str, message) -> str:
     return {
         "activity": lambda: keys.activity(message.robot),
-        "progress": lambda: keys.progress(message.task),
-        "obstacles": keys.obstacles,
+        "progress": lambda: keys.progress(message.robot, message.task),
+        "obstacles": lambda: keys.obstacles(message.robot),
         "clock": keys.clock,
     }[kind]()
 
 
 def _handlers_case(receivers, case) -> None:
-    keys, node, control = receivers
+    keys, node, control, view = receivers
     kind, message = case
     key = _key(keys, kind, message)
     before = (
@@ -353,16 +356,21 @@ def _handlers_case(receivers, case) -> None:
     )
     assert after == before
     assert not node.inbox._pending  # nothing held for a later tick either
-    dropped = control.bus.counters.dropped_malformed
+    counters = control.bus.counters
+    dropped = counters.dropped_malformed + counters.dropped_unauthorized
     control.receive((key, messages.encode(message), time.time(), None))
     assert [dict(e.__dict__) for e in control.ledger.tasks.values()] == ledger
     if kind in ("activity", "progress"):  # control has no grid, and takes no clock
-        assert control.bus.counters.dropped_malformed == dropped + 1
+        assert counters.dropped_malformed + counters.dropped_unauthorized == dropped + 1
+    # the launcher's live view shows what comes; nonsense must not end it or add rows
+    view.feed(inbound)
+    assert list(view.robots) == list(ROBOTS) and list(view.tasks) == list(TASKS)
+    assert view.lines()
 
 
 @QUICK
 @given(case=nonsense())
-def test_nonsense_is_dropped_by_robot_node_and_control(receivers, case):
+def test_nonsense_is_dropped_by_node_and_control_and_ends_no_live_view(receivers, case):
     _handlers_case(receivers, case)
 
 
