@@ -25,7 +25,7 @@ from cryptography.x509.oid import NameOID
 from cams.config.mission import load_mission
 from cams.net.bus import Bus, BusConfig, BusRefused, Keys, free_endpoint
 from cams.net.credentials import open_dir
-from cams.net.messages import Activity, Clock, Control, Progress, encode
+from cams.net.messages import Activity, Admit, Clock, Control, Progress, decode, encode
 from cams.net.record import read_recording
 from cams.runtime.ledger import TaskLedger
 
@@ -247,6 +247,8 @@ def test_with_a_robots_credentials_only_its_own_keys_get_through(
         (keys.control("end"), Control(sender="control", t=0.0, reason="forged end")),
         (keys.control("abort"), Control(sender="operator", t=0.0, reason="forged abort")),
         (keys.clock(), Clock(tick=2, t=0.2, dt=0.1, sent={})),
+        (keys.control("fault"), Control(sender="operator", t=0.0, reason="r2@0:stall")),
+        (keys.admit("r2"), Admit(robot="r2", tick=5, t=0.5, state=None, progress={})),
     ]
     own = [(keys.progress("r1", "job1"), done("r1", "job1"))]  # its key, not its task
     as_r1 = BusConfig(mode="client", connect=(run.endpoint,), security=sec_dir, identity="r1")
@@ -355,6 +357,17 @@ def test_run_secure_without_a_directory_makes_throwaway_credentials(
     assert run.endpoint.startswith("tls/127.0.0.1:")
     assert open_dir(out / "security", "fleet").identities == ("r1", "r2", "control", "operator")
     same_as(out, undisturbed)
+
+
+@pytest.mark.slow
+def test_the_operator_strikes_a_fault_through_the_access_control_list(tmp_path, launch, child_env):
+    mission = fleet(tmp_path)
+    out = tmp_path / "run"
+    run = launch(mission, out, "--quiet", "--secure", "--fault", "r1@1:slow:0.5", env=child_env)
+    assert run.wait() == 0, run.output
+    told = [r for r in read_recording(out) if r.key == Keys("fleet").control("fault")]
+    assert len(told) == 1, "the operator's control/fault did not pass mission control's router"
+    assert decode("control", told[0].payload).sender == "operator"
 
 
 @pytest.mark.slow

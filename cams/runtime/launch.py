@@ -316,7 +316,7 @@ def inject(team: Team, fault: Fault, bus: Bus | None, *, end: bool = False) -> s
     if fault.kind in TOLD:
         assert bus is not None, "wheel faults travel on the bus"
         bus.put(
-            bus.keys.control("fault"), Control(sender="launcher", t=fault.at, reason=str(fault))
+            bus.keys.control("fault"), Control(sender=OPERATOR_ID, t=fault.at, reason=str(fault))
         )
         return f"{fault} told to {fault.robot}"
     sig = STRIKES[fault.kind][1 if end else 0]
