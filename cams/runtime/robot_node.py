@@ -61,7 +61,7 @@ from cams.runtime.ledger import Holders
 from cams.runtime.rejoin import Lockstep
 from cams.runtime.sanity import Sense
 from cams.team.alliance import Alliance, TeammateActivity
-from cams.team.behavior import Behavior, Pose, Status, StepResult
+from cams.team.behavior import Behavior, Pose, RobotIdentity, Status, StepResult
 from cams.team.learning import Performance
 from cams.world.sensing import RangeSensor
 from cams.world.sim import Body
@@ -71,7 +71,7 @@ from cams.world.terrain import CellLookup, terrain_from_mission
 log = logging.getLogger("cams.robot")
 
 
-class RobotNode:
+class RobotNode(RobotIdentity):
     """One robot: body, navigator, behaviours (one per behaviour set) and ALLIANCE."""
 
     def __init__(
@@ -132,22 +132,7 @@ class RobotNode:
         self.muted = False  # the mute fault: publish nothing
         self.control_lost: float | None = None  # wall time control's token went away
 
-    # -- RobotHandle -------------------------------------------------------------------
-    @property
-    def id(self) -> str:
-        """Robot id."""
-        return self._id
-
-    @property
-    def model(self) -> RobotModel:
-        """The robot description."""
-        return self._model
-
-    @property
-    def mission(self) -> Mission:
-        """The validated mission."""
-        return self._mission
-
+    # -- RobotHandle (id, model, mission, navigator: RobotIdentity) ---------------------
     @property
     def time(self) -> float:
         """Simulated time at the start of the current control step."""
@@ -157,11 +142,6 @@ class RobotNode:
     def pose(self) -> Pose:
         """Measured pose at the start of the current control step."""
         return self._pose
-
-    @property
-    def navigator(self) -> Navigator:
-        """This robot's PP on its prior map plus the obstacles learnt so far."""
-        return self._navigator
 
     def _belief(self) -> SiteMaps:
         """The prior site maps with every obstacle learnt so far forbidden."""

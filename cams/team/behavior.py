@@ -110,6 +110,38 @@ class Navigation(Protocol):
         """Insert a stop segment at time ``t`` (ramp down within a_max)."""
 
 
+class RobotIdentity:
+    """The part of a :class:`RobotHandle` every implementation holds alike.
+
+    Subclasses set ``_id``, ``_model``, ``_mission`` and ``_navigator``.
+    """
+
+    _id: str
+    _model: RobotModel
+    _mission: Mission
+    _navigator: Any
+
+    @property
+    def id(self) -> str:
+        """Robot id."""
+        return self._id
+
+    @property
+    def model(self) -> RobotModel:
+        """The robot description."""
+        return self._model
+
+    @property
+    def mission(self) -> Mission:
+        """The validated mission."""
+        return self._mission
+
+    @property
+    def navigator(self) -> Any:
+        """This robot's PP (a ``cams.motion.navigation.Navigator``)."""
+        return self._navigator
+
+
 @runtime_checkable
 class RobotHandle(Protocol):
     """Everything a behaviour may use of its robot; the robot node implements it.

@@ -12,14 +12,13 @@ from typing import Any
 
 from cams.config.mission import Mission
 from cams.config.registry import load_behavior
-from cams.config.robot_model import RobotModel
 from cams.motion.navigation import Navigator
-from cams.team.behavior import Pose
+from cams.team.behavior import Pose, RobotIdentity
 from cams.world.site import site_maps
 from cams.world.terrain import CellLookup, terrain_from_mission
 
 
-class StandingRobot:
+class StandingRobot(RobotIdentity):
     """A :class:`cams.team.behavior.RobotHandle` that stands at its start and never moves."""
 
     def __init__(self, mission: Mission, robot_id: str, terrain: Any = None):
@@ -31,21 +30,6 @@ class StandingRobot:
         self._navigator = Navigator(self._model, self.prior, mission.file.planner)
 
     @property
-    def id(self) -> str:
-        """Robot id."""
-        return self._id
-
-    @property
-    def model(self) -> RobotModel:
-        """The robot description."""
-        return self._model
-
-    @property
-    def mission(self) -> Mission:
-        """The validated mission."""
-        return self._mission
-
-    @property
     def time(self) -> float:
         """Always the mission start."""
         return 0.0
@@ -54,11 +38,6 @@ class StandingRobot:
     def pose(self) -> Pose:
         """The start pose."""
         return tuple(self._mission.robot(self._id).start)  # type: ignore[return-value]
-
-    @property
-    def navigator(self) -> Navigator:
-        """PP on the prior site maps."""
-        return self._navigator
 
     def drive(self, wheel_left: float, wheel_right: float) -> None:
         """Never moves."""
