@@ -31,7 +31,6 @@ from cams.net.record import unwritable
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
 from cams.runtime.layout import check_faults, check_secure
 from cams.team.learning import Performance
-from cams.team.offline import phi_warnings
 
 
 def _summary(mission: Mission) -> str:
@@ -61,6 +60,8 @@ def _summary(mission: Mission) -> str:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Validate each mission file; print a summary or every problem."""
+    from cams.team.offline import phi_warnings  # plans paths: only for a valid mission
+
     status = EXIT_OK
     for i, path in enumerate(args.files):
         if i:
