@@ -128,6 +128,15 @@ class Processes:
     def log(self, name):
         return (self.directory / f"{name}.log").read_text()
 
+    def kill_under_way(self, name):
+        """SIGKILL mission control ``name`` once a robot has taken a task (its log says so)."""
+        proc, started = self.procs[name], time.monotonic()
+        while ": activate" not in self.log(name):  # the log is the only window into it
+            assert proc.poll() is None and time.monotonic() - started < 300, self.log(name)
+            time.sleep(0.2)
+        proc.kill()
+        proc.wait()
+
     def close(self):
         for proc in self.procs.values():
             if proc.poll() is None:
@@ -244,21 +253,14 @@ def test_robots_outlive_a_killed_control_on_routers_apart_then_give_up(tmp_path,
     )
     for i, ep in enumerate(eps):
         processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
-    control = processes.start(
-        "control", "control", "--mission", str(mission), "--out", str(tmp_path / "run")
-    )
+    processes.start("control", "control", "--mission", str(mission), "--out", str(tmp_path / "run"))
     robots = {
         r: processes.start(
             r, "robot", "--mission", str(mission), "--id", r, "--control-timeout", "3"
         )
         for r in ("r1", "r2")
     }
-    started = time.monotonic()
-    while ": activate" not in processes.log("control"):  # the mission is under way
-        assert control.poll() is None and time.monotonic() - started < 300, processes.log("control")
-        time.sleep(0.2)
-    control.kill()
-    control.wait()
+    processes.kill_under_way("control")
     for r, proc in robots.items():
         assert proc.wait(300) == 1, processes.log(r)
         said = processes.log(r)
@@ -290,19 +292,12 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
             processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
     routes = [] if apart else ["--listen", eps[0]]
     joins = [] if apart else ["--connect", eps[0]]
-    first = processes.start(
-        "control", "control", "--mission", str(mission), "--out", str(out), *routes
-    )
+    processes.start("control", "control", "--mission", str(mission), "--out", str(out), *routes)
     robots = {
         r: processes.start(r, "robot", "--mission", str(mission), "--id", r, *joins)
         for r in ("r1", "r2")
     }
-    started = time.monotonic()
-    while ": activate" not in processes.log("control"):  # the mission is under way
-        assert first.poll() is None and time.monotonic() - started < 300, processes.log("control")
-        time.sleep(0.2)
-    first.kill()
-    first.wait()
+    processes.kill_under_way("control")
     killed_at = max(clock_ticks(out))
     again = processes.start(
         "resumed", "control", "--mission", str(mission), "--resume", str(out), *routes
@@ -332,27 +327,24 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
             if kind == "state" and ident == robot["id"]
         ]
         assert energies == sorted(energies) and energies[-1] == robot["energy"]
-    refused = subprocess.run(
-        [*CAMS, "control", "--mission", str(mission), "--out", str(out), *routes],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        env=processes.env,
-        timeout=300,
-    )
+
+    def control(*args):
+        return subprocess.run(
+            [*CAMS, "control", "--mission", str(mission), *args, *routes],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            env=processes.env,
+            timeout=300,
+        )
+
+    refused = control("--out", str(out))
     assert refused.returncode == 2
     assert refused.stderr.strip() == (
         f"cams control: {out}: already holds a recording (bus.msgpack); give another --out, "
         f"or resume it with cams control --resume {out}"
     )
-    over = subprocess.run(
-        [*CAMS, "control", "--mission", str(mission), "--resume", str(out), *routes],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        env=processes.env,
-        timeout=300,
-    )
+    over = control("--resume", str(out))
     assert over.returncode == 2
     assert over.stderr.startswith(f"cams control: --resume: {out}: the mission already ended")
 
