@@ -44,15 +44,13 @@ def test_no_reachable_router_exits_1_naming_the_endpoints(tmp_path, child_env, c
 
 
 def fleet(directory, extra="", **kw):
-    """Two robots, two dwell jobs; r2 less impatient, so r1 takes job0 and r2 job1."""
+    """Two robots, two dwell jobs; r2 less impatient, so r1 takes job0 and r2 job1 (no tie)."""
     return dwell_mission(
         directory,
-        work=(6.0, 3.0),
-        speed=5.0,
+        **{"work": (6.0, 3.0), "speed": 5.0, **kw},
         mission_id="fleet",
         extra="adaptive = false\n" + extra,
         robot_extra={"r2": "[robots.alliance.dwell]\ndelta_fast = 1.0\n"},
-        **kw,
     )
 
 
@@ -279,7 +277,7 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
     resume and no tick twice. The finished run then refuses a new recording and a second
     resume (exit 2)."""
     eps = [free_endpoint(), free_endpoint()]
-    mission = dwell_mission(
+    mission = fleet(
         tmp_path,
         work=(8.0, 4.0),
         speed=2.0,
@@ -305,11 +303,12 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
     assert again.wait(300) == 0, processes.log("resumed")
     for r, proc in robots.items():
         assert proc.wait(120) == 0, processes.log(r)
-        assert "mission control is back" in processes.log(r)
+        if not apart:  # apart, a restart within RELINK (2 s) is hidden like a router move
+            assert "mission control is back" in processes.log(r)
     s = summary(out)
     assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"]), s
     assert s["sim_time"] > killed_at * 0.1
-    keys, records = Keys("dwell"), read_recording(out)
+    keys, records = Keys("fleet"), read_recording(out)
     kinds = [(r, *keys.kind_of(r.key)) for r in records]
     commands = [ident for _, kind, ident in kinds if kind == "control"]
     assert commands.count("start") == 1 and commands.count("resume") == 1, commands
@@ -351,7 +350,7 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
 
 def clock_ticks(out):
     """The clock ticks recorded in a run directory, in order."""
-    keys = Keys("dwell")
+    keys = Keys("fleet")
     return [
         messages.decode("clock", r.payload).tick
         for r in read_recording(out)

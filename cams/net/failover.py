@@ -9,6 +9,10 @@ Two things of the move would reach CAMS, and this module hides both:
   its last :data:`CACHE` samples and announcing its last sequence number every
   :data:`HEARTBEAT` s, and every subscriber an advanced subscriber that asks for
   what it missed: the lockstep never waits for a message that is gone.
+  A subscriber declared later (a restarted control or robot, a reopened session)
+  is handed what the publishers still cache: stale for it, and dropped by the
+  checks it already has (control on resume drops what its recording holds; a
+  robot's sender and sense checks drop a stale holder's progress or an old tick).
 - every liveliness token seen through the dead router goes away and comes back
   once the move is done. :class:`Relink` holds such a loss for :data:`RELINK`
   wall seconds and forgets it if the token is back by then, so neither mission
@@ -25,7 +29,10 @@ from typing import Any
 import zenoh
 import zenoh.ext
 
-CACHE = 64  # samples an advanced publisher keeps per key for recovery
+#: Samples an advanced publisher keeps per key for recovery: the lockstep stops at a lost
+#: one, so a move loses at most a tick's worth per key (a robot's events of one tick);
+#: a subscriber declared later (a process that rejoins) is handed these too.
+CACHE = 16
 #: Wall seconds between sequence-number announcements. Periodic, not sporadic: a
 #: sporadic one is sent once per change, and lost with the router it went through.
 HEARTBEAT = 0.25
