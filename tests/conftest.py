@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from cams.planning import warm_up
+
 ROOT = Path(__file__).resolve().parent.parent
 CAMS = [sys.executable, "-m", "cams.cli"]
 
@@ -72,6 +74,17 @@ def pip_installed(src: Path, dist: str, module: str, work: Path):
         pip("uninstall", "--yes", "--quiet", dist)
         sys.modules.pop(module, None)
         importlib.invalidate_caches()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def numba_cache():
+    """Compile the planner's kernels once, before any test starts robot processes.
+
+    On a machine with no numba cache yet, robots started at once would each compile
+    them for many seconds (``cams run`` warms them itself; tests that start
+    ``cams robot`` directly rely on this).
+    """
+    warm_up()
 
 
 @pytest.fixture(scope="module")

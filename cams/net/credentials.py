@@ -9,19 +9,12 @@ kept, so running init again after adding a robot issues only the new one.
 
 from __future__ import annotations
 
-import datetime
-import ipaddress
 import json
 import os
 import secrets
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
-
-from cryptography import x509
-from cryptography.hazmat.primitives import hashes, serialization
-from cryptography.hazmat.primitives.asymmetric import ec
-from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 MANIFEST = "security.json"
 OPERATOR_ID = "operator"
@@ -150,13 +143,22 @@ def issue(
     revoked = tuple(sorted({*(old.revoked if old else ()), *revoke}))
     for ident in revoke:
         shutil.rmtree(root / ident, ignore_errors=True)
-    ca_key, ca_cert = _ca(root, mission_id)
+    from cams.net import certificates  # cryptography: only where credentials are made
+
+    ca_cert, ca_key = root / "ca.pem", root / "ca.key"
+    if not (ca_cert.is_file() and ca_key.is_file()):
+        key, cert = certificates.new_ca(f"CAMS {mission_id} CA", VALID_DAYS)
+        _secret(ca_key, key)
+        ca_cert.write_bytes(cert)
+    ca = ca_key.read_bytes(), ca_cert.read_bytes()
     names = tuple(dict.fromkeys((*LOOPBACK_HOSTS, *hosts)))
     active = [i for i in identities if i not in revoked]
     for ident in active:
         who = Identity(root, ident)
         if not who.cert.is_file() or not who.key.is_file():
-            _leaf(who, ca_key, ca_cert, names)
+            key, cert = certificates.new_leaf(ident, *ca, names, VALID_DAYS)
+            _secret(who.key, key)
+            who.cert.write_bytes(cert)
         if not who.password.is_file():
             _secret(who.password, secrets.token_urlsafe(24) + "\n")
     found = SecurityDir(root.resolve(), mission_id, auth, tuple(active), revoked)
@@ -178,79 +180,3 @@ def _secret(path: Path, text: str | bytes) -> None:
     with os.fdopen(fd, "wb") as f:
         f.write(text.encode() if isinstance(text, str) else text)
     os.chmod(path, 0o600)  # an existing file keeps its old mode through O_CREAT
-
-
-def _pem_key(key: ec.EllipticCurvePrivateKey) -> bytes:
-    pem: bytes = key.private_bytes(
-        serialization.Encoding.PEM,
-        serialization.PrivateFormat.PKCS8,
-        serialization.NoEncryption(),
-    )
-    return pem
-
-
-def _ca(root: Path, mission_id: str) -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
-    """The directory's CA: loaded if present, else created (key 0600)."""
-    cert_path, key_path = root / "ca.pem", root / "ca.key"
-    if cert_path.is_file() and key_path.is_file():
-        key = serialization.load_pem_private_key(key_path.read_bytes(), None)
-        assert isinstance(key, ec.EllipticCurvePrivateKey)
-        return key, x509.load_pem_x509_certificate(cert_path.read_bytes())
-    key = ec.generate_private_key(ec.SECP256R1())
-    name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, f"CAMS {mission_id} CA")])
-    now = datetime.datetime.now(datetime.UTC)
-    cert = (
-        x509.CertificateBuilder()
-        .subject_name(name)
-        .issuer_name(name)
-        .public_key(key.public_key())
-        .serial_number(x509.random_serial_number())
-        .not_valid_before(now - datetime.timedelta(minutes=5))
-        .not_valid_after(now + datetime.timedelta(days=VALID_DAYS))
-        .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
-        .add_extension(
-            x509.KeyUsage(False, False, False, False, False, True, True, False, False),
-            critical=True,
-        )
-        .sign(key, hashes.SHA256())
-    )
-    _secret(key_path, _pem_key(key))
-    cert_path.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-    return key, cert
-
-
-def _leaf(
-    who: Identity,
-    ca_key: ec.EllipticCurvePrivateKey,
-    ca_cert: x509.Certificate,
-    hosts: tuple[str, ...],
-) -> None:
-    """A key and a certificate for ``who``: CN = its id, usable as TLS server and client."""
-    key = ec.generate_private_key(ec.SECP256R1())
-    alt: list[x509.GeneralName] = []
-    for h in hosts:
-        try:
-            alt.append(x509.IPAddress(ipaddress.ip_address(h)))
-        except ValueError:
-            alt.append(x509.DNSName(h))
-    now = datetime.datetime.now(datetime.UTC)
-    cert = (
-        x509.CertificateBuilder()
-        .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, who.id)]))
-        .issuer_name(ca_cert.subject)
-        .public_key(key.public_key())
-        .serial_number(x509.random_serial_number())
-        .not_valid_before(now - datetime.timedelta(minutes=5))
-        .not_valid_after(now + datetime.timedelta(days=VALID_DAYS))
-        .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-        .add_extension(x509.SubjectAlternativeName(alt), critical=False)
-        .add_extension(
-            x509.ExtendedKeyUsage(
-                [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
-            ),
-            critical=False,
-        )
-        .sign(ca_key, hashes.SHA256())
-    )
-    _secret(who.key, _pem_key(key))
-    who.cert.write_bytes(cert.public_bytes(serialization.Encoding.PEM))

@@ -314,13 +314,19 @@ def in_metres(exc: NoPath, start_xy: tuple[float, float], goal_xy: tuple[float, 
 
 
 def warm_up() -> None:
-    """Run D* Lite once on a tiny grid: numba compiles or loads its kernels on first use.
+    """Run A* (both queues) and D* Lite on a tiny grid: numba compiles their kernels.
 
-    That first use takes seconds (tens on a loaded machine, more with no numba
-    cache yet); done here, before the node joins, it is covered by control's join
-    timeout instead of looking like a hung robot in the middle of a tick.
+    Or loads them from its cache. That first use takes seconds (tens on a loaded
+    machine, more with no numba cache yet); done here, before the node joins, it is
+    covered by control's join timeout instead of looking like a hung robot in the
+    middle of a tick. ``cams run`` calls it once before it starts the robots, so
+    that they load the cache instead of each compiling the same kernels at once.
     """
     cost = np.ones((8, 3, 3))
+    astar(cost, (0, 0), (2, 2))  # every step costs > 0: the bucket queue
+    free = cost.copy()
+    free[:, 1, 1] = 0.0
+    astar(free, (0, 0), (2, 2))  # free steps: the binary heap
     planner = DStarLite(cost, (0, 0), (2, 2))
     planner.plan()
     planner.update(cost, np.array([[1, 1]]))

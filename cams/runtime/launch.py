@@ -34,6 +34,7 @@ from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, BusRefused, In
 from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock, Control, Event, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
+from cams.planning import warm_up
 from cams.runtime.faults import Fault
 from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
@@ -161,6 +162,7 @@ def run(
     zenoh_args = ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
     common = (["--secure", str(secure)] if secure is not None else []) + zenoh_args
     env = {**os.environ, **(extra_env or {})}
+    warm_up()  # numba compiles (or loads) the planner kernels once, not in every robot at once
     team = Team(run_dir)
     interrupted = False
 
