@@ -372,3 +372,16 @@ def launch():
 def summary(out: Path) -> dict:
     """The ``summary.json`` of a run directory."""
     return json.loads((out / "summary.json").read_text())
+
+
+@pytest.fixture(scope="session")
+def quickstart_run(tmp_path_factory):
+    """One undisturbed quickstart at ``--speed max``: (run directory, launcher output).
+
+    Shared by the tests that compare a run against an undisturbed one of the same seed.
+    """
+    out = tmp_path_factory.mktemp("quickstart") / "run"
+    run = Launch(ROOT / "missions" / "quickstart.toml", out, "--speed", "max")
+    code = run.wait()  # always stops it, and everything it started
+    assert code == 0, run.output
+    return out, run.output

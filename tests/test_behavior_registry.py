@@ -5,7 +5,6 @@ from pathlib import Path
 
 import pytest
 
-from cams import cli
 from cams.behavior import Behavior, Status, UnknownBehavior, installed_behaviors, load_behavior
 from cams.config.mission import load_mission
 from cams.config.schema import ValidationError
@@ -13,14 +12,6 @@ from cams.config.schema import ValidationError
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = Path(__file__).resolve().parent / "plugin"
 MISSION = PLUGIN / "missions" / "beacon.toml"
-
-
-def test_shipped_missions_validate(capsys):
-    files = sorted(str(p) for p in (ROOT / "missions").glob("*.toml"))
-    assert len(files) >= 2
-    assert cli.main(["validate", *files]) == cli.EXIT_OK
-    out = capsys.readouterr().out
-    assert all(f"{f}: valid" in out for f in files)
 
 
 def test_a_task_missing_what_its_behaviour_requires_is_reported(tmp_path):

@@ -38,7 +38,7 @@ def test_validate_shipped_missions_exit_0():
     files = sorted(str(p) for p in (REPO / "missions").glob("*.toml"))
     out = cams_cli("validate", *files)
     assert out.returncode == EXIT_OK, out.stderr
-    assert "quickstart.toml: valid" in out.stdout
+    assert len(files) >= 3 and all(f"{f}: valid" in out.stdout for f in files)
     assert "mission mars-site-prep" in out.stdout and "robots    6" in out.stdout
 
 

@@ -41,29 +41,25 @@ def test_every_poison_message_is_refused_by_the_codec_or_makes_no_sense():
 
 
 @pytest.mark.slow
-def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch):
-    runs = {}
-    for name in ("clean", "poisoned"):
-        out = tmp_path / name
-        run = launch(QUICKSTART, out, "--speed", "max")
-        if name == "poisoned":
-            bad = poison()
-            rounds = 0
-            keys = Keys("quickstart")
-            with Bus(keys, BusConfig(mode="client", connect=(run.endpoint,))) as bus:
-                bus.subscribe(keys.clock())
-                _await_tick(bus, 5)  # so an old tick is old for every robot
-                bus.put_raw(*huge())
-                while run.proc.poll() is None and rounds < 300:
-                    for key, payload in bad:
-                        bus.put_raw(key, payload)
-                    rounds += 1
-                    time.sleep(0.02)  # spread the poison over the whole run
-            assert rounds > 10, "the run ended before the poison was spread over it"
-        assert run.wait(timeout=600) == 0, run.output
-        assert our_processes(str(QUICKSTART)) == []
-        runs[name] = summary(out)
-    clean, poisoned = runs["clean"], runs["poisoned"]
+def test_poisoned_quickstart_run_ends_as_an_undisturbed_one(tmp_path, launch, quickstart_run):
+    out = tmp_path / "poisoned"
+    run = launch(QUICKSTART, out, "--speed", "max")
+    bad = poison()
+    rounds = 0
+    keys = Keys("quickstart")
+    with Bus(keys, BusConfig(mode="client", connect=(run.endpoint,))) as bus:
+        bus.subscribe(keys.clock())
+        _await_tick(bus, 5)  # so an old tick is old for every robot
+        bus.put_raw(*huge())
+        while run.proc.poll() is None and rounds < 300:
+            for key, payload in bad:
+                bus.put_raw(key, payload)
+            rounds += 1
+            time.sleep(0.02)  # spread the poison over the whole run
+    assert rounds > 10, "the run ended before the poison was spread over it"
+    assert run.wait(timeout=600) == 0, run.output
+    assert our_processes(str(QUICKSTART)) == []
+    clean, poisoned = summary(quickstart_run[0]), summary(out)
     assert poisoned["result"] == clean["result"] == "succeeded"
     assert poisoned["sim_time"] == clean["sim_time"]
     for a, b in zip(clean["tasks"], poisoned["tasks"], strict=True):

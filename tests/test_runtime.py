@@ -68,7 +68,7 @@ def _same_talk(a, b):
         assert len(ma) == len(mb), f"{stream}: {len(ma)} vs {len(mb)} messages"
 
 
-def test_quickstart_twice_same_seed_same_result(tmp_path, launch):
+def test_quickstart_twice_same_seed_same_result(tmp_path, launch, quickstart_run):
     """Quickstart end to end (control + 3 robots); the same seed gives the same run.
 
     Tolerances: assignment (who held and finished each task, in order) and the
@@ -81,11 +81,12 @@ def test_quickstart_twice_same_seed_same_result(tmp_path, launch):
     """
     mission = ROOT / "missions" / "quickstart.toml"
     runs, talk = [], []
-    for i in range(2):
-        out = tmp_path / f"run{i}"
-        run = launch(mission, out, "--speed", "max")
-        code = run.wait()
-        assert code == 0, run.output
+    first, _ = quickstart_run
+    for out in (first, tmp_path / "run1"):
+        if out != first:
+            run = launch(mission, out, "--speed", "max")
+            code = run.wait()
+            assert code == 0, run.output
         assert our_processes(str(mission)) == []  # clean shutdown: nothing left behind
         assert {p.name for p in (out / "logs").iterdir()} == {
             "control.log",
