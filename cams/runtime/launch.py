@@ -301,7 +301,7 @@ TOLD = ("stall", "slow")
 
 
 def _join(config: BusConfig, keys: Keys, waiting: Callable[[], bool]) -> Bus | None:
-    """Our session with control's router, tried each second while ``waiting()`` holds.
+    """Our session with the router(s) in ``config``, tried each second while ``waiting()`` holds.
 
     None if it stops holding first (control ended or we were interrupted): a
     blocking open could outlive a short mission and hang the launcher.

@@ -56,5 +56,6 @@ class RangeSensor:
         seen = np.zeros(len(self.cells), bool)
         seen[near] = (np.hypot(dx, dy) <= self.range) & (bearing <= self.half_fov + 1e-12)
         out = self.cells[seen]
-        self.cells, self.xy = self.cells[~seen], self.xy[~seen]
+        if len(out):  # most looks find nothing: then the arrays need no copy
+            self.cells, self.xy = self.cells[~seen], self.xy[~seen]
         return out
