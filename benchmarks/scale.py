@@ -34,7 +34,7 @@ def robot_pids(mission: Path) -> list[int]:
         if not proc.name.isdigit():
             continue
         try:
-            cmd = (proc / "cmdline").read_bytes().split(b"\0")
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").split()  # a title or argv
         except OSError:
             continue
         if b"robot" in cmd and str(mission).encode() in cmd:

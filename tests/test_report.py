@@ -210,7 +210,7 @@ def test_mission_control_killed_midway_still_reports(tmp_path):
         controls = [
             pid
             for pid in our_processes(str(mission))
-            if b"\0control\0" in open(f"/proc/{pid}/cmdline", "rb").read()
+            if b"control" in open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").split()
         ]
         assert len(controls) == 1
         os.kill(controls[0], signal.SIGKILL)

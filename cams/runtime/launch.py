@@ -1,8 +1,8 @@
 """The launcher behind ``cams run``: mission control plus one process per robot, supervised.
 
-Every process is a plain subprocess (``python -m cams.cli ...``) in its own
-session, so a Ctrl-C in the terminal reaches only the launcher, which then shuts
-the team down in order: mission control first (it writes the summary and tells
+Every process is ``python -m cams.cli ...``, forked warm (:mod:`cams.runtime.forkserver`)
+in its own session, so a Ctrl-C in the terminal reaches only the launcher, which
+then shuts the team down in order: mission control first (it writes the summary and tells
 the robots to end), then each robot, escalating from waiting to SIGTERM to
 SIGKILL. Control listens on a free loopback port and the robots connect to it,
 or, with ``routers`` >= 2, every process joins that many ``cams router``
@@ -23,19 +23,18 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import Any, Protocol
 
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, BusRefused, Inbound, Keys
 from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock, Control, Event, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
-from cams.planning import warm_up
 from cams.runtime.faults import Fault
+from cams.runtime.forkserver import Forked
 from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
 from cams.runtime.robot_faults import SIGNALS
@@ -71,21 +70,11 @@ class Team:
     def __init__(self, run_dir: Path):
         self.logs = run_dir / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self._files: list[IO[bytes]] = []
+        self.procs: dict[str, Forked] = {}
 
-    def spawn(self, name: str, args: Sequence[str], env: dict[str, str] | None = None) -> None:
-        """Start ``python -m cams.cli ARGS`` as ``name``, its output in logs/<name>.log."""
-        out = open(self.logs / f"{name}.log", "wb")  # noqa: SIM115 (closed in close)
-        self._files.append(out)
-        self.procs[name] = subprocess.Popen(
-            [sys.executable, "-m", "cams.cli", *args],
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-            env=env,
-        )
+    def spawn(self, name: str, args: Sequence[str], env: dict[str, str]) -> None:
+        """Start ``cams ARGS`` as ``name`` (forked warm), its output in logs/<name>.log."""
+        self.procs[name] = Forked(args, self.logs / f"{name}.log", env)
 
     def stop(self, name: str, first: int | None = None) -> None:
         """End one process: optional signal ``first``, wait, then SIGTERM, then SIGKILL."""
@@ -113,11 +102,9 @@ class Team:
             )
 
     def close(self) -> None:
-        """Make sure nothing is left running, and close the log files."""
+        """Make sure nothing is left running."""
         for name in self.procs:
             self.stop(name, signal.SIGKILL)
-        for f in self._files:
-            f.close()
 
 
 def run(
@@ -162,7 +149,6 @@ def run(
     zenoh_args = ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
     common = (["--secure", str(secure)] if secure is not None else []) + zenoh_args
     env = {**os.environ, **(extra_env or {})}
-    warm_up()  # numba compiles (or loads) the planner kernels once, not in every robot at once
     team = Team(run_dir)
     interrupted = False
 
