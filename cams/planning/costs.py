@@ -159,11 +159,13 @@ def changed_cells(old: np.ndarray, new: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- search
-@functools.lru_cache(maxsize=2)
+@functools.lru_cache(maxsize=4)
 def site_edge_costs(site: SiteMaps, model: RobotModel, weights: PlannerSpec) -> np.ndarray:
     """The edge costs of a site for one robot model and weights, built once and shared.
 
-    The array is read-only (copy it before :func:`forbid`); the two latest are kept.
+    The array is read-only (copy it before :func:`forbid`). The four latest are
+    kept: a robot's own map, and its estimates of teammates of each model (a
+    build of a 512² site takes about 150 ms, so two entries thrashed in a mixed team).
     """
     cost = edge_costs_from_terrain(
         site.terrain, model, weights, roughness=site.roughness, forbidden=site.forbidden
