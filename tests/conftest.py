@@ -315,13 +315,25 @@ def our_processes(marker: str) -> list[int]:
     return pids
 
 
+def command_pids(marker: str, command: str) -> list[int]:
+    """Pids of our processes (see :func:`our_processes`) running ``cams COMMAND``."""
+    return [
+        pid
+        for pid in our_processes(marker)
+        if command.encode()
+        in Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").split()
+    ]
+
+
 class Launch:
     """``cams run`` as a child process; always stopped (with everything it started)."""
 
     def __init__(self, mission, out, *args, env=None):
+        """``cams run MISSION --out OUT ARGS``; with ``out`` None, ``cams run ARGS``."""
         self.marker = str(mission)
+        where = [str(mission), "--out", str(out)] if out is not None else []
         self.proc = subprocess.Popen(
-            [*CAMS, "run", str(mission), "--out", str(out), *args],
+            [*CAMS, "run", *where, *args],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             env={**os.environ, **(env or {})},

@@ -33,7 +33,8 @@ def test_a_command_runs_with_its_exit_code_and_its_output_in_the_log(tmp_path):
     assert f"{QUICKSTART}: valid" in log.read_text()
     bad = Forked(["robot", "--mission", str(QUICKSTART), "--id", "nobody"], log, dict(os.environ))
     assert bad.wait(120) == 2
-    text = log.read_text()  # truncated for the new process, as a cold start's log would be
+    text = log.read_text()  # appended to: a resumed run keeps the first run's logs
+    assert f"{QUICKSTART}: valid" in text
     assert "cams robot:" in text and "nobody" in text and "Traceback" not in text
 
 

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import SHORT_MISSION, our_processes
+from conftest import SHORT_MISSION, command_pids, our_processes
 from matplotlib.image import imread
 
 from cams.cli import main
@@ -207,11 +207,7 @@ def test_mission_control_killed_midway_still_reports(tmp_path):
             if log.is_file() and log.stat().st_size > 20_000:
                 break
             time.sleep(0.1)  # polling a file's growth: there is no event to wait on
-        controls = [
-            pid
-            for pid in our_processes(str(mission))
-            if b"control" in open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").split()
-        ]
+        controls = command_pids(str(mission), "control")
         assert len(controls) == 1
         os.kill(controls[0], signal.SIGKILL)
         printed, _ = proc.communicate(timeout=120)

@@ -3,12 +3,14 @@
 Every process here is real and talks over real zenoh on 127.0.0.1.
 """
 
+import json
 import os
+import signal
 import subprocess
 import time
 
 import pytest
-from conftest import CAMS, ROOT, dwell_mission, our_processes, summary
+from conftest import CAMS, ROOT, command_pids, dwell_mission, our_processes, summary
 
 from cams.cli import EXIT_INVALID, main
 from cams.net import messages
@@ -305,6 +307,86 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
         assert proc.wait(120) == 0, processes.log(r)
         if not apart:  # apart, a restart within RELINK (2 s) is hidden like a router move
             assert "mission control is back" in processes.log(r)
+    assert_resumed(out, killed_at)
+
+    def control(*args):
+        return subprocess.run(
+            [*CAMS, "control", "--mission", str(mission), *args, *routes],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            env=processes.env,
+            timeout=300,
+        )
+
+    refused = control("--out", str(out))
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == (
+        f"cams control: {out}: already holds a recording (bus.msgpack); give another --out, "
+        f"or resume it with cams control --resume {out}"
+    )
+    over = control("--resume", str(out))
+    assert over.returncode == 2
+    assert over.stderr.startswith(f"cams control: --resume: {out}: the mission already ended")
+
+
+@pytest.mark.slow
+def test_cams_run_resume_carries_on_a_run_whose_control_died(tmp_path, launch, child_env):
+    """`cams run --resume RUN_DIR`: control SIGKILLed mid-mission ends the first run (exit 1,
+    its robots stopped by the launcher). Resuming it from the run directory alone (the
+    mission file named in its meta.json) starts control on the recording and fresh robot
+    processes, which take up their last recorded states: one mission, as after `cams
+    control --resume`, and the first run's logs are still there."""
+    mission = fleet(tmp_path, work=(8.0, 4.0), speed=2.0, time_limit=300.0)
+    out = tmp_path / "run"
+    first = launch(mission, out, "--quiet", env=child_env)
+    log = out / "logs" / "control.log"
+    while ": activate" not in (log.read_text() if log.exists() else ""):
+        assert first.proc.poll() is None, first.output
+        time.sleep(0.2)  # the log is the only window into control
+    (control,) = command_pids(str(mission), "control")
+    os.kill(control, signal.SIGKILL)
+    assert first.wait(120) == 1
+    killed_at = max(clock_ticks(out))
+    kept = {name: (out / "logs" / f"{name}.log").read_text() for name in ("control", "r1")}
+    again = launch(mission, None, "--resume", str(out), "--quiet", "--speed", "max", env=child_env)
+    assert again.wait(300) == 0, again.output
+    assert_resumed(out, killed_at)
+    for name, text in kept.items():
+        assert (out / "logs" / f"{name}.log").read_text().startswith(text)
+    assert (
+        "resumed" in (out / "logs" / "r1.log").read_text()
+        or "re-admitted" in (out / "logs" / "control.log").read_text()
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--resume", "{out}", "--out", "{out}"], "--resume DIR is the run directory; drop --out"),
+        (["--resume", "{tmp}/nowhere"], "no readable meta.json"),
+        ([], "give a mission FILE, or --resume RUN_DIR"),
+        (["{other}", "--resume", "{out}"], "recorded mission 'fleet', not 'other'"),
+    ],
+)
+def test_cams_run_resume_refuses_what_it_cannot_resume(tmp_path, capsys, plugin_path, args, says):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "meta.json").write_text(json.dumps({"mission": "fleet", "mission_file": "x.toml"}))
+    other = dwell_mission(tmp_path, mission_id="other")
+    fill = {"out": out, "tmp": tmp_path, "other": other}
+    assert main(["run", *(a.format(**fill) for a in args)]) == EXIT_INVALID
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err and err.count("\n") == 1, err
+
+
+def assert_resumed(out, killed_at):
+    """A run resumed after control died at tick ``killed_at`` ended as one mission.
+
+    It succeeded past the kill, with every task done exactly once, each robot's
+    energy continuous, and one recording with one start, one resume and no tick
+    twice.
+    """
     s = summary(out)
     assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"]), s
     assert s["sim_time"] > killed_at * 0.1
@@ -326,26 +408,6 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
             if kind == "state" and ident == robot["id"]
         ]
         assert energies == sorted(energies) and energies[-1] == robot["energy"]
-
-    def control(*args):
-        return subprocess.run(
-            [*CAMS, "control", "--mission", str(mission), *args, *routes],
-            capture_output=True,
-            text=True,
-            cwd=ROOT,
-            env=processes.env,
-            timeout=300,
-        )
-
-    refused = control("--out", str(out))
-    assert refused.returncode == 2
-    assert refused.stderr.strip() == (
-        f"cams control: {out}: already holds a recording (bus.msgpack); give another --out, "
-        f"or resume it with cams control --resume {out}"
-    )
-    over = control("--resume", str(out))
-    assert over.returncode == 2
-    assert over.stderr.startswith(f"cams control: --resume: {out}: the mission already ended")
 
 
 def clock_ticks(out):

@@ -260,7 +260,7 @@ def lockstep_options(p: argparse.ArgumentParser, defaults: bool = True) -> None:
     )
 
 
-def already_recorded(run_dir: Path, resume: bool) -> str | None:
+def already_recorded(run_dir: Path, resume: bool, command: str) -> str | None:
     """Why a run directory cannot take a new recording: it holds one (None with resume)."""
     from cams.runtime.resume import recorded  # only the commands that record need it
 
@@ -268,7 +268,7 @@ def already_recorded(run_dir: Path, resume: bool) -> str | None:
         return None
     return (
         f"{run_dir}: already holds a recording (bus.msgpack); give another --out, or resume it "
-        f"with cams control --resume {run_dir}"
+        f"with {command} --resume {run_dir}"
     )
 
 

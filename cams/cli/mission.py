@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from cams.cli.common import (
     EXIT_FAILED,
@@ -81,8 +82,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Launch control and every robot on this machine and supervise them."""
     from cams.runtime import launch
 
-    mission = load(args.file, feasible=True)
+    if args.resume is not None and args.out is not None:
+        print("cams run: --resume DIR is the run directory; drop --out", file=sys.stderr)
+        return EXIT_INVALID
+    meta = resumed_meta(args.resume) if args.resume is not None else {}
+    if meta is None or (file := args.file or meta.get("mission_file")) is None:
+        if meta is not None:
+            print("cams run: give a mission FILE, or --resume RUN_DIR", file=sys.stderr)
+        return EXIT_INVALID
+    mission = load(file, feasible=True)
     if mission is None:
+        return EXIT_INVALID
+    if args.resume is not None and meta.get("mission") != mission.id:
+        print(
+            f"cams run: --resume {args.resume}: recorded mission {meta.get('mission')!r}, "
+            f"not {mission.id!r} of {file}",
+            file=sys.stderr,
+        )
         return EXIT_INVALID
     try:
         faults = [parse_kill(k) for k in args.kill] + [parse_fault(f) for f in args.fault]
@@ -92,7 +108,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (KeyError, ValueError) as exc:
         print(f"cams run: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
-    run_dir = args.out or launch.default_run_dir(mission)
+    run_dir = args.resume or args.out or launch.default_run_dir(mission)
     passed = [
         f"--{name.replace('_', '-')}={value:g}"
         for name in ("ack_timeout", "rejoin_grace")
@@ -112,7 +128,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     live = start_live(args.foxglove, mission, "cams run") if args.foxglove else None
     if args.foxglove and live is None:
         return EXIT_INVALID
-    if (why := unwritable(run_dir) or already_recorded(run_dir, False)) is not None:
+    if (
+        why := unwritable(run_dir) or already_recorded(run_dir, bool(args.resume), "cams run")
+    ) is not None:
         print(f"cams run: {why}", file=sys.stderr)
         if live is not None:
             live.close()
@@ -131,6 +149,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             learn=args.learn,
             control_args=passed,
             routers=args.routers,
+            resume=bool(args.resume),
         )
     finally:
         if live is not None:
@@ -139,6 +158,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.report:
         code = max(code, cmd_report(argparse.Namespace(dir=run_dir)))
     return code
+
+
+def resumed_meta(run_dir: Path) -> dict[str, Any] | None:
+    """The meta.json of a run directory to resume (None: said why it has none)."""
+    from cams.net.record import read_meta
+
+    try:
+        meta = read_meta(run_dir)
+        if not isinstance(meta, dict):
+            raise ValueError("not a JSON object")
+        return meta
+    except (OSError, ValueError) as exc:
+        print(f"cams run: --resume {run_dir}: no readable meta.json ({exc})", file=sys.stderr)
+        return None
 
 
 def add_run(sub: argparse._SubParsersAction) -> None:
@@ -151,9 +184,19 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         "machine over loopback, supervise them, shut down cleanly at the end or "
         "on Ctrl-C, and print who did what.",
     )
-    p.add_argument("file", metavar="FILE", help="mission file (TOML)")
+    p.add_argument(
+        "file", metavar="FILE", nargs="?", help="mission file (TOML; with --resume, optional)"
+    )
     p.add_argument(
         "--out", type=Path, metavar="DIR", help="run directory (default runs/<mission>-<timestamp>)"
+    )
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="RUN_DIR",
+        help="carry on a run whose mission control died: control rebuilds the mission from "
+        "RUN_DIR's recording and goes on from its last tick, fresh robot processes take up "
+        "their last recorded states (FILE defaults to the one RUN_DIR was recorded from)",
     )
     p.add_argument(
         "--kill",

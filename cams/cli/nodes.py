@@ -52,7 +52,9 @@ def cmd_control(args: argparse.Namespace) -> int:
         print("cams control: --resume DIR is the run directory; drop --out", file=sys.stderr)
         return EXIT_INVALID
     out = args.resume or args.out or Path("runs") / f"{mission.id}-control"
-    if (why := unwritable(out) or already_recorded(out, bool(args.resume))) is not None:
+    if (
+        why := unwritable(out) or already_recorded(out, bool(args.resume), "cams control")
+    ) is not None:
         print(f"cams control: {why}", file=sys.stderr)
         return EXIT_INVALID
     setup_logging()

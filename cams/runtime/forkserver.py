@@ -10,7 +10,7 @@ and then forks a child per process asked for.
 The server never opens a zenoh session and runs no second thread (BLAS is held
 to one), so each child starts as a clean copy of a warm process and opens its own
 session after the fork. A child is otherwise what a cold start would be: a
-process in its own session, its log as stdout and stderr, stdin from
+process in its own session, its log (appended to) as stdout and stderr, stdin from
 ``/dev/null``, the launcher's environment, and the command line of the cold
 start as its title (what ``ps`` and ``/proc/PID/cmdline`` show).
 """
@@ -79,7 +79,7 @@ def _child(argv: list[str], log: str, env: dict[str, str]) -> None:
     """In the forked child: become the cold start's process, then run the command."""
     os.setsid()
     setproctitle.setproctitle(" ".join(argv))
-    out = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    out = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)  # a resumed run's too
     null = os.open(os.devnull, os.O_RDONLY)
     for fd, to in ((out, 1), (out, 2), (null, 0)):
         os.dup2(fd, to)

@@ -122,6 +122,7 @@ def run(
     learn: Path | None = None,
     control_args: Sequence[str] = (),
     routers: int = 1,
+    resume: bool = False,
 ) -> str:
     """Run ``mission`` with one process per robot and print the summary.
 
@@ -137,6 +138,9 @@ def run(
     ``control_args`` are passed on to ``cams control`` (e.g. ``--ack-timeout``).
     With ``routers`` >= 2, that many ``cams router`` processes route apart from
     control (not with ``secure``: the access-control list lives in control's router).
+    With ``resume``, ``run_dir`` holds the recording of a run whose control died:
+    control rebuilds it (``cams control --resume``) and fresh robot processes are
+    taken back with their last recorded states.
     """
     check_faults(mission, faults, routers)  # ValueError before anything starts
     check_secure(routers, secure is not None or throwaway)
@@ -177,7 +181,7 @@ def run(
                 "--mission",
                 mission_file,
                 *layout.control_args(),
-                "--out",
+                "--resume" if resume else "--out",
                 str(run_dir),
                 *speed_args,
                 *common,
@@ -196,7 +200,7 @@ def run(
             )
         print(
             f"cams run: {mission.id}: control and {len(mission.robots)} robot(s) on "
-            f"{layout.describe()}; recording to {run_dir}"
+            f"{layout.describe()}; {'resuming, ' if resume else ''}recording to {run_dir}"
             + (f"; identities from {secure}" if secure is not None else ""),
             flush=True,
         )
