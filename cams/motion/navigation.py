@@ -40,14 +40,15 @@ from cams.motion.control import TrackingController, error_posture
 from cams.motion.geometry import chord_blocked, grid_lookup
 from cams.motion.profile import TooFast
 from cams.motion.replanning import (
-    BLOCKED_LEAD,
     NO_JOIN,
     NO_WAY,
+    WITHIN_REACH,
+    ChordTest,
     Lead,
     ReplanResult,
     first_hit,
     free_cell,
-    lead_at,
+    leads_at,
 )
 from cams.motion.trajectory import Trajectory, trajectory_from_path
 from cams.planning import DStarLite, NoPath, Path, changed_cells, forbid, in_metres, site_edge_costs
@@ -195,36 +196,39 @@ class Navigator:
             self._apply(site, old, newly, traj, t)
             return ReplanResult(cells=int(newly.sum()))
         assert traj is not None and self.goal is not None
-        lead = lead_at(traj, t, self.model, hit, site.terrain.resolution)
-        if isinstance(lead, Lead) and _chord_blocked(site, lead):
-            lead = BLOCKED_LEAD
+        leads, reason = leads_at(
+            traj, t, self.model, hit, site.terrain.resolution, _chord_test(site)
+        )
         stop = traj.insert_stop(t, self.model)
         rest_cell = free_cell(site.forbidden, self._cell(stop.end_pose))
-        lead_cell = self._cell(lead.end) if isinstance(lead, Lead) else None
-        before = {c: self._cost_from(c) for c in (lead_cell, rest_cell) if c is not None}
+        cells = [self._cell(lead.start) for lead in leads]
+        leads = [lead for lead, c in zip(leads, cells, strict=True) if not site.forbidden[c]]
+        cells = [c for c in cells if not site.forbidden[c]]
+        before = {c: self._cost_from(c) for c in {*cells, rest_cell}}
         prep = self._apply(site, old, newly, traj, t, moved=True)
         goal_cell = self._cell(self.goal)
         x0, y0 = traj.sample(t)[:2]
         base = dict(cells=int(newly.sum()), stop_t=t, stop_xy=(x0, y0), goal_cell=goal_cell)
-        if isinstance(lead, Lead):
-            assert lead_cell is not None
-            tic = time.perf_counter()
+        tic = time.perf_counter()
+        for i, (lead, cell) in enumerate(zip(leads, cells, strict=True)):
             try:
-                path = self._planner(lead_cell, goal_cell).plan()
+                path = self._planner(cell, goal_cell).plan()
                 self.trajectory = self._join(lead, path)
-                return ReplanResult(
-                    **base,
-                    start_cell=lead_cell,
-                    cost_before=before[lead_cell],
-                    cost_after=path.cost,
-                    seconds=prep + time.perf_counter() - tic,
-                    expanded=path.expanded,
-                    on_the_move=True,
-                )
-            except NoPath:
-                lead = NO_WAY  # the stop path below replans, and says so if nothing reaches
-            except TooFast:
-                lead = NO_JOIN
+            except (NoPath, TooFast) as exc:
+                if i == 0 and reason is None:  # why it could not go on from t
+                    reason = NO_WAY if isinstance(exc, NoPath) else NO_JOIN
+                continue
+            return ReplanResult(
+                **base,
+                start_cell=cell,
+                cost_before=before[cell],
+                cost_after=path.cost,
+                seconds=prep + time.perf_counter() - tic,
+                expanded=path.expanded,
+                on_the_move=True,
+                join=lead.join,
+                t_lead=lead.rows[-1].t,
+            )
         rest = stop.end_pose
         result = dict(
             **base,
@@ -234,10 +238,9 @@ class Navigator:
             rest_xy=rest[:2],
             start_cell=rest_cell,
             cost_before=before[rest_cell],
-            reason=lead,
+            reason=reason or WITHIN_REACH,
         )
         self.trajectory = stop
-        tic = time.perf_counter()
         try:
             path = self._planner(rest_cell, goal_cell).plan()
         except NoPath as exc:
@@ -291,12 +294,13 @@ class Navigator:
         return time.perf_counter() - tic
 
     def _join(self, lead: Lead, path: Path) -> Trajectory:
-        """The trajectory driven so far, then on at speed along the lead chord onto ``path``."""
+        """The reference up to the lead's end, then on (chord or from rest) onto ``path``."""
         assert self.goal is not None
         xs, ys = self.site.terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1])
         last = lead.rows[-1]
+        chord = [] if lead.end is None else [lead.end]
         points = np.vstack(
-            [[last.x, last.y], lead.end, np.column_stack([xs, ys])[1:-1], self.goal[:2]]
+            [[last.x, last.y], *chord, np.column_stack([xs, ys])[1:-1], self.goal[:2]]
         )
         new = trajectory_from_path(
             points, self.model, start_theta=last.theta, lead=lead.rows, **self._options()
@@ -399,9 +403,8 @@ class Navigator:
         return self.trajectory
 
 
-def _chord_blocked(site: SiteMaps, lead: Lead) -> bool:
-    """Whether the lead chord, or the cell it ends in, meets forbidden space on ``site``."""
+def _chord_test(site: SiteMaps) -> ChordTest:
+    """Whether a chord (or the cell it ends in) meets forbidden space on ``site``."""
     res, origin = site.terrain.resolution, site.terrain.origin
     forbidden = grid_lookup(site.forbidden, res, origin, outside=True)
-    last = lead.rows[-1]
-    return chord_blocked(np.array([last.x, last.y]), np.array(lead.end), forbidden, res / 8.0)
+    return lambda a, b: chord_blocked(np.array(a), np.array(b), forbidden, res / 8.0)

@@ -22,6 +22,7 @@ The :class:`ReplanResult` says which happened, and its events report it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,7 @@ from scipy import ndimage
 
 from cams.config.robot_model import RobotModel
 from cams.motion.geometry import grid_lookup
-from cams.motion.segments import Segment
+from cams.motion.segments import Segment, piece_of
 from cams.motion.trajectory import Trajectory
 from cams.world.site import SiteMaps
 
@@ -43,31 +44,86 @@ NO_JOIN = "the new path cannot take the current speed in time"
 BLOCKED_LEAD = "the lead chord along the heading is blocked"
 NO_WAY = "no path from the lead chord"
 
+ChordTest = Callable[[tuple[float, float], tuple[float, float]], bool]
+
+
+MAX_LEADS = 4  # places along the reference a replan on the move tries, nearest first
+STRAIGHT = 1e-12  # rad/s: a row ending with |ω| below this ends on a straight or at rest
+
 
 @dataclass(frozen=True)
 class Lead:
-    """Where a replan on the move starts: the reference at t, and a chord along its heading."""
+    """Where a replan on the move leaves the current reference, and how it goes on.
 
-    rows: list[Segment]  # the trajectory driven up to t; the last row ends at the reference
-    end: tuple[float, float]  # the chord's end, whose cell D* Lite replans from
-
-
-def lead_at(
-    traj: Trajectory, t: float, model: RobotModel, hit: float, resolution: float
-) -> Lead | str:
-    """The lead for a replan on the move at time t, or the reason there is none.
-
-    ``hit`` is the distance along the reference to the first newly forbidden point.
+    ``rows`` are the reference up to that point: cut at the change's time t, or
+    followed further to the end of a row where it runs straight or rests. At
+    speed the new path goes on along a chord on the heading (``end``); from a rest
+    of the reference (a turn in place ending, a rest it reaches anyway) it starts
+    from rest there, turning in place onto the new path (``end`` is None).
     """
-    rows = [r for r in traj.insert_stop(t, model).table if r.t <= t]
+
+    rows: list[Segment]  # the reference up to where the new trajectory leaves it
+    end: tuple[float, float] | None  # the chord's end; None: from the rest at rows[-1]
+
+    @property
+    def join(self) -> str:
+        """``speed`` (along the chord at the reference's speed) or ``rest`` (from its rest)."""
+        return "rest" if self.end is None else "speed"
+
+    @property
+    def start(self) -> tuple[float, float]:
+        """The point whose cell D* Lite replans from."""
+        last = self.rows[-1]
+        return self.end if self.end is not None else (last.x, last.y)
+
+
+def _lead(
+    rows: list[Segment], model: RobotModel, room: float, resolution: float, blocked: ChordTest
+) -> Lead | str:
+    """The lead leaving the reference at rows[-1], with ``room`` metres to the obstacle."""
     last = rows[-1]
     if last.v <= 0.0:
-        return NOT_MOVING
+        return NOT_MOVING if abs(last.omega) > STRAIGHT else Lead(rows, None)
     length = last.v**2 / (2.0 * HEADROOM * model.limits.a_max) + resolution
-    if hit <= length + JOIN_MARGIN:
+    if room <= length + JOIN_MARGIN:
         return WITHIN_REACH
     end = (last.x + length * math.cos(last.theta), last.y + length * math.sin(last.theta))
-    return Lead(rows, end)
+    return BLOCKED_LEAD if blocked((last.x, last.y), end) else Lead(rows, end)
+
+
+def leads_at(
+    traj: Trajectory,
+    t: float,
+    model: RobotModel,
+    hit: float,
+    resolution: float,
+    blocked: ChordTest,
+) -> tuple[list[Lead], str | None]:
+    """Leads for a replan on the move at time t, nearest first, and why none leaves at t.
+
+    The first leaves the reference at t. When that cannot be (the reference is
+    turning in place, its chord meets forbidden space, ...), or the new path
+    cannot take its speed, the later ones follow the reference, which is still
+    clear, to the end of a row where it runs straight (a chord on from there) or
+    comes to rest (the end of a turn in place), up to :data:`JOIN_MARGIN` before
+    ``hit``, the distance along the reference to the first newly forbidden point.
+    ``blocked(a, b)`` says whether the chord a→b meets forbidden space.
+    """
+    cut = [r for r in traj.insert_stop(t, model).table if r.t <= t]
+    first = _lead(cut, model, hit, resolution, blocked)
+    out = [first] if isinstance(first, Lead) else []
+    driven = sum(piece_of(r).length for r in cut[1:])
+    s = 0.0
+    for j, row in enumerate(traj.table[1:], start=1):
+        s += piece_of(row).length
+        if row.t <= t or abs(row.omega) > STRAIGHT:
+            continue
+        if s - driven >= hit - JOIN_MARGIN or len(out) >= MAX_LEADS:
+            break
+        lead = _lead(list(traj.table[: j + 1]), model, hit - (s - driven), resolution, blocked)
+        if isinstance(lead, Lead):
+            out.append(lead)
+    return out, None if isinstance(first, Lead) else first
 
 
 @dataclass(frozen=True)
@@ -91,8 +147,13 @@ class ReplanResult:
         expanded: cells the replan expanded.
         unreachable: why the goal cannot be reached any more (the robot then stays
             stopped), else None.
-        on_the_move: replanned without stopping: the new trajectory joins the
-            reference at ``stop_t``, ``stop_xy`` (then ``rest_*`` are None).
+        on_the_move: replanned without a stop segment: the new trajectory is the
+            reference up to ``t_lead``, then the new path (then ``rest_*`` are None);
+            ``stop_t``, ``stop_xy`` are the reference at the change.
+        join: how it went on (:attr:`Lead.join`): ``speed``, along a chord at the
+            reference's speed, or ``rest``, from a rest the reference reached anyway
+            (the end of a turn in place), turning in place onto the new path.
+        t_lead: when the new trajectory leaves the old reference (>= ``stop_t``).
         reason: why a stop was inserted (:data:`WITHIN_REACH`, :data:`NOT_MOVING`,
             :data:`BLOCKED_LEAD`, :data:`NO_JOIN`, :data:`NO_WAY`), else None.
     """
@@ -112,6 +173,8 @@ class ReplanResult:
     expanded: int = 0
     unreachable: str | None = None
     on_the_move: bool = False
+    join: str | None = None
+    t_lead: float | None = None
     reason: str | None = None
 
     def _replanned(self) -> tuple[str, dict]:
@@ -132,7 +195,8 @@ class ReplanResult:
         """The events this change calls for, (kind, fields), in the order they happen."""
         if self.on_the_move:
             kind, fields = self._replanned()
-            return [(kind, {**fields, "t_join": self.stop_t, "at": list(self.stop_xy)})]
+            at = {"t_join": self.stop_t, "at": list(self.stop_xy), "t_lead": self.t_lead}
+            return [(kind, {**fields, **at, "join": self.join})]
         if not self.stopped:
             return []
         out = [
