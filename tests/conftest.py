@@ -385,3 +385,24 @@ def quickstart_run(tmp_path_factory):
     code = run.wait()  # always stops it, and everything it started
     assert code == 0, run.output
     return out, run.output
+
+
+@contextlib.contextmanager
+def spied_node(mission, robot_id: str):
+    """A robot node in process on a real zenoh bus (loopback), and the list of all it puts."""
+    from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+    from cams.runtime.robot_node import RobotNode
+
+    bus = Bus(Keys(mission.id), BusConfig(mode="peer", listen=(free_endpoint(),)))
+    sent = []
+    put = bus.put
+
+    def spy(key, message):
+        sent.append(message)
+        put(key, message)
+
+    bus.put = spy
+    try:
+        yield RobotNode(mission, robot_id, bus), sent
+    finally:
+        bus.close()

@@ -16,12 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import spied_node
 
 from cams.config.mission import load_mission
-from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
 from cams.net.messages import Clock, Event, Obstacles, State
 from cams.planning import astar, site_edge_costs
-from cams.runtime.robot_node import RobotNode
 from cams.world.site import site_maps
 from cams.world.terrain import terrain_from_mission
 
@@ -55,19 +54,8 @@ def mission(tmp_path_factory):
 
 @pytest.fixture
 def hauler(mission):
-    bus = Bus(Keys(mission.id), BusConfig(mode="peer", listen=(free_endpoint(),)))
-    sent = []
-    put = bus.put
-
-    def spy(key, message):
-        sent.append(message)
-        put(key, message)
-
-    bus.put = spy
-    try:
-        yield RobotNode(mission, "hauler-a", bus), sent
-    finally:
-        bus.close()
+    with spied_node(mission, "hauler-a") as (robot, sent):
+        yield robot, sent
 
 
 def test_hauler_meets_the_boulder_field_with_at_most_three_stops(mission, hauler):

@@ -3,11 +3,10 @@
 import math
 
 import pytest
+from conftest import spied_node
 
 from cams.config.mission import load_mission
-from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
 from cams.net.messages import Clock, Event, Obstacles, Plan, State
-from cams.runtime.robot_node import RobotNode
 
 MISSION = """
 [mission]
@@ -44,18 +43,8 @@ goal = [21.0, 10.0, 0.0]
 def node(tmp_path):
     path = tmp_path / "detour.toml"
     path.write_text(MISSION)
-    mission = load_mission(path)
-    bus = Bus(Keys(mission.id), BusConfig(mode="peer", listen=(free_endpoint(),)))
-    sent = []
-    put = bus.put
-
-    def spy(key, message):
-        sent.append(message)
-        put(key, message)
-
-    bus.put = spy
-    yield RobotNode(mission, "r1", bus), sent
-    bus.close()
+    with spied_node(load_mission(path), "r1") as (robot, sent):
+        yield robot, sent
 
 
 def test_hidden_obstacle_is_replanned_on_the_move_and_gone_around(node):

@@ -13,9 +13,10 @@ Replanning in the loop (paper §IV, DESIGN §4): when the map changes (a sensor
 or a teammate reveals an obstacle), ``nav.update_map(new_site, t)`` updates the
 one D* Lite kept per goal with the out-edges of the changed cells, all at once.
 If the trajectory still to be driven crosses newly forbidden space, it replans
-on the move when the obstacle is far enough, joining the reference at its
-speed; otherwise it inserts a stop segment (ramp-down at a_max), replans from
-the cell where the robot comes to rest, and appends a startup segment
+on the move when a lead can leave the reference in time (at its speed, or from a
+rest it reaches anyway, such as the end of a turn in place); otherwise it inserts
+a stop segment (ramp-down at a_max), replans from the cell where the robot comes
+to rest, and appends a startup segment
 (:mod:`cams.motion.replanning`). Either way the reference stays continuous and
 the robot never waits for a plan. The returned :class:`ReplanResult` carries
 what the events ``replanned``, ``stop_inserted`` and ``startup`` report.
@@ -177,9 +178,10 @@ class Navigator:
         The one D* Lite of the current goal gets the changed cells' out-edges
         (when the maps only gained forbidden cells the edge costs are blocked in
         place, else rebuilt and compared) and its start moves to where the robot
-        is. A blocked trajectory is replanned on the move when the obstacle is far
-        enough (:mod:`cams.motion.replanning`): D* Lite from the end of a lead
-        chord, and a new trajectory from the reference at t at its speed. Else a
+        is. A blocked trajectory is replanned on the move when a lead works
+        (:func:`~cams.motion.replanning.leads_at`, nearest first): D* Lite from the
+        lead's end cell, and a new trajectory that keeps the reference up to the
+        lead and goes on at its speed, or from its rest. Else a
         stop segment ramps down at a_max from the reference at t, D* Lite replans
         from the cell where the robot comes to rest, and a startup segment leads
         onto the revised path; if it comes to rest inside forbidden space

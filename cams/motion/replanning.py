@@ -4,17 +4,25 @@ When the map changes and the trajectory still to be driven crosses newly
 forbidden space, PP has two ways on (:meth:`Navigator.update_map
 <cams.motion.navigation.Navigator.update_map>`):
 
-* **on the move** — the first forbidden point lies beyond the join's lead (the
-  stopping distance at the reference's speed plus a cell) and a further
-  :data:`JOIN_MARGIN`: D* Lite replans from the cell at the end of the lead, a
-  straight chord along the reference's heading, and the new trajectory goes on
-  from the reference at this instant at its speed, so position, heading and speed
-  stay continuous and the robot never slows for the plan;
-* **stop and startup** (the paper's path) — the obstacle is too near, the reference
-  is turning in place or at rest, the lead chord is blocked, no path leaves it, or
-  the new path cannot take the speed (it would brake harder than a_max): a stop
-  segment ramps down at a_max, D* Lite replans from the rest cell and a startup
-  leads onto the new path (or the robot stays stopped and says why).
+* **on the move** — the new trajectory keeps the reference up to a lead and goes
+  on from there (:func:`leads_at`, nearest first). At speed, the lead ends in a
+  straight chord along the reference's heading (the stopping distance at its speed
+  plus a cell), which must stay clear and end :data:`JOIN_MARGIN` before the first
+  newly forbidden point; D* Lite replans from the chord's end cell and the speed
+  is carried on (``join = "speed"``). The lead leaves the reference at this
+  instant if it can; if not (the reference is turning in place, the chord meets
+  forbidden space along a field's edge, the new path cannot take the speed), it
+  follows the reference, still clear, to the end of a later row where it runs
+  straight (a chord on from there) or comes to rest anyway, as at the end of a
+  turn in place: the new path then starts from that rest with a turn in place
+  (``join = "rest"``). Position, heading and speed stay continuous, and no stop
+  is inserted;
+* **stop and startup** (the paper's path) — no lead works: the obstacle is within
+  reach, every chord is blocked, no path leaves a lead, or none can take the speed
+  (it would brake harder than a_max): a stop segment ramps down at a_max, D* Lite
+  replans from the rest cell and a startup leads onto the new path (or the robot
+  stays stopped and says why). The reason given is why the reference could not
+  be left at the change's instant.
 
 The :class:`ReplanResult` says which happened, and its events report it.
 """
