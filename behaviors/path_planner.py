@@ -36,6 +36,11 @@ class PathPlanner(Behavior):
         self._goal = None
         self._resumed_at = progress
 
+    def stop(self) -> None:
+        """Give the leg up too: PP's reference ramps down, so no replan follows a dropped task."""
+        self.robot.navigator.stop(self.robot.time)
+        super().stop()
+
     def target(self) -> tuple[float, ...]:
         """Goal of the current leg; subclasses pick theirs."""
         assert self.task.goal is not None  # guaranteed by ``requires`` on validation

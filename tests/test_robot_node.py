@@ -68,3 +68,23 @@ def test_hidden_obstacle_is_replanned_on_the_move_and_gone_around(node):
     assert math.hypot(x - 21.0, y - 10.0) < 0.3
     # the detour is longer than the straight 19 m line
     assert states[-1].distance > 19.0
+
+
+def test_a_dropped_task_leaves_no_reference_to_replan(node):
+    """A behaviour given up (acquiescence, a takeover) stops PP's reference with the robot.
+
+    Else the reference drives on without the robot, and teammates' cells on its
+    way bring replans and stop segments the robot never drives.
+    """
+    robot, sent = node
+    tick = 0
+    while robot.body.pose[0] < 4.0 and tick < 1000:  # under way to the rock, not seen yet
+        tick += 1
+        robot.tick(Clock(tick=tick, t=round(tick * 0.1, 9), dt=0.1, sent={}))
+    assert robot.active == "cross" and robot.navigator.trajectory.t_end > 10.0
+    robot.behaviors["cross"].stop()
+    ref = robot.navigator.trajectory
+    assert ref.t_end < robot.time + 5.0 and ref.sample(ref.t_end)[3] == 0.0
+    result = robot.navigator.update_map(robot.truth, ref.t_end)  # a teammate shares the rock
+    assert result.cells > 0
+    assert not result.stopped and not result.on_the_move and result.events() == []
