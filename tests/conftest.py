@@ -406,3 +406,14 @@ def spied_node(mission, robot_id: str):
         yield RobotNode(mission, robot_id, bus), sent
     finally:
         bus.close()
+
+
+def tick_until(robot, done, limit: int, dt: float = 0.1) -> int:
+    """Tick a robot node by hand (clock ticks of dt) until ``done()`` or ``limit`` ticks."""
+    from cams.net.messages import Clock
+
+    tick = 0
+    while not done() and tick < limit:
+        tick += 1
+        robot.tick(Clock(tick=tick, t=round(tick * dt, 9), dt=dt, sent={}))
+    return tick

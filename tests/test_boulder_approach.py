@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import spied_node
+from conftest import spied_node, tick_until
 
 from cams.config.mission import load_mission
-from cams.net.messages import Clock, Event, Obstacles, State
+from cams.net.messages import Event, Obstacles, State
 from cams.planning import astar, site_edge_costs
 from cams.world.site import site_maps
 from cams.world.terrain import terrain_from_mission
@@ -60,10 +60,7 @@ def hauler(mission):
 
 def test_hauler_meets_the_boulder_field_with_at_most_three_stops(mission, hauler):
     robot, sent = hauler
-    tick = 0
-    while "stage-beacon" not in robot.done and tick < 4000:
-        tick += 1
-        robot.tick(Clock(tick=tick, t=round(tick * 0.1, 9), dt=0.1, sent={}))
+    tick_until(robot, lambda: "stage-beacon" in robot.done, 4000)
     assert "stage-beacon" in robot.done, "the hauler never reached the beacon"
     assert math.dist(robot.body.pose[:2], GOAL[:2]) < 0.1
     events = [m for m in sent if isinstance(m, Event)]

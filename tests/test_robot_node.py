@@ -3,10 +3,10 @@
 import math
 
 import pytest
-from conftest import spied_node
+from conftest import spied_node, tick_until
 
 from cams.config.mission import load_mission
-from cams.net.messages import Clock, Event, Obstacles, Plan, State
+from cams.net.messages import Event, Obstacles, Plan, State
 
 MISSION = """
 [mission]
@@ -49,10 +49,7 @@ def node(tmp_path):
 
 def test_hidden_obstacle_is_replanned_on_the_move_and_gone_around(node):
     robot, sent = node
-    tick = 0
-    while "cross" not in robot.done and tick < 2000:
-        tick += 1
-        robot.tick(Clock(tick=tick, t=round(tick * 0.1, 9), dt=0.1, sent={}))
+    tick = tick_until(robot, lambda: "cross" in robot.done, 2000)
     assert "cross" in robot.done, "the robot never reached its goal"
     kinds = [m.event for m in sent if isinstance(m, Event)]
     assert kinds.index("obstacle_seen") < kinds.index("replanned") < kinds.index("arrived")
@@ -77,10 +74,7 @@ def test_a_dropped_task_leaves_no_reference_to_replan(node):
     way bring replans and stop segments the robot never drives.
     """
     robot, sent = node
-    tick = 0
-    while robot.body.pose[0] < 4.0 and tick < 1000:  # under way to the rock, not seen yet
-        tick += 1
-        robot.tick(Clock(tick=tick, t=round(tick * 0.1, 9), dt=0.1, sent={}))
+    tick_until(robot, lambda: robot.body.pose[0] >= 4.0, 1000)  # under way, rock unseen
     assert robot.active == "cross" and robot.navigator.trajectory.t_end > 10.0
     robot.behaviors["cross"].stop()
     ref = robot.navigator.trajectory
