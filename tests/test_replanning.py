@@ -227,6 +227,46 @@ def test_an_obstacle_inside_the_stopping_distance_stops_at_a_max_and_is_never_cr
     assert rover.nav.arrived(end, rover.body.pose)
 
 
+def test_cells_seen_while_the_startup_turns_in_place_go_on_from_its_rest(mission):
+    """After a stop, the startup turns in place; what it sees then needs no second stop."""
+    rover = Rover(mission, "scout", seed=2)
+    goal = (29.0, 7.0, 0.0)
+    traj = rover.nav.go_to(rover.start, goal, 0.0)
+    x, y = traj.sample(6.0)[:2]
+    eps = rover.weights.epsilon
+    rock = Zone(id="rock", kind="boulder", shape="circle", center=(x + eps + 0.7, y), radius=0.5)
+    site = make_site_maps(
+        rover.prior.terrain, rover.model, rover.weights, hidden=[rock], include_hidden=True
+    )
+    first = rover.nav.update_map(site, 6.0)
+    assert first.stopped  # within reach: the paper's stop, then a startup
+    startup = rover.nav.trajectory
+    spins = [r for r in startup.table if r.t > first.rest_t and r.type == 1 and r.params[2] == 0]
+    assert spins, "the startup does not turn in place"
+    t = 0.5 * (spins[0].t + startup.table[spins[0].seg - 1].t)  # mid-turn: v = 0, omega != 0
+    assert startup.sample(t)[3] == 0.0 and startup.sample(t)[4] != 0.0
+    # a second rock comes into view on the new way, 4 m on
+    ahead = startup.samples(np.arange(t, startup.t_end, 0.05))
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ahead[:, :2], axis=0).T))])
+    far = ahead[np.searchsorted(s, 4.0), :2]
+    second = Zone(id="rock-2", kind="boulder", shape="circle", center=tuple(far), radius=0.5)
+    belief = make_site_maps(
+        rover.prior.terrain, rover.model, rover.weights, hidden=[rock, second], include_hidden=True
+    )
+    r = rover.nav.update_map(belief, t)
+    assert not r.stopped and r.on_the_move and r.join == "rest"
+    assert [kind for kind, _ in r.events()] == ["replanned"]
+    assert r.t_lead >= spins[0].t > t  # the turn in place goes on to its end first
+    new = rover.nav.trajectory
+    span = np.arange(0.0, r.t_lead, 0.01)
+    assert np.allclose(startup.samples(span), new.samples(span), rtol=0, atol=1e-9)
+    fresh = astar(site_edge_costs(belief, rover.model, rover.weights), r.start_cell, r.goal_cell)
+    assert r.cost_after == pytest.approx(fresh.cost, rel=1e-9)
+    assert_continuous(new, rover.model, new.t_end)
+    ref = new.samples(np.arange(r.t_lead, new.t_end, 0.01))
+    assert not belief.forbidden[belief.terrain.world_to_cell(ref[:, 0], ref[:, 1])].any()
+
+
 def test_a_teammate_replans_round_the_shared_field_before_it_sees_it(mission):
     scout = Rover(mission, "scout", seed=3)
     mate = Rover(mission, "surveyor", seed=4)
