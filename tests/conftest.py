@@ -397,3 +397,35 @@ def quickstart_run(tmp_path_factory):
     code = run.wait()  # always stops it, and everything it started
     assert code == 0, run.output
     return out, run.output
+
+
+@contextlib.contextmanager
+def spied_node(mission, robot_id: str):
+    """A robot node in process on a real zenoh bus (loopback), and the list of all it puts."""
+    from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
+    from cams.runtime.robot_node import RobotNode
+
+    bus = Bus(Keys(mission.id), BusConfig(mode="peer", listen=(free_endpoint(),)))
+    sent = []
+    put = bus.put
+
+    def spy(key, message):
+        sent.append(message)
+        put(key, message)
+
+    bus.put = spy
+    try:
+        yield RobotNode(mission, robot_id, bus), sent
+    finally:
+        bus.close()
+
+
+def tick_until(robot, done, limit: int, dt: float = 0.1) -> int:
+    """Tick a robot node by hand (clock ticks of dt) until ``done()`` or ``limit`` ticks."""
+    from cams.net.messages import Clock
+
+    tick = 0
+    while not done() and tick < limit:
+        tick += 1
+        robot.tick(Clock(tick=tick, t=round(tick * dt, 9), dt=dt, sent={}))
+    return tick

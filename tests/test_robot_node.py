@@ -3,11 +3,10 @@
 import math
 
 import pytest
+from conftest import spied_node, tick_until
 
 from cams.config.mission import load_mission
-from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.net.messages import Clock, Event, Obstacles, Plan, State
-from cams.runtime.robot_node import RobotNode
+from cams.net.messages import Event, Obstacles, Plan, State
 
 MISSION = """
 [mission]
@@ -44,26 +43,13 @@ goal = [21.0, 10.0, 0.0]
 def node(tmp_path):
     path = tmp_path / "detour.toml"
     path.write_text(MISSION)
-    mission = load_mission(path)
-    bus = Bus(Keys(mission.id), BusConfig(mode="peer", listen=(free_endpoint(),)))
-    sent = []
-    put = bus.put
-
-    def spy(key, message):
-        sent.append(message)
-        put(key, message)
-
-    bus.put = spy
-    yield RobotNode(mission, "r1", bus), sent
-    bus.close()
+    with spied_node(load_mission(path), "r1") as (robot, sent):
+        yield robot, sent
 
 
 def test_hidden_obstacle_is_replanned_on_the_move_and_gone_around(node):
     robot, sent = node
-    tick = 0
-    while "cross" not in robot.done and tick < 2000:
-        tick += 1
-        robot.tick(Clock(tick=tick, t=round(tick * 0.1, 9), dt=0.1, sent={}))
+    tick = tick_until(robot, lambda: "cross" in robot.done, 2000)
     assert "cross" in robot.done, "the robot never reached its goal"
     kinds = [m.event for m in sent if isinstance(m, Event)]
     assert kinds.index("obstacle_seen") < kinds.index("replanned") < kinds.index("arrived")
@@ -79,3 +65,20 @@ def test_hidden_obstacle_is_replanned_on_the_move_and_gone_around(node):
     assert math.hypot(x - 21.0, y - 10.0) < 0.3
     # the detour is longer than the straight 19 m line
     assert states[-1].distance > 19.0
+
+
+def test_a_dropped_task_leaves_no_reference_to_replan(node):
+    """A behaviour given up (acquiescence, a takeover) stops PP's reference with the robot.
+
+    Else the reference drives on without the robot, and teammates' cells on its
+    way bring replans and stop segments the robot never drives.
+    """
+    robot, sent = node
+    tick_until(robot, lambda: robot.body.pose[0] >= 4.0, 1000)  # under way, rock unseen
+    assert robot.active == "cross" and robot.navigator.trajectory.t_end > 10.0
+    robot.behaviors["cross"].stop()
+    ref = robot.navigator.trajectory
+    assert ref.t_end < robot.time + 5.0 and ref.sample(ref.t_end)[3] == 0.0
+    result = robot.navigator.update_map(robot.truth, ref.t_end)  # a teammate shares the rock
+    assert result.cells > 0
+    assert not result.stopped and not result.on_the_move and result.events() == []
