@@ -3,10 +3,13 @@
 import math
 
 import pytest
-from conftest import spied_node, tick_until
+from conftest import ROOT, spied_node, tick_until
 
 from cams.config.mission import load_mission
-from cams.net.messages import Event, Obstacles, Plan, State
+from cams.net.bus import Inbound
+from cams.net.messages import Activity, Event, Obstacles, Plan, State
+
+KEY = "cams/quickstart/robot/scout2/activity"
 
 MISSION = """
 [mission]
@@ -82,3 +85,30 @@ def test_a_dropped_task_leaves_no_reference_to_replan(node):
     result = robot.navigator.update_map(robot.truth, ref.t_end)  # a teammate shares the rock
     assert result.cells > 0
     assert not result.stopped and not result.on_the_move and result.events() == []
+
+
+def test_a_teammates_claim_is_estimated_from_the_pose_its_activity_carries():
+    """Robots do not follow each other's states: a claim's estimate starts from the pose
+    in the activity that made it, and a robot's own activity carries where it decided."""
+    mission = load_mission(ROOT / "missions" / "quickstart.toml")
+    with spied_node(mission, "scout1") as (robot, sent):
+        tick_until(robot, lambda: any(isinstance(m, Activity) for m in sent), limit=20)
+        mine = next(m for m in sent if isinstance(m, Activity))
+        assert mine.pose == pytest.approx(list(mission.robot("scout1").start))  # not moved yet
+        task = next(t for t in mission.tasks if t.behavior == "survey")
+        model = mission.model_of("scout2")
+        for t, pose in ((5.0, [3.0, 6.0, 0.0]), (6.0, [15.0, 28.0, 1.0])):
+            claim = Activity(
+                robot="scout2",
+                t=t,
+                task=task.id,
+                behavior="survey",
+                progress=0.0,
+                motivation={},
+                pose=pose,
+            )
+            robot._take_in(Inbound(KEY, "activity", "scout2", claim, 0.0))  # as at its tick
+            expected = robot.behaviors[task.id].estimate(robot.tasks[task.id], tuple(pose), model)
+            assert robot.estimates.estimate("scout2", task.id, t) == pytest.approx(expected)
+        first, second = (robot.estimates.estimate("scout2", task.id, t) for t in (5.0, 6.0))
+        assert first != pytest.approx(second, abs=1.0)  # the pose is what it depends on

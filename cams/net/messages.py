@@ -152,7 +152,11 @@ class State(Message):
 
 
 class Activity(Message):
-    """The ALLIANCE broadcast: the active task and every motivation."""
+    """The ALLIANCE broadcast: the active task and every motivation, and where the sender is.
+
+    The pose (at ``t``, the decision's instant) is what teammates estimate the
+    sender's claims from, so they need not follow its every state.
+    """
 
     kind: ClassVar[str] = "activity"
     robot: Id
@@ -161,6 +165,7 @@ class Activity(Message):
     behavior: Text | None
     progress: Fraction
     motivation: Motivation
+    pose: Pose | None = None
 
 
 class Plan(Message):

@@ -1,10 +1,13 @@
-"""A robot's estimates of task times for L-ALLIANCE: its behaviours, teammates' states.
+"""A robot's estimates of task times for L-ALLIANCE: its behaviours, teammates' poses.
 
 The engine (:class:`cams.team.alliance.Alliance`) asks how long a claim should
 take. This robot answers with its own behaviour of that task, for the
 claimant's model and the claimant's pose when the claim began, taken from the
-teammate's ``robot/<id>/state`` (the state acknowledging the tick before the
-claim, whose time is the claim's start). It does not take the claimant's word.
+teammate's activity broadcast that made the claim (an activity carries the
+sender's pose at its decision instant, the claim's start). It does not take the
+claimant's word for the time. Activities reach every robot at fixed ticks in a
+fixed order (:mod:`cams.runtime.inbox`), so the estimate is repeatable, and no
+robot needs to follow every teammate's state.
 """
 
 from __future__ import annotations
@@ -13,10 +16,10 @@ import math
 from collections import deque
 from typing import Any
 
-from cams.net.messages import State
+from cams.net.messages import Activity
 from cams.team.behavior import Pose
 
-POSES_KEPT = 64  # states kept per teammate: claims are estimated within a few ticks
+POSES_KEPT = 64  # poses kept per teammate: claims are estimated within a few ticks
 
 
 class TeamEstimator:
@@ -33,13 +36,16 @@ class TeamEstimator:
         self.robot_id = node.id
         self.poses: dict[str, deque[tuple[float, Pose]]] = {}
 
-    def saw(self, state: State) -> None:
-        """Keep a teammate's pose at the state's time."""
-        pose: Pose = (float(state.pose[0]), float(state.pose[1]), float(state.pose[2]))
-        self.poses.setdefault(state.robot, deque(maxlen=POSES_KEPT)).append((state.t, pose))
+    def saw(self, activity: Activity) -> None:
+        """Keep a teammate's pose at its activity's time."""
+        if activity.pose is None:
+            return
+        x, y, theta = activity.pose
+        pose: Pose = (float(x), float(y), float(theta))
+        self.poses.setdefault(activity.robot, deque(maxlen=POSES_KEPT)).append((activity.t, pose))
 
     def pose_at(self, robot: str, t: float) -> Pose:
-        """``robot``'s pose at time ``t``: its latest state at or before ``t``, else its start."""
+        """``robot``'s pose at ``t``: its latest activity's at or before ``t``, else its start."""
         if robot == self.robot_id:
             return self.node.pose
         best: Pose = tuple(self.mission.robot(robot).start)  # type: ignore[assignment]

@@ -113,6 +113,7 @@ class RobotNode(RobotIdentity):
         self.active: str | None = None
         self._time = 0.0
         self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
+        self._decided_pose: Pose = self.body.pose  # the pose its activity reports
         self._wheels = (0.0, 0.0)
         self.wheel_scale = 1.0  # a stall (0) or slow:FACTOR fault on the wheels
         self._events: list[Event] = []
@@ -205,6 +206,7 @@ class RobotNode(RobotIdentity):
                 self.alliance.lost(inbound.ident or "", self._time)
         elif isinstance(msg, Activity) and msg.robot != self._id:
             self.holders.hear(msg)
+            self.estimates.saw(msg)  # before ALLIANCE hears of a claim it may estimate
             self.alliance.hear(
                 TeammateActivity(
                     msg.robot,
@@ -222,8 +224,6 @@ class RobotNode(RobotIdentity):
             if msg.done:
                 self.done.add(msg.task)
                 self.alliance.completed(msg.task, msg.robot, msg.t)
-        elif isinstance(msg, State) and msg.robot != self._id:
-            self.estimates.saw(msg)
         elif isinstance(msg, Obstacles) and msg.robot != self._id:
             self._learn(msg.cells)
         elif isinstance(msg, Admit):
@@ -238,6 +238,7 @@ class RobotNode(RobotIdentity):
         """Advance from ``clock.t - clock.dt`` to ``clock.t`` and publish; then acknowledge."""
         t0 = clock.t - clock.dt
         self._time = t0
+        self._decided_pose = self.body.pose
         self._pose = self.body.measured_pose()
         self._select(t0)
         n = max(1, round(clock.dt * self._model.tracking.control_rate))
@@ -433,6 +434,7 @@ class RobotNode(RobotIdentity):
                     behavior=self.tasks[a.task].behavior if a.task else None,
                     progress=a.progress,
                     motivation=a.motivations,
+                    pose=list(self._decided_pose),
                 ),
             )
             if self.active is not None and self.task_progress(self.active) != (

@@ -44,8 +44,8 @@ class RobotProcess(RobotNode):
     def _declare(self) -> None:
         """Subscribe to what a robot hears and hold its liveliness token."""
         b, k = self.bus, self.keys
-        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles(), k.state()):
-            b.subscribe(key)
+        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
+            b.subscribe(key)  # not teammates' states: activities carry what a robot needs
         b.subscribe(k.admit(self._id))
         b.watch_liveliness(k.alive())
         b.token(k.alive(self._id))
