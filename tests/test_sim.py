@@ -76,3 +76,16 @@ def test_energy_is_rolling_resistance_work_plus_idle():
     downhill = Body(MODEL, (0.0, 0.0, 0.0), **PERFECT)
     drive(downhill, 0.5, 0.0, 4.0, slope=-0.5)
     assert uphill.energy > b.energy and downhill.energy == pytest.approx(p.idle_power * 4.0)
+
+
+def test_a_held_body_stands_still_and_draws_only_idle_power():
+    """Parked with wheels commanded to zero: no wheel noise creeps it away (a step would)."""
+    held, stepped = Body(MODEL, (1.0, 2.0, 0.5), seed=3), Body(MODEL, (1.0, 2.0, 0.5), seed=3)
+    assert held.wheel_speed_noise > 0.0  # the model's own noise: stepping at zero moves it
+    for _ in range(50):
+        held.hold(DT)
+        stepped.step(0.0, 0.0, DT)
+    assert held.pose == (1.0, 2.0, 0.5) and held.v == held.omega == 0.0
+    assert stepped.pose != pytest.approx(held.pose, abs=1e-9)
+    assert held.energy == pytest.approx(MODEL.power.idle_power * 50 * DT, rel=1e-12)
+    assert held.time == pytest.approx(50 * DT) and held.odometer == 0.0

@@ -241,8 +241,18 @@ class RobotNode(RobotIdentity):
         self._decided_pose = self.body.pose
         self._pose = self.body.measured_pose()
         self._select(t0)
-        n = max(1, round(clock.dt * self._model.tracking.control_rate))
-        h = clock.dt / n
+        if self.active is None and self._wheels == (0.0, 0.0):
+            self.body.hold(clock.dt)  # parked with nothing to do: no control sub-steps
+        else:
+            self._control(t0, clock.dt)
+        self._time = clock.t
+        self._sense()
+        self._publish(clock)
+
+    def _control(self, t0: float, dt: float) -> None:
+        """The control sub-steps of one quantum: the behaviour at the control rate, the body."""
+        n = max(1, round(dt * self._model.tracking.control_rate))
+        h = dt / n
         for i in range(n):
             self._time = t0 + i * h
             if i:
@@ -253,9 +263,6 @@ class RobotNode(RobotIdentity):
             self.body.step(
                 *self._wheels, h, roughness=float(self.truth.roughness[self.grid.cell(x, y)])
             )
-        self._time = clock.t
-        self._sense()
-        self._publish(clock)
 
     def _select(self, now: float) -> None:
         feedback = {

@@ -73,6 +73,17 @@ class Body:
         nx, ny, nt = self.rng.normal(0.0, self.pose_noise, 3)
         return self.x + nx, self.y + ny, self.theta + nt / self.model.geometry.track_width
 
+    def hold(self, dt: float) -> Pose:
+        """Stand still for dt seconds, wheels commanded to zero (braked): no noise, no slip.
+
+        A parked robot with nothing to do costs its node no control sub-steps; it
+        draws only idle power.
+        """
+        self.v = self.omega = 0.0
+        self.time += dt
+        self.energy += self.model.power.idle_power * dt
+        return self.pose
+
     def step(
         self,
         wheel_left: float,
