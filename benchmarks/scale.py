@@ -2,10 +2,11 @@
 
 For each size prints simulated/wall for the clock loop (control/start to
 control/end, from the recording) and for the whole run, start-up (launch to
-control/start), peak RSS per robot process (VmHWM) and in total, and bus
-messages sent per tick. Targets (issue 16, 2 cores): 32 robots >= 10x real time
-for the whole run, 64 robots finish at >= 4x, <= 100 MB per robot, start-up of
-32 robots <= 10 s, messages per tick linear in the robots.
+control/start), peak RSS per robot process (VmHWM) and in total, the largest
+proportional share (Pss) per robot and their sum, and bus messages sent and
+received per tick. Targets (issue 16, 2 cores): 32 robots >= 10x real time for
+the whole run, 64 robots finish at >= 4x, <= 100 MB per robot, start-up of 32
+robots <= 10 s, messages per tick linear in the robots.
 
     python benchmarks/scale.py [--sizes 4,8,16,32,64]
 """
@@ -42,14 +43,27 @@ def robot_pids(mission: Path) -> list[int]:
     return out
 
 
-def peak_rss_mb(pid: int) -> float | None:
-    """VmHWM of a live process, in MB (None once it is gone)."""
+def memory_mb(pid: int) -> tuple[float, float] | None:
+    """(VmHWM, Pss) of a live process in MB (None once it is gone).
+
+    VmHWM, the peak resident set, counts every page the process maps, also those
+    it shares with the other robots forked from the same warm server
+    (``cams.runtime.forkserver``); Pss divides each shared page among its sharers,
+    so the robots' Pss add up to what the fleet really holds.
+    """
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024.0
+        hwm = _field(Path(f"/proc/{pid}/status"), "VmHWM:")
+        pss = _field(Path(f"/proc/{pid}/smaps_rollup"), "Pss:")
     except OSError:
         return None
+    return (hwm, pss) if hwm is not None and pss is not None else None
+
+
+def _field(path: Path, name: str) -> float | None:
+    """A ``NAME: <kB> kB`` line of a /proc file, in MB."""
+    for line in path.read_text().splitlines():
+        if line.startswith(name):
+            return int(line.split()[1]) / 1024.0
     return None
 
 
@@ -77,12 +91,14 @@ def run(robots: int) -> dict[str, float | int | str]:
             stdout=subprocess.DEVNULL,
         )
         peaks: dict[int, float] = {}
+        shares: dict[int, float] = {}  # the largest Pss seen per robot
         while proc.poll() is None:
             for pid in robot_pids(path):
-                rss = peak_rss_mb(pid)
-                if rss is not None:
-                    peaks[pid] = max(peaks.get(pid, 0.0), rss)
-            time.sleep(0.5)  # sampling VmHWM, a high-water mark: coarse sampling loses nothing late
+                got = memory_mb(pid)
+                if got is not None:
+                    peaks[pid] = max(peaks.get(pid, 0.0), got[0])
+                    shares[pid] = max(shares.get(pid, 0.0), got[1])
+            time.sleep(0.5)  # VmHWM is a high-water mark; Pss is sampled (it only grows here)
         wall = time.time() - t0
         summary = json.loads((out / "summary.json").read_text())
         stamps = {
@@ -101,7 +117,10 @@ def run(robots: int) -> dict[str, float | int | str]:
         "startup_s": stamps["start"] - t0,
         "rss_robot_mb": max(peaks.values()) if peaks else float("nan"),
         "rss_total_mb": sum(peaks.values()),
+        "pss_robot_mb": max(shares.values()) if shares else float("nan"),
+        "pss_total_mb": sum(shares.values()),
         "msgs_per_tick": summary["messages"]["sent"] / ticks if ticks else float("nan"),
+        "received_per_tick": summary["messages"]["received"] / ticks if ticks else float("nan"),
     }
 
 
@@ -118,7 +137,8 @@ def main() -> None:
     for r in rows[1:]:
         print(
             f"{r['robots']} vs {base['robots']} robots: messages per tick x"
-            f"{r['msgs_per_tick'] / base['msgs_per_tick']:.2f} for robots x"
+            f"{r['msgs_per_tick'] / base['msgs_per_tick']:.2f} sent, x"
+            f"{r['received_per_tick'] / base['received_per_tick']:.2f} received, for robots x"
             f"{r['robots'] / base['robots']:.0f}"
         )
 
