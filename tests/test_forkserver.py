@@ -7,8 +7,10 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from conftest import summary
 
-from cams.net.bus import free_endpoint
+from cams.net.bus import CONTROL_ID, OPERATOR_ID, Keys, free_endpoint
+from cams.net.record import read_recording
 from cams.runtime.forkserver import Forked
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -72,3 +74,20 @@ def test_the_server_runs_one_thread_and_holds_no_socket(tmp_path):
         for line in Path(f"/proc/{server}/net/{f}").read_text().splitlines()[1:]
     }
     assert not [fd for fd in fds if fd.startswith("socket:[") and fd[8:-1] in inet]
+
+
+def test_robots_forked_from_one_server_hold_their_own_tokens_and_fail_alone(recorded_run):
+    """One warm server forks every process of a run, but each robot joins with its own
+    session and liveliness token: `--kill r2@12` takes r2's token away and no other."""
+    out, _ = recorded_run
+    keys, changes = Keys("short"), {}
+    for record in read_recording(out):
+        kind, ident = keys.kind_of(record.key)
+        if kind == "alive":
+            changes.setdefault(ident, []).append(record.alive)
+    robots = [r for r in changes if r not in (CONTROL_ID, OPERATOR_ID)]
+    assert sorted(robots) == ["r1", "r2"]
+    assert changes["r2"] == [True, False]  # appeared, then gone with its process
+    assert changes["r1"][0] is True and False not in changes["r1"][:-1]  # up to the end
+    alive = {r["id"]: r["alive"] for r in summary(out)["robots"]}
+    assert alive == {"r1": True, "r2": False}
