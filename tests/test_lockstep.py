@@ -72,6 +72,7 @@ def drive_robot(mission, env, claim_arrives_early, log):
                 behavior="dwell",
                 progress=0.0,
                 motivation={"job0": 1.0},
+                n=1,  # r2's first team message
             )
             team_sent = 0
             for tick in range(1, TICKS + 1):

@@ -166,6 +166,7 @@ class Activity(Message):
     progress: Fraction
     motivation: Motivation
     pose: Pose | None = None
+    n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 
 class Plan(Message):
@@ -209,6 +210,7 @@ class Progress(Message):
     robot: Id
     progress: Fraction
     done: bool
+    n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 
 class Obstacles(Message):
@@ -218,6 +220,7 @@ class Obstacles(Message):
     robot: Id
     t: NonNegative
     cells: Cells
+    n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 
 class Control(Message):

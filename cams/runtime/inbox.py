@@ -6,8 +6,11 @@ sent during tick k may arrive before tick k's clock does. Team messages
 first tick that starts after the tick they were sent in, sorted by (time,
 sender, key, order on the key): what a robot knows when it steps never depends
 on timing. Each clock tick says how many team messages every live robot had sent
-by the end of the previous tick (``Clock.sent``), so the inbox also knows what is
-still missing.
+by the end of the previous tick (``Clock.sent``), and each team message carries
+its number in its sender's count (``n``), so the inbox knows which are still
+missing. Counting by number, not by arrival, keeps a forgery on a teammate's own
+key (on a plain bus anyone can publish there) from standing in for a message
+that has not come: one without a number, or with one already held, is refused.
 
 A message's time says which tick it was sent in: an activity carries the start
 of its tick's quantum (the ALLIANCE decision it reports, so claims made at one
@@ -23,13 +26,25 @@ from cams.net.messages import Activity, Clock, Obstacles, Progress
 
 
 class TeamInbox:
-    """Teammates' team messages not yet taken in, and the count taken in per teammate."""
+    """Teammates' team messages not yet taken in, and which of their numbers have come."""
 
     def __init__(self, robot_id: str):
         self.robot_id = robot_id
-        self.applied: dict[str, int] = {}  # per teammate: team messages handed out
+        self._floor: dict[str, int] = {}  # per teammate: numbers up to it are no longer awaited
+        self._above: dict[str, set[int]] = {}  # per teammate: numbers come above the floor
         self._pending: list[tuple[float, str, str, int, Inbound]] = []  # held, not handed out
         self._arrived: dict[str, int] = {}  # per key: messages arrived (zenoh orders a key)
+
+    def refusal(self, inbound: Inbound) -> str | None:
+        """Why a teammate's team message cannot be counted (no number, or one already come)."""
+        msg = inbound.message
+        if not isinstance(msg, Activity | Progress | Obstacles) or msg.robot == self.robot_id:
+            return None
+        if msg.n == 0:
+            return f"a team message from {msg.robot!r} without its number"
+        if msg.n in self._above.get(msg.robot, ()):
+            return f"a second team message numbered {msg.n} from {msg.robot!r}"
+        return None
 
     def hold(self, inbound: Inbound) -> bool:
         """Keep a teammate's team message for its tick; False for any other message."""
@@ -38,38 +53,42 @@ class TeamInbox:
             return False
         n = self._arrived[inbound.key] = self._arrived.get(inbound.key, 0) + 1
         self._pending.append((msg.t, msg.robot, inbound.key, n, inbound))
+        if msg.n > self._floor.get(msg.robot, 0):  # a late one is taken in, awaited by nobody
+            self._above.setdefault(msg.robot, set()).add(msg.n)
+            self._rise(msg.robot, self._floor.get(msg.robot, 0))
         return True
+
+    def _rise(self, robot: str, floor: int) -> None:
+        """Set a teammate's floor, then raise it over every number come in a row above it."""
+        above = {k for k in self._above.get(robot, ()) if k > floor}
+        while floor + 1 in above:
+            floor += 1
+            above.remove(floor)
+        self._floor[robot], self._above[robot] = floor, above
 
     def missing(self, clock: Clock) -> list[str]:
         """Teammates whose messages promised by ``clock.sent`` have not all arrived."""
-        due: dict[str, int] = dict(self.applied)
-        for p in self._pending:
-            if _before(p, clock):
-                due[p[1]] = due.get(p[1], 0) + 1
-        return [m for m, n in clock.sent.items() if m != self.robot_id and due.get(m, 0) < n]
+        return [
+            m for m, n in clock.sent.items() if m != self.robot_id and self._floor.get(m, 0) < n
+        ]
 
     def due(self, clock: Clock) -> list[Inbound]:
         """Hand out every held message sent in an earlier tick than this one, in order."""
         due = sorted((p for p in self._pending if _before(p, clock)), key=lambda p: p[:4])
         self._pending = [p for p in self._pending if not _before(p, clock)]
-        for _, robot, *_ in due:
-            self.applied[robot] = self.applied.get(robot, 0) + 1
         return [p[4] for p in due]
 
     def welcome(self, clock: Clock, robots: list[str]) -> None:
-        """Teammates (back) in the lockstep at ``clock``: count from what the tick promises.
+        """Teammates (back) in the lockstep at ``clock``: await none of what they sent before.
 
         What a robot sent while it was cut off, or while this one was, cannot
-        come, so waiting for it would cost every tick the hearing timeout. Call
-        before :meth:`due`: afterwards every message of theirs the tick promises
-        counts as taken in, the held ones that :meth:`due` hands out included
-        (each was sent in an earlier tick, so the tick's counts include it).
+        come, so waiting for it would cost every tick the hearing timeout. What
+        of it is held is still handed out by :meth:`due`.
         """
         for m in robots:
             if m == self.robot_id:
                 continue
-            held = sum(1 for p in self._pending if p[1] == m and _before(p, clock))
-            self.applied[m] = clock.sent.get(m, 0) - held
+            self._rise(m, max(self._floor.get(m, 0), clock.sent.get(m, 0)))
 
 
 def _before(held: tuple[float, str, str, int, Inbound], clock: Clock) -> bool:

@@ -178,7 +178,11 @@ class RobotNode(RobotIdentity):
     # -- bus input ---------------------------------------------------------------------
     def handle(self, inbound: Inbound) -> None:
         """Take in one bus message; a teammate's team message waits for its tick (the inbox)."""
-        if self.sensible(inbound) and not self.inbox.hold(inbound):
+        if not self.sensible(inbound):
+            return
+        if why := self.inbox.refusal(inbound):
+            self.bus.refuse(inbound.key, why)
+        elif not self.inbox.hold(inbound):
             self._take_in(inbound)
 
     def sensible(self, inbound: Inbound) -> bool:
@@ -397,10 +401,11 @@ class RobotNode(RobotIdentity):
             self.bus.put(key, message)
 
     def _team_put(self, key: str, message: Activity | Progress | Obstacles) -> None:
-        """Publish a message teammates listen to, and count it (see :class:`Clock`)."""
+        """Publish a message teammates listen to, numbered and counted (see :class:`Clock`)."""
         if not self.muted:
-            self.bus.put(key, message)
             self.team_sent += 1
+            message.n = self.team_sent
+            self.bus.put(key, message)
 
     def say_rejoining(self, force: bool = False) -> None:
         """Ask mission control to take this robot back into the lockstep."""
