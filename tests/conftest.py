@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from importlib import metadata
 from pathlib import Path
 
@@ -129,6 +130,7 @@ def dwell_mission(
     mission_id="dwell",
     extra="",
     robot_extra=None,
+    clock="lockstep",
 ) -> Path:
     """A small flat-terrain mission whose tasks are ``dwell`` tasks, one per entry of work.
 
@@ -142,6 +144,7 @@ seed = 3
 time_limit = {time_limit}
 speed = {speed}
 tick = 0.1
+clock = "{clock}"
 
 [terrain]
 generator = "flat"
@@ -429,3 +432,45 @@ def tick_until(robot, done, limit: int, dt: float = 0.1) -> int:
         tick += 1
         robot.tick(Clock(tick=tick, t=round(tick * dt, 9), dt=dt, sent={}))
     return tick
+
+
+class Processes:
+    """`cams` child processes of one test, each logging to a file; all stopped at the end."""
+
+    def __init__(self, directory, env):
+        self.directory, self.env, self.procs, self.files = directory, env, {}, []
+
+    def start(self, name, *args):
+        log = open(self.directory / f"{name}.log", "w")  # noqa: SIM115 (closed in close)
+        self.files.append(log)
+        self.procs[name] = subprocess.Popen(
+            [*CAMS, *args], stdout=log, stderr=subprocess.STDOUT, env=self.env, cwd=ROOT
+        )
+        return self.procs[name]
+
+    def log(self, name):
+        return (self.directory / f"{name}.log").read_text()
+
+    def kill_under_way(self, name):
+        """SIGKILL mission control ``name`` once a robot has taken a task (its log says so)."""
+        proc, started = self.procs[name], time.monotonic()
+        while ": activate" not in self.log(name):  # the log is the only window into it
+            assert proc.poll() is None and time.monotonic() - started < 300, self.log(name)
+            time.sleep(0.2)
+        proc.kill()
+        proc.wait()
+
+    def close(self):
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        for f in self.files:
+            f.close()
+
+
+@pytest.fixture
+def processes(tmp_path, child_env):
+    made = Processes(tmp_path, {**os.environ, **child_env})
+    yield made
+    made.close()

@@ -80,6 +80,13 @@ def speed(text: str) -> float:
     return float(_number(text, float, lambda v: v > 0, "a number > 0 or 'max'"))
 
 
+def wall_speed_refusal(mission: Mission, speed: float | None) -> str | None:
+    """Why ``--speed`` cannot run this mission: the field clock needs a finite pace."""
+    if mission.file.mission.clock == "wall" and speed is not None and not math.isfinite(speed):
+        return '--speed max: the mission\'s clock = "wall" paces each robot; give a finite --speed'
+    return None
+
+
 def count(text: str) -> int:
     """A whole number >= 1."""
     return int(_number(text, int, lambda v: v >= 1, "a whole number >= 1"))
@@ -90,14 +97,15 @@ def seconds(text: str) -> float:
     return float(_number(text, float, lambda v: v > 0 and math.isfinite(v), "seconds > 0"))
 
 
-def speed_options(p: argparse.ArgumentParser) -> None:
-    """The --speed / --realtime pair."""
+def speed_options(p: argparse.ArgumentParser, what: str = "") -> None:
+    """The --speed / --realtime pair (``what``: what the pace is of, for the help)."""
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--speed",
         type=speed,
         metavar="X",
-        help="simulated seconds per wall second, or 'max' (default: the mission's)",
+        help=(f"{what}: " if what else "")
+        + "simulated seconds per wall second, or 'max' (default: the mission's)",
     )
     group.add_argument(
         "--realtime",

@@ -23,6 +23,7 @@ from cams.cli.common import (
     security_dir,
     speed,
     speed_options,
+    wall_speed_refusal,
     zenoh_config_option,
 )
 from cams.cli.foxglove import foxglove_option, start_live
@@ -92,6 +93,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     mission = load(file, feasible=True)
     if mission is None:
+        return EXIT_INVALID
+    if (why := wall_speed_refusal(mission, args.speed)) is not None:
+        print(f"cams run: {why}", file=sys.stderr)
         return EXIT_INVALID
     if args.resume is not None and meta.get("mission") != mission.id:
         print(

@@ -21,6 +21,7 @@ from cams.cli.common import (
     seconds,
     setup_logging,
     speed_options,
+    wall_speed_refusal,
 )
 from cams.cli.foxglove import foxglove_option, spawn_viewer, stop_viewer
 from cams.net.bus import BusRefused
@@ -35,6 +36,9 @@ def cmd_control(args: argparse.Namespace) -> int:
 
     mission = load(args.mission)
     if mission is None:
+        return EXIT_INVALID
+    if (why := wall_speed_refusal(mission, args.speed)) is not None:
+        print(f"cams control: {why}", file=sys.stderr)
         return EXIT_INVALID
     try:
         config = bus_config(args, mission, "control")
@@ -140,6 +144,9 @@ def cmd_robot(args: argparse.Namespace) -> int:
     except (KeyError, ValueError) as exc:
         print(f"cams robot: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
+    if (why := wall_speed_refusal(mission, args.speed)) is not None:
+        print(f"cams robot: {why}", file=sys.stderr)
+        return EXIT_INVALID
     try:
         performance = Performance.load(args.learn) if args.learn else None
     except ValueError as exc:
@@ -147,7 +154,9 @@ def cmd_robot(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     setup_logging()
     try:
-        ended = robot_process.main(mission, args.id, config, performance, args.control_timeout)
+        ended = robot_process.main(
+            mission, args.id, config, performance, args.control_timeout, args.speed
+        )
         return EXIT_OK if ended else EXIT_FAILED
     except BusRefused as exc:
         print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
@@ -175,5 +184,6 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
         "(a link outage, a restart) before giving up, exit 1 (60)",
     )
     p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
+    speed_options(p, 'with [mission] clock = "wall", the pace of the robot\'s own clock')
     bus_options(p, "client")
     p.set_defaults(handler=cmd_robot)

@@ -56,6 +56,11 @@ class MissionInfo:
     time_limit: float = spec(600.0, **POSITIVE, doc="simulated seconds")
     speed: float = spec(50.0, **POSITIVE, doc="simulated seconds per wall second")
     tick: float = spec(0.1, **POSITIVE, doc="simulated seconds per clock tick")
+    clock: str = spec(
+        "lockstep",
+        choices=("lockstep", "wall"),
+        doc="lockstep: control's clock, deterministic; wall: each robot's own, paced by speed",
+    )
     stranded_grace: float = spec(30.0, **NON_NEGATIVE, doc="simulated s a task may lack a robot")
     description: str = spec("")
 

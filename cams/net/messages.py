@@ -89,6 +89,8 @@ PlanRow = Annotated[dict[Text, int | Finite | Text], _at_most(len(PLAN_COLUMNS))
 Table = Annotated[list[PlanRow], _at_most(MAX_ROWS)]
 Sent = Annotated[dict[Id, Count], _at_most(MAX_ROBOTS)]
 Motivation = Annotated[dict[Id, Finite], _at_most(MAX_ROBOTS)]
+#: ``Activity.done``: task → [the robot that finished it, the simulated time it did].
+Finishes = Annotated[dict[Id, tuple[Id, NonNegative]], _at_most(MAX_TASKS)]
 
 
 class MalformedMessage(ValueError):
@@ -152,7 +154,11 @@ class State(Message):
 
 
 class Activity(Message):
-    """The ALLIANCE broadcast: the active task and every motivation."""
+    """The ALLIANCE broadcast: the active task, every motivation, the tasks known done.
+
+    ``done`` lets a mission control that was away catch up (the wall clock); the
+    ledger credits only the sender's own finishes (:class:`cams.runtime.ledger.Holders`).
+    """
 
     kind: ClassVar[str] = "activity"
     robot: Id
@@ -161,6 +167,7 @@ class Activity(Message):
     behavior: Text | None
     progress: Fraction
     motivation: Motivation
+    done: Finishes = msgspec.field(default_factory=dict)
 
 
 class Plan(Message):

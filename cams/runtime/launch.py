@@ -191,11 +191,14 @@ def run(
             env,
         )
         learn_args = ["--learn", str(learn)] if learn is not None else []
+        # on the field clock each robot's own clock keeps the pace
+        paced = speed_args if mission.file.mission.clock == "wall" else []
         for i, r in enumerate(mission.robots):
             team.spawn(
                 r.id,
                 ["robot", "--mission", mission_file, "--id", r.id, *layout.robot_args(i), *common]
-                + learn_args,
+                + learn_args
+                + paced,
                 env,
             )
         print(

@@ -52,6 +52,22 @@ class Holders:
             return f"{p.robot!r} does not hold task {p.task!r} (its latest activity)"
         return None
 
+    def finish_refusal(self, a: Activity, task: str) -> str | None:
+        """Why ``a``'s report of its own finish of ``task`` (``Activity.done``) must not count.
+
+        A control that was away heard neither the claim nor the progress, so the
+        finish counts from the finisher itself when it may run the task and no
+        other robot's latest activity names it: no more than a robot can do with
+        progress (claim, then finish), and never a teammate's task marked done.
+        """
+        if a.robot not in self.capable:
+            return f"{a.robot!r} is not a robot of the mission"
+        if task not in self.capable[a.robot]:
+            return f"{a.robot!r} may not run task {task!r}"
+        if others := [r for r, h in self._heard.items() if r != a.robot and h and h[-1][1] == task]:
+            return f"{a.robot!r} reports finishing task {task!r}, which {others[0]!r} holds"
+        return None
+
 
 @dataclass
 class TaskEntry:
@@ -95,8 +111,23 @@ class TaskLedger:
         """Apply an activity or a progress message; why it was refused, or None."""
         if isinstance(message, Activity):
             self.holders.hear(message)
-            return None
+            return self.catch_up(message)
         return self.update(message)
+
+    def catch_up(self, a: Activity) -> str | None:
+        """Credit the finishes an activity reports as the sender's own; why one is refused.
+
+        The rule is :meth:`Holders.finish_refusal`. Finishes it relays from teammates
+        are not credited: only the finisher speaks for itself.
+        """
+        for task, (robot, t) in sorted(a.done.items()):
+            entry = self.tasks.get(task)
+            if robot != a.robot or entry is None or (entry.done and entry.finished <= t):
+                continue
+            if why := self.holders.finish_refusal(a, task):
+                return why
+            self._credit(Progress(task=task, t=t, robot=robot, progress=1.0, done=True))
+        return None
 
     def update(self, p: Progress) -> str | None:
         """Apply one progress message, or say why it does not count (never backwards)."""
@@ -106,6 +137,12 @@ class TaskLedger:
         why = self.holders.refusal(p)
         if why:
             return why
+        self._credit(p)
+        return None
+
+    def _credit(self, p: Progress) -> None:
+        """Apply progress that counts: start, holders' first reports, progress, the finish."""
+        entry = self.tasks[p.task]
         entry.started = p.t if entry.started is None else min(entry.started, p.t)
         # each holder once, ordered by when it first reported (ties by id, not by arrival)
         first = self._first.setdefault(p.task, {})
@@ -115,7 +152,6 @@ class TaskLedger:
         if p.done and (not entry.done or (p.t, p.robot) < (entry.finished, entry.done_by)):
             entry.done, entry.done_by, entry.finished = True, p.robot, p.t
             entry.progress = 1.0
-        return None
 
     def held(self, s: State) -> None:
         """Follow one robot's active task through its states (in that robot's order)."""

@@ -18,6 +18,12 @@ the task ledger; the mission succeeds when every task is done, times out at the
 time limit, and fails on abort, when tasks are stranded
 (:mod:`cams.runtime.stranded`), or when no robot came back within
 ``rejoin_grace`` wall seconds of the last one leaving.
+
+On the field clock (``[mission] clock = "wall"``) the robots keep their own time
+(:mod:`cams.runtime.field_clock`): control publishes no clock and waits for no
+acknowledgement. Its time is the newest robot state's; it records, keeps the
+ledger (catching up from the finishes each activity reports after a restart),
+ends the mission by the same rules and writes the summary.
 """
 
 from __future__ import annotations
@@ -91,6 +97,7 @@ class MissionControl:
         self.aborted: str | None = None
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
+        self.wall = mission.file.mission.clock == "wall"  # the field clock: robots keep time
 
     # -- inbound -----------------------------------------------------------------------
     def _take(self, timeout: float) -> bool:
@@ -135,6 +142,8 @@ class MissionControl:
                 self.wait_for[inbound.ident] = True
             if robot is not None:
                 robot.alive = bool(inbound.alive)
+                if self.wall and robot.alive and robot.joined:  # no lockstep to admit it to
+                    robot.member, robot.lost_at = True, None
                 if robot.alive and robot.joined and self.tick > 0:
                     self._admit.add(robot.id)  # restarted, or its link healed
                 robot.joined = robot.joined or robot.alive
@@ -144,6 +153,8 @@ class MissionControl:
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
             self.ledger.held(msg)
+            if self.wall:
+                self.t = max(self.t, msg.t)
         elif inbound.kind in TEAM:
             if msg.robot in self.heard:
                 self.heard[msg.robot] += 1
@@ -254,18 +265,16 @@ class MissionControl:
             self._say("resume", f"mission control restarted at tick {self.tick} (t={self.t:g} s)")
         else:
             self._say("start")
+        if self.wall:
+            return self._run_wall()
         # paced from t = 0 (a resumed clock does not wait for the time already run)
         wall0 = time.monotonic() - (self.t / self.speed if math.isfinite(self.speed) else 0.0)
         while True:
             if self.aborted:
                 return FAILED, self.aborted
             self._readmit()
-            if self.ledger.all_done():
-                return SUCCEEDED, f"all {len(self.ledger.tasks)} tasks done at t={self.t:.1f} s"
-            if self.t >= info.time_limit - 1e-9:
-                return TIMEOUT, f"time limit {info.time_limit:g} s reached"
-            if (why := stranded(self.mission, self.robots, self.ledger, self.t)) is not None:
-                return FAILED, why
+            if (end := self._ended()) is not None:
+                return end
             if not self._live() and not self.paused:
                 if not self._await_return():
                     return FAILED, (
@@ -287,6 +296,31 @@ class MissionControl:
                 self.keys.clock(), Clock(tick=self.tick, t=self.t, dt=info.tick, sent=sent)
             )
             self._await_acks()
+
+    def _ended(self) -> tuple[str, str] | None:
+        """The mission's end, if it has come: abort, all done, time limit or stranded tasks."""
+        if self.aborted:
+            return FAILED, self.aborted
+        if self.ledger.all_done():
+            return SUCCEEDED, f"all {len(self.ledger.tasks)} tasks done at t={self.t:.1f} s"
+        if self.t >= self.mission.file.mission.time_limit - 1e-9:
+            return TIMEOUT, f"time limit {self.mission.file.mission.time_limit:g} s reached"
+        if (why := stranded(self.mission, self.robots, self.ledger, self.t)) is not None:
+            return FAILED, why
+        return None
+
+    def _run_wall(self) -> tuple[str, str]:
+        """The field clock: record and keep the ledger until the mission ends."""
+        alone: float | None = None  # wall time the last robot left
+        while (end := self._ended()) is None:
+            if self._live() or self.paused:
+                alone = None
+            elif alone is None:
+                alone = time.monotonic()
+            elif time.monotonic() - alone > self.rejoin_grace:
+                return FAILED, f"no robot is alive (none came back within {self.rejoin_grace:g} s)"
+            self._pump(0.05)
+        return end
 
     def _await_acks(self) -> None:
         deadline = time.monotonic() + self.ack_timeout

@@ -11,6 +11,10 @@ A mission whose recording holds ``control/end`` is over and cannot be resumed.
 A sample already in the recording that comes again (zenoh-ext recovery hands a
 new subscriber what the publishers still cache) is neither recorded nor counted
 twice.
+
+On the field clock there is no tick to go on from: the robots kept their own
+time, so control, rebuilt, catches up from what they broadcast (their states,
+and the finishes their activities report: :meth:`cams.runtime.ledger.TaskLedger.catch_up`).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ class Resumable(Protocol):
     tick: int
     t: float
     replayed: set[int]
+    wall: bool
 
     def handle(self, inbound: Any) -> None: ...  # noqa: D102 (control's own handling)
 
@@ -55,7 +60,7 @@ def rebuild(control: Resumable, run_dir: Path) -> int:
     if not recorded(run_dir):
         raise CannotResume(f"{run_dir}: no recording ({LOG}) to resume")
     alive: dict[str, bool] = {}
-    n = 0
+    n, started = 0, False
     for rec in read_recording(run_dir):
         n += 1
         if rec.payload is not None:  # a sample a publisher's cache may hand us again
@@ -69,14 +74,16 @@ def rebuild(control: Resumable, run_dir: Path) -> int:
         elif isinstance(msg, Clock):
             control.tick, control.t = msg.tick, msg.t
         elif inbound.kind == "control" and getattr(msg, "sender", None) == CONTROL_ID:
+            started = started or inbound.ident == "start"
             if inbound.ident == "end":
                 raise CannotResume(
                     f"{run_dir}: the mission already ended ({getattr(msg, 'reason', '')})"
                 )
         elif inbound.kind != "event":  # events were logged once; nothing to redo
             control.handle(inbound)
-    if control.tick == 0:
-        raise CannotResume(f"{run_dir}: no clock tick was recorded; start the mission afresh")
+    if control.tick == 0 and not (control.wall and started):
+        what = "control/start" if control.wall else "clock tick"
+        raise CannotResume(f"{run_dir}: no {what} was recorded; start the mission afresh")
     for robot in control.robots.values():
         robot.alive = False  # until its token is seen again
         robot.joined = not alive.get(robot.id, False)  # wait only for those alive at the end

@@ -109,6 +109,9 @@ class RobotNode(RobotIdentity):
             behavior.setup(self)
             self.behaviors[tid] = behavior
         self.done: set[str] = set()
+        self.finishes: dict[str, tuple[str, float]] = {}  # task → (finisher, t): Activity.done
+        self.wall = mission.file.mission.clock == "wall"  # the field clock: no lockstep
+        self.started = False  # heard control/start (the field clock runs from then)
         self.failed: set[str] = set()
         self.active: str | None = None
         self._time = 0.0
@@ -205,6 +208,7 @@ class RobotNode(RobotIdentity):
                 self.alliance.lost(inbound.ident or "", self._time)
         elif isinstance(msg, Activity) and msg.robot != self._id:
             self.holders.hear(msg)
+            finished = self._own_finishes(msg)
             self.alliance.hear(
                 TeammateActivity(
                     msg.robot,
@@ -212,6 +216,7 @@ class RobotNode(RobotIdentity):
                     msg.task,
                     min(max(msg.progress, 0.0), 1.0),
                     dict(msg.motivation),
+                    finished,
                 )
             )
         elif isinstance(msg, Progress) and msg.robot != self._id:
@@ -221,6 +226,7 @@ class RobotNode(RobotIdentity):
             self.alliance.record_progress(msg.task, min(max(msg.progress, 0.0), 1.0))
             if msg.done:
                 self.done.add(msg.task)
+                self.finishes.setdefault(msg.task, (msg.robot, msg.t))
                 self.alliance.completed(msg.task, msg.robot, msg.t)
         elif isinstance(msg, State) and msg.robot != self._id:
             self.estimates.saw(msg)
@@ -228,10 +234,24 @@ class RobotNode(RobotIdentity):
             self._learn(msg.cells)
         elif isinstance(msg, Admit):
             self.lockstep.take(msg)
+        elif inbound.kind == "control" and inbound.ident == "start":
+            self.started = self.started or msg.sender == CONTROL_ID
         elif inbound.kind == "control" and inbound.ident in ("end", "abort"):
             self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
         elif inbound.kind == "control" and inbound.ident == "fault":  # cams run --fault
             self.wheel_scale = wheel_scale(msg.reason, self._id, self.wheel_scale)
+
+    def _own_finishes(self, a: Activity) -> tuple[str, ...]:
+        """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""
+        own = tuple(
+            task
+            for task, (robot, t) in sorted(a.done.items())
+            if robot == a.robot and task in self.tasks and not self.holders.finish_refusal(a, task)
+        )
+        for task in own:
+            self.done.add(task)
+            self.finishes.setdefault(task, a.done[task])
+        return own
 
     # -- one quantum -------------------------------------------------------------------
     def tick(self, clock: Clock) -> None:
@@ -306,6 +326,8 @@ class RobotNode(RobotIdentity):
         self.behaviors[task].stop()
         if result.status is Status.SUCCESS:
             self.done.add(task)
+            self.finishes[task] = (self._id, self._time + h)
+            log.info("t=%.2f finished task %s", self._time + h, task)  # also with control away
             self.emit("finished", task=task)
             ratio = self.alliance.completed(task, self._id, self._time + h)
             if ratio is not None:  # cams run --learn collects these
@@ -396,7 +418,7 @@ class RobotNode(RobotIdentity):
 
     def say_rejoining(self, force: bool = False) -> None:
         """Ask mission control to take this robot back into the lockstep."""
-        if self.lockstep.say_rejoining(force):
+        if not self.wall and self.lockstep.say_rejoining(force):
             detail = {"tick": self.lockstep.last_tick}
             ev = Event(robot=self._id, t=self._time, event="rejoining", task=None, detail=detail)
             self._put(self.keys.event(self._id), ev)
@@ -433,6 +455,7 @@ class RobotNode(RobotIdentity):
                     behavior=self.tasks[a.task].behavior if a.task else None,
                     progress=a.progress,
                     motivation=a.motivations,
+                    done=dict(self.finishes),
                 ),
             )
             if self.active is not None and self.task_progress(self.active) != (

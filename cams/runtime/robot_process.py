@@ -8,6 +8,11 @@ come; a tick that leaves this robot out, or its first tick back, goes through
 control's liveliness token goes away the robot keeps its state and waits
 ``control_timeout`` (``--control-timeout``) for it to come back (a link outage, or
 control restarted) before it ends.
+
+On the field clock (``[mission] clock = "wall"``) the robot steps its own quanta
+(:mod:`cams.runtime.field_clock`) from ``control/start`` on, taking in every
+teammate message due by then and waiting for none; losing control does not stop
+it, and ``control_timeout`` still bounds how long it goes on without control.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from cams.net.bus import Bus, BusConfig, Keys
 from cams.net.messages import Clock
 from cams.net.senders import SenderCheck
 from cams.planning import warm_up
+from cams.runtime.field_clock import FieldClock
 from cams.runtime.rejoin import resume
 from cams.runtime.robot_faults import FaultSwitch
 from cams.runtime.robot_node import RobotNode
@@ -40,6 +46,7 @@ class RobotProcess(RobotNode):
     join_timeout: float = JOIN_TIMEOUT  # wall seconds control's token may take to appear
     control_timeout: float = CONTROL_TIMEOUT  # wall seconds control's token may be gone
     reopen: Callable[[], Bus] | None = None  # a new session after a partition
+    speed: float | None = None  # the field clock's pace (None: the mission's speed)
 
     def _declare(self) -> None:
         """Subscribe to what a robot hears and hold its liveliness token."""
@@ -56,13 +63,13 @@ class RobotProcess(RobotNode):
         self._declare()
         joined = time.monotonic()
         log.info("on the bus; waiting up to %g s for mission control", self.join_timeout)
+        if self.wall:
+            return self._run_wall(joined)
         while self.ended is None:
             self._obey_faults()
             got = self.bus.poll(1.0)
-            if self.control_lost is not None and time.monotonic() > (
-                self.control_lost + self.control_timeout
-            ):
-                return f"mission control is gone (unreachable for {self.control_timeout:g} s)"
+            if (gone := self._gone()) is not None:
+                return gone
             if got is None:
                 if not self.control_seen and time.monotonic() - joined > self.join_timeout:
                     return f"no mission control within {self.join_timeout:g} s"
@@ -71,6 +78,40 @@ class RobotProcess(RobotNode):
                 self.handle(got)
             elif self.sensible(got):
                 self._on_clock(got.message)
+        return self.ended
+
+    def _gone(self) -> str | None:
+        """Why to end: mission control unreachable for longer than ``control_timeout``."""
+        if self.control_lost is not None and time.monotonic() > (
+            self.control_lost + self.control_timeout
+        ):
+            return f"mission control is gone (unreachable for {self.control_timeout:g} s)"
+        return None
+
+    def _run_wall(self, joined: float) -> str:
+        """The field clock: from control/start, step a quantum every tick/speed wall seconds."""
+        info = self._mission.file.mission
+        field: FieldClock | None = None
+        while self.ended is None:
+            self._obey_faults()
+            if (gone := self._gone()) is not None:
+                return gone
+            if field is None and self.started:
+                field = FieldClock(info.tick, self.speed or info.speed)
+                log.info("control/start heard: stepping every %g wall s", info.tick / field.speed)
+            if field is not None and field.wait() <= 0:
+                clock = field.next()
+                for inbound in self.inbox.due(clock):
+                    self._take_in(inbound)
+                self.tick(clock)
+                self.lockstep.last_tick = clock.tick
+                continue
+            got = self.bus.poll(1.0 if field is None else min(max(field.wait(), 0.0), 1.0))
+            if got is None:
+                if field is None and time.monotonic() - joined > self.join_timeout:
+                    return f"no mission control start within {self.join_timeout:g} s"
+            elif not isinstance(got.message, Clock):  # the field clock is the robot's own
+                self.handle(got)
         return self.ended
 
     def _on_clock(self, clock: Clock) -> None:
@@ -165,6 +206,7 @@ def main(
     config: BusConfig,
     performance: Performance | None = None,
     control_timeout: float = CONTROL_TIMEOUT,
+    speed: float | None = None,
 ) -> bool:
     """``cams robot``: run one node until the mission ends; whether control ended it."""
     switch = FaultSwitch().install()
@@ -176,7 +218,7 @@ def main(
     node = RobotProcess(mission, robot_id, open_bus(), performance)
     node.switch, node.reopen = switch, open_bus
     node.join_timeout = config.connect_timeout or JOIN_TIMEOUT
-    node.control_timeout = control_timeout
+    node.control_timeout, node.speed = control_timeout, speed
     try:
         reason = node.run()
     finally:

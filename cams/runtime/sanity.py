@@ -61,6 +61,9 @@ class Sense:
             stray = next((k for k in msg.motivation if k not in self.tasks), None)
             if stray is not None:
                 return f"motivation for task {stray!r}, which is not in the mission"
+            stray = next((k for k in msg.done if k not in self.tasks), None)
+            if stray is not None:
+                return f"finish of task {stray!r}, which is not in the mission"
         if isinstance(msg, Clock):
             stray = next((k for k in msg.sent if k not in self.robots), None)
             if stray is not None:
