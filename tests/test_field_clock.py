@@ -10,7 +10,7 @@ import time
 
 import pytest
 from conftest import dwell_mission, our_processes, summary
-from test_routers import fleet
+from test_routers import fleet, routers_table
 
 from cams.cli import EXIT_INVALID, main
 from cams.config.mission import load_mission
@@ -144,51 +144,74 @@ def test_wall_clock_mission_succeeds_undisturbed(tmp_path, launch, child_env):
 
 
 @pytest.mark.slow
-def test_wall_clock_control_killed_robots_finish_restarted_control_summarizes(tmp_path, processes):
-    """The issue's test: SIGKILL mission control (the team's only router here, so nothing
-    the robots say meanwhile reaches anyone) once a task is under way. The robots go on
-    on their own clocks and finish every task; `cams control --resume` then catches up from
-    their broadcasts alone and writes a summary with every task done, each exactly once,
-    by the robot whose log says it finished it, at that time."""
-    ep = free_endpoint()
-    mission = fleet(tmp_path, work=(8.0, 4.0), speed=4.0, time_limit=300.0, clock="wall")
-    out = tmp_path / "run"
-    processes.start(
-        "control", "control", "--mission", str(mission), "--out", str(out), "--listen", ep
+@pytest.mark.parametrize("apart", [True, False], ids=["routers-apart", "control-routes"])
+def test_wall_clock_control_killed_robots_finish_restarted_control_summarizes(
+    tmp_path, processes, apart
+):
+    """The issue's test: SIGKILL mission control once a task is under way. The robots go
+    on on their own clocks and finish every task; `cams control --resume` then catches up
+    from their broadcasts and writes a summary with every task done, by a robot whose log
+    says it finished it, at that time.
+
+    Routers apart, the robots still hear each other: each task is finished exactly once.
+    With control as the router nothing the robots say meanwhile reaches anyone (each takes
+    its silent teammate for failed and does both tasks), and the restarted control hears
+    no progress of a finish: it learns them from the finishes the activities report.
+    """
+    eps = [free_endpoint(), free_endpoint()]
+    mission = fleet(
+        tmp_path,
+        work=(8.0, 4.0),
+        speed=4.0,
+        time_limit=300.0,
+        clock="wall",
+        extra=routers_table(eps) if apart else "",
     )
+    out = tmp_path / "run"
+    if apart:
+        for i, ep in enumerate(eps):
+            processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
+    routes = [] if apart else ["--listen", eps[0]]
+    joins = [] if apart else ["--connect", eps[0]]
+    processes.start("control", "control", "--mission", str(mission), "--out", str(out), *routes)
     robots = {
-        r: processes.start(r, "robot", "--mission", str(mission), "--id", r, "--connect", ep)
+        r: processes.start(r, "robot", "--mission", str(mission), "--id", r, *joins)
         for r in ("r1", "r2")
     }
     processes.kill_under_way("control")
-    before = recorded(out)
-    assert not [m for k, _, m in before if k == "progress" and m.done], "killed too late"
+    assert not [m for k, _, m in recorded(out) if k == "progress" and m.done], "killed too late"
+
+    def finished():
+        return {r: finishes(processes.log(r)) for r in robots}
+
+    def on_their_own():
+        done = {task for log in finished().values() for task, _ in log}
+        gone = all("mission control's token went away" in processes.log(r) for r in robots)
+        return done == {"job0", "job1"} and gone
+
     started = time.monotonic()
-    while len(finished := [f for r in robots for f in finishes(processes.log(r))]) < 2:
+    while not on_their_own():
         assert all(p.poll() is None for p in robots.values()), processes.log("r1")
-        assert time.monotonic() - started < 300, finished  # a hang guard, not a speed target
-        time.sleep(0.2)  # the logs are the only window into robots with no router
-    for r in robots:
-        assert "mission control's token went away" in processes.log(r)
+        assert time.monotonic() - started < 300, finished()  # a hang guard, not a speed target
+        time.sleep(0.2)  # the logs are the only window into the robots
     again = processes.start(
-        "resumed", "control", "--mission", str(mission), "--resume", str(out), "--listen", ep
+        "resumed", "control", "--mission", str(mission), "--resume", str(out), *routes
     )
     assert again.wait(300) == 0, processes.log("resumed")
     for r, proc in robots.items():
         assert proc.wait(120) == 0, processes.log(r)
     s = summary(out)
     assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"]), s
-    logs = {r: finishes(processes.log(r)) for r in robots}
-    told = {task: (r, t) for r, log in logs.items() for task, t in log}
-    assert sorted(task for log in logs.values() for task, _ in log) == ["job0", "job1"]
+    logs = finished()
     for task in s["tasks"]:
-        robot, t = told[task["id"]]
-        assert task["done_by"] == robot
-        assert task["finished"] == pytest.approx(t, abs=0.01)
+        told = [(r, t) for r, log in logs.items() for tid, t in log if tid == task["id"]]
+        by = [t for r, t in told if r == task["done_by"]]
+        assert by and task["finished"] == pytest.approx(min(by), abs=0.01), (task, logs)
+        assert len(told) == 1 or not apart, told  # exactly once while they heard each other
     samples = recorded(out)
     commands = [ident for kind, ident, _ in samples if kind == "control"]
     assert commands.count("start") == 1 and commands.count("resume") == 1, commands
-    assert not [m for k, _, m in samples if k == "clock"]
-    # the restarted control heard no finish as progress: it caught up from the activities
-    assert not [m for k, _, m in samples if k == "progress" and m.done]
+    assert not [m for k, _, m in samples if k == "clock"]  # nobody but the robots keeps time
     assert any(k == "activity" and m.done for k, _, m in samples)
+    if not apart:  # no finish came as progress: the activities' reports were all there was
+        assert not [m for k, _, m in samples if k == "progress" and m.done]
