@@ -217,7 +217,15 @@ def any_value(pick: Drawn, depth: int = 0):
 VALID = {
     "clock": dict(tick=1, t=0.1, dt=0.1, sent={"scout1": 0}),
     "state": state("scout1"),
-    "activity": dict(robot="scout1", t=1.0, task=None, behavior=None, progress=0.0, motivation={}),
+    "activity": dict(
+        robot="scout1",
+        t=1.0,
+        task=None,
+        behavior=None,
+        progress=0.0,
+        motivation={},
+        done={"dig-pit": ["scout1", 0.5]},
+    ),
     "plan": dict(robot="scout1", t=1.0, task=None, duration=1.0, table=[]),
     "event": dict(robot="scout1", t=1.0, event="e", task=None, detail={}),
     "progress": dict(task="dig-pit", t=1.0, robot="scout1", progress=0.5, done=False),
@@ -267,6 +275,31 @@ def test_every_message_type_decodes_or_is_malformed(case):
     _decode_case(*case)
 
 
+@pytest.mark.parametrize(
+    "done",
+    [
+        {"dig-pit": ["scout1"]},  # not a pair
+        {"dig-pit": ["scout1", 0.5, 1.0]},
+        {"dig-pit": ["scout/1", 0.5]},  # not an id
+        {"dig pit": ["scout1", 0.5]},
+        {"dig-pit": ["scout1", -1.0]},  # a time before the mission
+        {"dig-pit": ["scout1", math.nan]},
+        {"dig-pit": ["scout1", math.inf]},
+        {"dig-pit": "scout1"},
+        {f"t{i}": ["scout1", 0.5] for i in range(messages.MAX_TASKS + 1)},  # over the bound
+    ],
+    ids=["one", "three", "slash", "space", "negative", "nan", "inf", "flat", "too-many"],
+)
+def test_activity_done_outside_its_bounds_is_malformed(done):
+    """``Activity.done``: at most MAX_TASKS task ids, each to [a robot id, a time >= 0]."""
+    fields = {"schema": messages.SCHEMA_VERSION, **VALID["activity"], "done": done}
+    with pytest.raises(MalformedMessage):
+        messages.decode("activity", msgpack.packb(fields, use_bin_type=True))
+    if done == {"dig-pit": ["scout1"]}:  # and at the bound, it decodes
+        fields["done"] = {f"t{i}": ["scout1", 0.5] for i in range(messages.MAX_TASKS)}
+        assert len(messages.decode("activity", msgpack.packb(fields)).done) == messages.MAX_TASKS
+
+
 # -- decoded-but-nonsense messages into the handlers ------------------------------------
 def _not_in(pick: Drawn, names) -> str:
     alphabet = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-"
@@ -277,7 +310,7 @@ def _not_in(pick: Drawn, names) -> str:
 def nonsense_case(pick: Drawn):
     """(kind, message) that decodes but makes no sense for the quickstart mission."""
     t = pick.real(0, 1e6)
-    which = pick.one(["robot", "task", "cells", "clock", "motivation"])
+    which = pick.one(["robot", "task", "cells", "clock", "motivation", "done"])
     if which == "robot":
         return "activity", Activity(
             robot=_not_in(pick, ROBOTS), t=t, task=None, behavior=None, progress=0.5, motivation={}
@@ -289,6 +322,11 @@ def nonsense_case(pick: Drawn):
         motivation = {_not_in(pick, TASKS): 99.0}
         return "activity", Activity(
             robot="scout2", t=t, task=None, behavior=None, progress=0.0, motivation=motivation
+        )
+    if which == "done":  # a finish of a task the mission does not have
+        done = {_not_in(pick, TASKS): ("scout2", t)}
+        return "activity", Activity(
+            robot="scout2", t=t, task=None, behavior=None, progress=0.0, motivation={}, done=done
         )
     if which == "cells":
         cells = [[pick.int(64, 2**31 - 1), pick.int(0, 2**31 - 1)] for _ in range(pick.int(1, 5))]
