@@ -451,6 +451,22 @@ class Processes:
     def log(self, name):
         return (self.directory / f"{name}.log").read_text()
 
+    def team(self, mission, out, eps, apart):
+        """Control recording to ``out`` and robots r1, r2: on two routers apart at ``eps``
+        (started here), or with control routing on ``eps[0]``; (control's routing args,
+        the robots' processes)."""
+        if apart:
+            for i, ep in enumerate(eps):
+                self.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
+        routes = [] if apart else ["--listen", eps[0]]
+        joins = [] if apart else ["--connect", eps[0]]
+        self.start("control", "control", "--mission", str(mission), "--out", str(out), *routes)
+        robots = {
+            r: self.start(r, "robot", "--mission", str(mission), "--id", r, *joins)
+            for r in ("r1", "r2")
+        }
+        return routes, robots
+
     def kill_under_way(self, name):
         """SIGKILL mission control ``name`` once a robot has taken a task (its log says so)."""
         proc, started = self.procs[name], time.monotonic()

@@ -168,16 +168,7 @@ def test_wall_clock_control_killed_robots_finish_restarted_control_summarizes(
         extra=routers_table(eps) if apart else "",
     )
     out = tmp_path / "run"
-    if apart:
-        for i, ep in enumerate(eps):
-            processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
-    routes = [] if apart else ["--listen", eps[0]]
-    joins = [] if apart else ["--connect", eps[0]]
-    processes.start("control", "control", "--mission", str(mission), "--out", str(out), *routes)
-    robots = {
-        r: processes.start(r, "robot", "--mission", str(mission), "--id", r, *joins)
-        for r in ("r1", "r2")
-    }
+    routes, robots = processes.team(mission, out, eps, apart)
     processes.kill_under_way("control")
     assert not [m for k, _, m in recorded(out) if k == "progress" and m.done], "killed too late"
 

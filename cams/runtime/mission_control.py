@@ -262,7 +262,8 @@ class MissionControl:
         for r in self.robots.values():
             r.member = r.alive
         if self.resumed:
-            self._say("resume", f"mission control restarted at tick {self.tick} (t={self.t:g} s)")
+            at = f"t={self.t:g} s" if self.wall else f"tick {self.tick} (t={self.t:g} s)"
+            self._say("resume", f"mission control restarted at {at}")
         else:
             self._say("start")
         if self.wall:
@@ -417,7 +418,8 @@ def main(
         if resume:
             n = rebuild(control, run_dir)
             control.resumed = True
-            log.warning("resuming from %d recorded samples at tick %d", n, control.tick)
+            at = f"t={control.t:g} s (the field clock)" if control.wall else f"tick {control.tick}"
+            log.warning("resuming from %d recorded samples at %s", n, at)
         result, reason = control.run()
     try:
         print(f"cams control: {mission.id}: {result}: {reason}", flush=True)
