@@ -154,10 +154,12 @@ class State(Message):
 
 
 class Activity(Message):
-    """The ALLIANCE broadcast: the active task, every motivation, the tasks known done.
+    """The ALLIANCE broadcast: active task, motivations, the sender's pose, tasks known done.
 
-    ``done`` lets a mission control that was away catch up (the wall clock); the
-    ledger credits only the sender's own finishes (:class:`cams.runtime.ledger.Holders`).
+    The pose (at ``t``, the decision's instant) is what teammates estimate the
+    sender's claims from, so they need not follow its every state. ``done`` lets a
+    mission control that was away catch up (the field clock); the ledger credits
+    only the sender's own finishes (:class:`cams.runtime.ledger.Holders`).
     """
 
     kind: ClassVar[str] = "activity"
@@ -167,6 +169,7 @@ class Activity(Message):
     behavior: Text | None
     progress: Fraction
     motivation: Motivation
+    pose: Pose | None = None
     done: Finishes = msgspec.field(default_factory=dict)
 
 

@@ -116,6 +116,7 @@ class RobotNode(RobotIdentity):
         self.active: str | None = None
         self._time = 0.0
         self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
+        self._decided_pose: Pose = self.body.pose  # the pose its activity reports
         self._wheels = (0.0, 0.0)
         self.wheel_scale = 1.0  # a stall (0) or slow:FACTOR fault on the wheels
         self._events: list[Event] = []
@@ -208,6 +209,7 @@ class RobotNode(RobotIdentity):
                 self.alliance.lost(inbound.ident or "", self._time)
         elif isinstance(msg, Activity) and msg.robot != self._id:
             self.holders.hear(msg)
+            self.estimates.saw(msg)  # before ALLIANCE hears of a claim it may estimate
             finished = self._own_finishes(msg)
             self.alliance.hear(
                 TeammateActivity(
@@ -228,8 +230,6 @@ class RobotNode(RobotIdentity):
                 self.done.add(msg.task)
                 self.finishes.setdefault(msg.task, (msg.robot, msg.t))
                 self.alliance.completed(msg.task, msg.robot, msg.t)
-        elif isinstance(msg, State) and msg.robot != self._id:
-            self.estimates.saw(msg)
         elif isinstance(msg, Obstacles) and msg.robot != self._id:
             self._learn(msg.cells)
         elif isinstance(msg, Admit):
@@ -258,10 +258,21 @@ class RobotNode(RobotIdentity):
         """Advance from ``clock.t - clock.dt`` to ``clock.t`` and publish; then acknowledge."""
         t0 = clock.t - clock.dt
         self._time = t0
+        self._decided_pose = self.body.pose
         self._pose = self.body.measured_pose()
         self._select(t0)
-        n = max(1, round(clock.dt * self._model.tracking.control_rate))
-        h = clock.dt / n
+        if self.active is None and self._wheels == (0.0, 0.0):
+            self.body.hold(clock.dt)  # parked with nothing to do: no control sub-steps
+        else:
+            self._control(t0, clock.dt)
+        self._time = clock.t
+        self._sense()
+        self._publish(clock)
+
+    def _control(self, t0: float, dt: float) -> None:
+        """The control sub-steps of one quantum: the behaviour at the control rate, the body."""
+        n = max(1, round(dt * self._model.tracking.control_rate))
+        h = dt / n
         for i in range(n):
             self._time = t0 + i * h
             if i:
@@ -272,9 +283,6 @@ class RobotNode(RobotIdentity):
             self.body.step(
                 *self._wheels, h, roughness=float(self.truth.roughness[self.grid.cell(x, y)])
             )
-        self._time = clock.t
-        self._sense()
-        self._publish(clock)
 
     def _select(self, now: float) -> None:
         feedback = {
@@ -455,6 +463,7 @@ class RobotNode(RobotIdentity):
                     behavior=self.tasks[a.task].behavior if a.task else None,
                     progress=a.progress,
                     motivation=a.motivations,
+                    pose=list(self._decided_pose),
                     done=dict(self.finishes),
                 ),
             )
