@@ -68,6 +68,14 @@ class Holders:
             return f"{a.robot!r} reports finishing task {task!r}, which {others[0]!r} holds"
         return None
 
+    def own_finishes(self, a: Activity) -> list[str]:
+        """The tasks ``a.done`` reports as the sender's own finishes that count."""
+        return [
+            task
+            for task, (robot, _) in sorted(a.done.items())
+            if robot == a.robot and self.finish_refusal(a, task) is None
+        ]
+
 
 @dataclass
 class TaskEntry:

@@ -243,13 +243,9 @@ class RobotNode(RobotIdentity):
 
     def _own_finishes(self, a: Activity) -> tuple[str, ...]:
         """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""
-        own = tuple(
-            task
-            for task, (robot, t) in sorted(a.done.items())
-            if robot == a.robot and task in self.tasks and not self.holders.finish_refusal(a, task)
-        )
+        own = tuple(t for t in self.holders.own_finishes(a) if t in self.tasks)
+        self.done.update(own)
         for task in own:
-            self.done.add(task)
             self.finishes.setdefault(task, a.done[task])
         return own
 
