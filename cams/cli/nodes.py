@@ -96,8 +96,8 @@ def add_control(sub: argparse._SubParsersAction) -> None:
         "control",
         help="run mission control: clock, task ledger, summary",
         description="Mission control: publishes the simulated clock in lockstep "
-        "with the live robots, keeps the task ledger, records the bus and writes "
-        "DIR/summary.json.",
+        'with the live robots (none with [mission] clock = "wall": the robots keep '
+        "their own), keeps the task ledger, records the bus and writes DIR/summary.json.",
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--out", type=Path, metavar="DIR", help="run directory (recording, summary)")
@@ -170,7 +170,8 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
         "robot",
         help="run one robot node (body, behaviours, ALLIANCE)",
         description="One robot: the simulated body, its behaviours and its "
-        "ALLIANCE engine, stepping on mission control's clock.",
+        "ALLIANCE engine, stepping on mission control's clock (or its own, "
+        'with [mission] clock = "wall").',
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--id", required=True, help="robot id from the mission")
