@@ -91,13 +91,17 @@ def test_catch_up_credits_only_the_finishers_own_finish(tmp_path, plugin_path):
 
 
 # ---------------------------------------------------------------- bad input
-@pytest.mark.parametrize("command", ["run", "control"])
+@pytest.mark.parametrize("command", ["run", "control", "robot"])
 def test_wall_clock_with_speed_max_is_refused_in_one_line(tmp_path, capsys, plugin_path, command):
     """The field clock needs a pace: --speed max is refused before anything starts."""
     mission = fleet(tmp_path, clock="wall")
     out = tmp_path / "run"
-    args = [str(mission)] if command == "run" else ["--mission", str(mission)]
-    code = main([command, *args, "--out", str(out), "--speed", "max"])
+    args = {
+        "run": [str(mission), "--out", str(out)],
+        "control": ["--mission", str(mission), "--out", str(out)],
+        "robot": ["--mission", str(mission), "--id", "r1"],
+    }[command]
+    code = main([command, *args, "--speed", "max"])
     assert code == EXIT_INVALID
     err = capsys.readouterr().err
     assert err == (

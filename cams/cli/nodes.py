@@ -138,14 +138,14 @@ def cmd_robot(args: argparse.Namespace) -> int:
     mission = load(args.mission)
     if mission is None:
         return EXIT_INVALID
+    if (why := wall_speed_refusal(mission, args.speed)) is not None:
+        print(f"cams robot: {why}", file=sys.stderr)
+        return EXIT_INVALID
     try:
         mission.robot(args.id)
         config = bus_config(args, mission, "robot", args.id)
     except (KeyError, ValueError) as exc:
         print(f"cams robot: {exc.args[0]}", file=sys.stderr)
-        return EXIT_INVALID
-    if (why := wall_speed_refusal(mission, args.speed)) is not None:
-        print(f"cams robot: {why}", file=sys.stderr)
         return EXIT_INVALID
     try:
         performance = Performance.load(args.learn) if args.learn else None
