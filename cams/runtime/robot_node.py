@@ -203,7 +203,7 @@ class RobotNode(RobotIdentity):
                     log.warning("mission control's token went away; keeping state, waiting for it")
                 elif inbound.alive and self.control_lost is not None:
                     self.control_lost = None  # the link healed: ask to be taken back
-                    log.warning("mission control is back; asking to be taken back")
+                    log.warning("mission control is back" + ("" if self.wall else "; rejoining"))
                     self.say_rejoining(force=True)
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
