@@ -148,6 +148,26 @@ def test_wall_clock_mission_succeeds_undisturbed(tmp_path, launch, child_env):
 
 
 @pytest.mark.slow
+def test_wall_clock_fault_strikes_on_the_robots_time_and_alliance_takes_over(
+    tmp_path, launch, child_env
+):
+    """`cams run --kill` on the field clock strikes when the robots' states reach its time
+    (there is no clock to wait for), and ALLIANCE on the robots' own time hands r2's task
+    to r1."""
+    mission = fleet(tmp_path, clock="wall", speed=10.0)
+    out = tmp_path / "run"
+    run = launch(mission, out, "--quiet", "--kill", "r2@1.0", env=child_env)
+    assert run.wait() == 0, run.output
+    struck = [line for line in run.output.splitlines() if "fault injected: SIGKILL to r2" in line]
+    assert len(struck) == 1, run.output
+    assert 1.0 <= float(struck[0].rsplit("t=", 1)[1].split()[0]) < 2.0
+    s = summary(out)
+    assert s["result"] == "succeeded"
+    assert [(t["id"], t["done_by"]) for t in s["tasks"]] == [("job0", "r1"), ("job1", "r1")]
+    assert [(r["id"], r["alive"]) for r in s["robots"]] == [("r1", True), ("r2", False)]
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("apart", [True, False], ids=["routers-apart", "control-routes"])
 def test_wall_clock_control_killed_robots_finish_restarted_control_summarizes(
     tmp_path, processes, apart

@@ -31,7 +31,7 @@ from typing import Any, Protocol
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, BusRefused, Inbound, Keys
 from cams.net.credentials import issue, open_dir
-from cams.net.messages import Clock, Control, Event, decode
+from cams.net.messages import Clock, Control, Event, State, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
 from cams.runtime.faults import Fault
 from cams.runtime.forkserver import Forked
@@ -192,7 +192,9 @@ def run(
         )
         learn_args = ["--learn", str(learn)] if learn is not None else []
         # on the field clock each robot's own clock keeps the pace
-        paced = speed_args if mission.file.mission.clock == "wall" else []
+        wall = mission.file.mission.clock == "wall"
+        paced = speed_args if wall else []
+        timer = (Clock, State) if wall else (Clock,)  # the field clock: the newest state's t
         for i, r in enumerate(mission.robots):
             team.spawn(
                 r.id,
@@ -223,11 +225,12 @@ def run(
             )
         if bus is not None:
             if pending:
-                bus.subscribe(bus.keys.clock())
+                bus.subscribe(bus.keys.state() if wall else bus.keys.clock())
             for v in views:
                 v.subscribe(bus)
             bus.token(bus.keys.alive(OPERATOR_ID))  # what control waits for
         reported: set[str] = set()
+        now = 0.0  # simulated time, as the clock (or on the field clock the robots) say
         while control.poll() is None:
             team.report_exits(
                 reported,
@@ -245,7 +248,7 @@ def run(
             for v in views:
                 v.feed(got)
                 v.refresh()
-            if got is not None and isinstance(got.message, Clock):
+            if got is not None and isinstance(got.message, timer) and got.message.t > now:
                 now = got.message.t
                 notes = []
                 while pending and now >= pending[0].at:
