@@ -111,48 +111,6 @@ def routers_table(endpoints):
     return "\n[bus]\nrouters = [" + ", ".join(f'"{ep}"' for ep in endpoints) + "]\n"
 
 
-class Processes:
-    """`cams` child processes of one test, each logging to a file; all stopped at the end."""
-
-    def __init__(self, directory, env):
-        self.directory, self.env, self.procs, self.files = directory, env, {}, []
-
-    def start(self, name, *args):
-        log = open(self.directory / f"{name}.log", "w")  # noqa: SIM115 (closed in close)
-        self.files.append(log)
-        self.procs[name] = subprocess.Popen(
-            [*CAMS, *args], stdout=log, stderr=subprocess.STDOUT, env=self.env, cwd=ROOT
-        )
-        return self.procs[name]
-
-    def log(self, name):
-        return (self.directory / f"{name}.log").read_text()
-
-    def kill_under_way(self, name):
-        """SIGKILL mission control ``name`` once a robot has taken a task (its log says so)."""
-        proc, started = self.procs[name], time.monotonic()
-        while ": activate" not in self.log(name):  # the log is the only window into it
-            assert proc.poll() is None and time.monotonic() - started < 300, self.log(name)
-            time.sleep(0.2)
-        proc.kill()
-        proc.wait()
-
-    def close(self):
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        for f in self.files:
-            f.close()
-
-
-@pytest.fixture
-def processes(tmp_path, child_env):
-    made = Processes(tmp_path, {**os.environ, **child_env})
-    yield made
-    made.close()
-
-
 @pytest.mark.slow
 def test_mission_file_routers_serve_control_and_robots(tmp_path, processes):
     """`[bus] routers` alone: control and robots take their endpoints from the file, join
@@ -287,16 +245,7 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
         extra=routers_table(eps) if apart else "",
     )
     out = tmp_path / "run"
-    if apart:
-        for i, ep in enumerate(eps):
-            processes.start(f"router{i}", "router", "--listen", ep, "--connect", eps[1 - i])
-    routes = [] if apart else ["--listen", eps[0]]
-    joins = [] if apart else ["--connect", eps[0]]
-    processes.start("control", "control", "--mission", str(mission), "--out", str(out), *routes)
-    robots = {
-        r: processes.start(r, "robot", "--mission", str(mission), "--id", r, *joins)
-        for r in ("r1", "r2")
-    }
+    routes, robots = processes.team(mission, out, eps, apart)
     processes.kill_under_way("control")
     killed_at = max(clock_ticks(out))
     again = processes.start(

@@ -21,6 +21,7 @@ from cams.cli.common import (
     seconds,
     setup_logging,
     speed_options,
+    wall_speed_refusal,
 )
 from cams.cli.foxglove import foxglove_option, spawn_viewer, stop_viewer
 from cams.net.bus import BusRefused
@@ -35,6 +36,9 @@ def cmd_control(args: argparse.Namespace) -> int:
 
     mission = load(args.mission)
     if mission is None:
+        return EXIT_INVALID
+    if (why := wall_speed_refusal(mission, args.speed)) is not None:
+        print(f"cams control: {why}", file=sys.stderr)
         return EXIT_INVALID
     try:
         config = bus_config(args, mission, "control")
@@ -92,8 +96,8 @@ def add_control(sub: argparse._SubParsersAction) -> None:
         "control",
         help="run mission control: clock, task ledger, summary",
         description="Mission control: publishes the simulated clock in lockstep "
-        "with the live robots, keeps the task ledger, records the bus and writes "
-        "DIR/summary.json.",
+        'with the live robots (none with [mission] clock = "wall": the robots keep '
+        "their own), keeps the task ledger, records the bus and writes DIR/summary.json.",
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--out", type=Path, metavar="DIR", help="run directory (recording, summary)")
@@ -134,6 +138,9 @@ def cmd_robot(args: argparse.Namespace) -> int:
     mission = load(args.mission)
     if mission is None:
         return EXIT_INVALID
+    if (why := wall_speed_refusal(mission, args.speed)) is not None:
+        print(f"cams robot: {why}", file=sys.stderr)
+        return EXIT_INVALID
     try:
         mission.robot(args.id)
         config = bus_config(args, mission, "robot", args.id)
@@ -147,7 +154,9 @@ def cmd_robot(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     setup_logging()
     try:
-        ended = robot_process.main(mission, args.id, config, performance, args.control_timeout)
+        ended = robot_process.main(
+            mission, args.id, config, performance, args.control_timeout, args.speed
+        )
         return EXIT_OK if ended else EXIT_FAILED
     except BusRefused as exc:
         print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
@@ -161,7 +170,8 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
         "robot",
         help="run one robot node (body, behaviours, ALLIANCE)",
         description="One robot: the simulated body, its behaviours and its "
-        "ALLIANCE engine, stepping on mission control's clock.",
+        "ALLIANCE engine, stepping on mission control's clock (or its own, "
+        'with [mission] clock = "wall").',
     )
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
     p.add_argument("--id", required=True, help="robot id from the mission")
@@ -175,5 +185,6 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
         "(a link outage, a restart) before giving up, exit 1 (60)",
     )
     p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
+    speed_options(p, 'with [mission] clock = "wall", the pace of the robot\'s own clock')
     bus_options(p, "client")
     p.set_defaults(handler=cmd_robot)

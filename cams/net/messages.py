@@ -89,6 +89,8 @@ PlanRow = Annotated[dict[Text, int | Finite | Text], _at_most(len(PLAN_COLUMNS))
 Table = Annotated[list[PlanRow], _at_most(MAX_ROWS)]
 Sent = Annotated[dict[Id, Count], _at_most(MAX_ROBOTS)]
 Motivation = Annotated[dict[Id, Finite], _at_most(MAX_ROBOTS)]
+#: ``Activity.done``: task → [the robot that finished it, the simulated time it did].
+Finishes = Annotated[dict[Id, tuple[Id, NonNegative]], _at_most(MAX_TASKS)]
 
 
 class MalformedMessage(ValueError):
@@ -152,10 +154,12 @@ class State(Message):
 
 
 class Activity(Message):
-    """The ALLIANCE broadcast: the active task and every motivation, and where the sender is.
+    """The ALLIANCE broadcast: active task, motivations, the sender's pose, tasks known done.
 
     The pose (at ``t``, the decision's instant) is what teammates estimate the
-    sender's claims from, so they need not follow its every state.
+    sender's claims from, so they need not follow its every state. ``done`` lets a
+    mission control that was away catch up (the field clock); the ledger credits
+    only the sender's own finishes (:class:`cams.runtime.ledger.Holders`).
     """
 
     kind: ClassVar[str] = "activity"
@@ -166,6 +170,7 @@ class Activity(Message):
     progress: Fraction
     motivation: Motivation
     pose: Pose | None = None
+    done: Finishes = msgspec.field(default_factory=dict)
     n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 

@@ -21,6 +21,8 @@ arrives; progress stamped with that instant belongs to tick k-1.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from cams.net.bus import Inbound
 from cams.net.messages import Activity, Clock, Obstacles, Progress
 
@@ -35,22 +37,19 @@ class TeamInbox:
         self._pending: list[tuple[float, str, str, int, Inbound]] = []  # held, not handed out
         self._arrived: dict[str, int] = {}  # per key: messages arrived (zenoh orders a key)
 
-    def refusal(self, inbound: Inbound) -> str | None:
-        """Why a teammate's team message cannot be counted (no number, or one already come)."""
-        msg = inbound.message
-        if not isinstance(msg, Activity | Progress | Obstacles) or msg.robot == self.robot_id:
-            return None
-        if msg.n == 0:
-            return f"a team message from {msg.robot!r} without its number"
-        if msg.n in self._above.get(msg.robot, ()):
-            return f"a second team message numbered {msg.n} from {msg.robot!r}"
-        return None
+    def hold(self, inbound: Inbound, refuse: Callable[[str, str], None]) -> bool:
+        """Keep a teammate's team message for its tick; False for any other message.
 
-    def hold(self, inbound: Inbound) -> bool:
-        """Keep a teammate's team message for its tick; False for any other message."""
+        One without its number, or with a number already come, is refused instead
+        (``refuse(key, why)``): it cannot be counted.
+        """
         msg = inbound.message
         if not isinstance(msg, Activity | Progress | Obstacles) or msg.robot == self.robot_id:
             return False
+        if msg.n == 0 or msg.n in self._above.get(msg.robot, ()):
+            why = "without its number" if msg.n == 0 else f"numbered {msg.n} twice"
+            refuse(inbound.key, f"a team message from {msg.robot!r} {why}")
+            return True
         n = self._arrived[inbound.key] = self._arrived.get(inbound.key, 0) + 1
         self._pending.append((msg.t, msg.robot, inbound.key, n, inbound))
         if msg.n > self._floor.get(msg.robot, 0):  # a late one is taken in, awaited by nobody
