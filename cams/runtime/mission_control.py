@@ -165,9 +165,8 @@ class MissionControl:
         elif inbound.kind == "event":
             robot = self.robots.get(msg.robot)
             if msg.event == REJOINING and robot is not None and robot.alive and self.tick > 0:
-                last = (msg.detail or {}).get("tick", 0)
-                if robot.member and isinstance(last, int) and last < robot.acked:
-                    self._leave(robot)  # a new process behind its own acks: wait for no ack
+                if robot.member and (msg.detail or {}).get("tick") == 0 and robot.acked > 0:
+                    self._leave(robot)  # a new process that stepped no tick: wait for no ack
                 self._admit.add(robot.id)
             log.info(
                 "t=%.2f %s: %s %s %s", msg.t, msg.robot, msg.event, msg.task or "", msg.detail or ""
