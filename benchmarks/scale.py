@@ -128,11 +128,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="4,8,16,32,64", help="robot counts, multiples of 4")
     sizes = [int(s) for s in ap.parse_args().sizes.split(",")]
-    rows = [run(n) for n in sizes]
-    cols = list(rows[0])
-    print(" | ".join(cols))
-    for r in rows:
-        print(" | ".join(f"{r[c]:.2f}" if isinstance(r[c], float) else str(r[c]) for c in cols))
+    rows = []
+    for n in sizes:  # each row as soon as it is measured: a 64-robot run takes minutes
+        rows.append(run(n))
+        if len(rows) == 1:
+            print(" | ".join(rows[0]), flush=True)
+        print(" | ".join(_cell(v) for v in rows[-1].values()), flush=True)
     base = rows[0]
     for r in rows[1:]:
         print(
@@ -141,6 +142,10 @@ def main() -> None:
             f"{r['received_per_tick'] / base['received_per_tick']:.2f} received, for robots x"
             f"{r['robots'] / base['robots']:.0f}"
         )
+
+
+def _cell(value: float | int | str) -> str:
+    return f"{value:.2f}" if isinstance(value, float) else str(value)
 
 
 if __name__ == "__main__":
