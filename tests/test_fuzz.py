@@ -275,6 +275,55 @@ def test_every_message_type_decodes_or_is_malformed(case):
     _decode_case(*case)
 
 
+ID_PLACES = [  # (kind, where an id sits: a field, a map's keys, a map's values' first item)
+    ("clock", "sent", "key"),
+    ("state", "robot", None),
+    ("state", "task", None),
+    ("activity", "robot", None),
+    ("activity", "task", None),
+    ("activity", "motivation", "key"),
+    ("activity", "done", "key"),
+    ("activity", "done", "value"),
+    ("plan", "robot", None),
+    ("plan", "task", None),
+    ("event", "robot", None),
+    ("event", "task", None),
+    ("progress", "task", None),
+    ("progress", "robot", None),
+    ("obstacles", "robot", None),
+    ("control", "sender", None),
+    ("admit", "robot", None),
+    ("admit", "progress", "key"),
+    ("admit", "state", "robot"),
+]
+
+
+@pytest.mark.parametrize(("kind", "field", "part"), ID_PLACES)
+@pytest.mark.parametrize("bad", ["a/b", "a b", "*", "dig$", "é", "x" * 65, ""])
+def test_every_id_of_every_message_type_is_checked(kind, field, part, bad):
+    """Ids are one zenoh key chunk wherever they sit, also inside a map or a nested state."""
+    fields = {"schema": messages.SCHEMA_VERSION, **VALID[kind]}
+    good = "scout1"
+    value = next(iter(VALID[kind][field].values()), 0.5) if part in ("key", "value") else None
+    if part is None:
+        fields[field] = bad
+    elif part == "key":
+        fields[field] = {bad: value}
+    elif part == "value":
+        fields[field] = {"dig-pit": [bad, 0.5]}
+    else:  # a field of the state inside an admission
+        fields[field] = {"schema": messages.SCHEMA_VERSION, **state(good), part: bad}
+    with pytest.raises(MalformedMessage):
+        messages.decode(kind, msgpack.packb(fields, use_bin_type=True))
+    fields[field] = {  # and the same place with a good id decodes
+        None: good,
+        "key": {good: value},
+        "value": {"dig-pit": [good, 0.5]},
+        "robot": {"schema": messages.SCHEMA_VERSION, **state(good)},
+    }[part]
+    messages.decode(kind, msgpack.packb(fields, use_bin_type=True))
+
+
 @pytest.mark.parametrize(
     "done",
     [

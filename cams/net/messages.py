@@ -23,9 +23,12 @@ Times are simulated seconds; poses are ``[x, y, theta]`` in metres and radians.
 from __future__ import annotations
 
 import dataclasses
+import operator
 import re
 import sys
-from collections.abc import Callable
+import types
+import typing
+from collections.abc import Callable, Iterable
 from typing import Annotated, Any, ClassVar
 
 import msgspec
@@ -41,7 +44,10 @@ NonNegative = Annotated[float, msgspec.Meta(ge=0.0, le=sys.float_info.max)]
 Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 #: Robot, task and sender ids: one zenoh key chunk (no ``/``, ``*``, ``$``, spaces).
 ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}\Z"
-Id = Annotated[str, msgspec.Meta(pattern=ID_PATTERN)]
+#: msgspec checks an id's length; its characters are checked after decoding
+#: (:func:`_id_check`), against ids seen before: msgspec's ``pattern`` runs a regex per
+#: id, 40 or more of them in every activity, and was most of a robot's decoding time.
+Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 MAX_TEXT = 1024  # characters of any other string (event kinds, reasons, detail values)
 Text = Annotated[str, msgspec.Meta(max_length=MAX_TEXT)]
 MAX_COUNT = 2**63 - 1
@@ -295,9 +301,94 @@ class _Version0(msgspec.Struct, tag_field=VERSION_KEY, tag=0):
     """
 
 
+_ID = re.compile(ID_PATTERN)
+_VALID_IDS: set[str] = set()  # ids that matched ID_PATTERN (a team's few hundred)
+_MAX_VALID_IDS = 65536
+
+#: How a value holds ids: ("one", value → its id) or ("many", value → its ids).
+IdWalk = tuple[str, Callable[[Any], Any]]
+
+
+def _ids_of(tp: Any) -> IdWalk | None:
+    """How to find the ids inside a value of type ``tp`` (None: it holds none).
+
+    Built once per message type; the walks are plain C calls where they can be
+    (a dict's keys, ``map``, ``itemgetter``), since they run on every decode.
+    """
+    if tp == Id:
+        return "one", _same
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is Annotated:
+        return _ids_of(args[0])
+    if isinstance(tp, type) and issubclass(tp, Message):
+        check = _id_check(tp)
+        return None if check is None else ("many", check)
+    parts = [_ids_of(a) for a in args]
+    if all(f is None for f in parts):
+        return None
+    if origin in (typing.Union, types.UnionType):  # X | None
+        ((how, walk),) = [f for f in parts if f is not None]
+        if how == "one":
+            return "many", lambda v: () if v is None else (walk(v),)
+        return "many", lambda v: () if v is None else walk(v)
+    if origin is tuple and sum(f is not None for f in parts) == 1:
+        ((k, (how, walk)),) = [(k, f) for k, f in enumerate(parts) if f is not None]
+        get = operator.itemgetter(k)
+        return how, get if walk is _same else lambda v: walk(get(v))
+    if origin is dict and parts[0] is not None and parts[1] is None:
+        return "many", _same  # the keys are ids
+    if origin is dict and parts[0] is not None and parts[1] is not None and parts[1][0] == "one":
+        value = parts[1][1]
+        return "many", lambda v: [*v, *map(value, v.values())]
+    if origin is list and parts[0] is not None and parts[0][0] == "one":
+        item = parts[0][1]
+        return "many", lambda v: map(item, v)
+    raise TypeError(f"no id walk for {tp!r}")  # a new shape: add its walk here
+
+
+def _same(value: Any) -> Any:
+    return value
+
+
+def _id_check(cls: type[Message]) -> Callable[[Message], list[str]] | None:
+    """The ids of a ``cls`` message, field by field (None: it holds none)."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    ones, manys = [], []
+    for f in cls.__struct_fields__:
+        walk = _ids_of(hints[f])
+        if walk is not None:
+            (ones if walk == ("one", _same) else manys).append((f, walk))
+    if not ones and not manys:
+        return None
+    get_ones = operator.attrgetter(*(f for f, _ in ones)) if ones else None
+    multi = len(ones) > 1
+
+    def ids(m: Message) -> list[str]:
+        found = [] if get_ones is None else list(get_ones(m)) if multi else [get_ones(m)]
+        for f, (how, walk) in manys:
+            v = walk(getattr(m, f))
+            found.extend((v,) if how == "one" else v)
+        return found
+
+    return ids
+
+
+def _bad_id(ids: Iterable[str]) -> str | None:
+    """The first id that does not match :data:`ID_PATTERN`; the good ones are remembered."""
+    for i in ids:
+        if i in _VALID_IDS:
+            continue
+        if not _ID.match(i):
+            return i
+        if len(_VALID_IDS) < _MAX_VALID_IDS:
+            _VALID_IDS.add(i)
+    return None
+
+
 def _decoder_of(kind: str, cls: type[Message]) -> Callable[[bytes], Message]:
     """Payload → validated ``cls``, with msgspec's errors as :class:`MalformedMessage`."""
     unpack = msgspec.msgpack.Decoder(cls | _Version0).decode
+    ids_of = _id_check(cls)
 
     def decode(payload: bytes) -> Message:
         try:
@@ -308,6 +399,12 @@ def _decoder_of(kind: str, cls: type[Message]) -> Callable[[bytes], Message]:
             raise MalformedMessage(f"not msgpack: {exc}") from None
         if message.__class__ is not cls:
             raise MalformedMessage(f"{kind}: expected schema version {SCHEMA_VERSION}, found 0")
+        if ids_of is not None:
+            ids = ids_of(message)
+            if not _VALID_IDS.issuperset(ids) and (bad := _bad_id(ids)) is not None:
+                raise MalformedMessage(
+                    f"{kind}: {bad!r} is not an id (1 to 64 letters, digits, '_' or '-')"
+                )
         return message
 
     return decode
