@@ -353,18 +353,18 @@ def _same(value: Any) -> Any:
 def _id_check(cls: type[Message]) -> Callable[[Message], list[str]] | None:
     """The ids of a ``cls`` message, field by field (None: it holds none)."""
     hints = typing.get_type_hints(cls, include_extras=True)
-    ones, manys = [], []
+    ones: list[tuple[str, IdWalk]] = []
+    manys: list[tuple[str, IdWalk]] = []
     for f in cls.__struct_fields__:
         walk = _ids_of(hints[f])
         if walk is not None:
             (ones if walk == ("one", _same) else manys).append((f, walk))
     if not ones and not manys:
         return None
-    get_ones = operator.attrgetter(*(f for f, _ in ones)) if ones else None
-    multi = len(ones) > 1
+    names = [f for f, _ in ones]
 
     def ids(m: Message) -> list[str]:
-        found = [] if get_ones is None else list(get_ones(m)) if multi else [get_ones(m)]
+        found: list[str] = [getattr(m, f) for f in names]
         for f, (how, walk) in manys:
             v = walk(getattr(m, f))
             found.extend((v,) if how == "one" else v)
