@@ -87,6 +87,25 @@ def test_impatience_fast_after_silence_tau_and_at_once_after_liveliness_loss():
     assert e.impatience("t", 4.0) == p.delta_fast
 
 
+def test_impatience_follows_a_teammate_from_task_to_task():
+    """Slow on exactly the sets teammates claim now: a switch or a loss frees the old one."""
+    p = params(theta=1000.0)
+    e = Alliance("r", {"a": p, "b": p, "c": p})
+    rates = lambda now: {j: e.impatience(j, now) for j in "abc"}  # noqa: E731
+    slow, fast = p.delta_slow, p.delta_fast
+    e.hear(claim("k", 1.0, "a"))
+    e.hear(claim("q", 1.0, "a"))
+    assert rates(1.0) == {"a": slow, "b": fast, "c": fast}
+    e.hear(claim("k", 1.5, "b"))  # k moves on; q still works on a
+    assert rates(1.5) == {"a": slow, "b": slow, "c": fast}
+    e.hear(claim("q", 2.0, None))  # q goes idle
+    assert rates(2.0) == {"a": fast, "b": slow, "c": fast}
+    e.lost("k", 2.0)
+    assert rates(2.0) == {"a": fast, "b": fast, "c": fast}
+    e.hear(claim("q", 2.5, "c"))
+    assert rates(2.5) == {"a": fast, "b": fast, "c": slow}
+
+
 def test_impatience_reset_only_on_a_teammates_first_claim():
     e = Alliance("r", {"t": params(theta=1000.0)})
     run(e, 0.0, 5.0)

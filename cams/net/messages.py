@@ -321,8 +321,8 @@ def _ids_of(tp: Any) -> IdWalk | None:
     if origin is Annotated:
         return _ids_of(args[0])
     if isinstance(tp, type) and issubclass(tp, Message):
-        check = _id_check(tp)
-        return None if check is None else ("many", check)
+        every = _all_ids(tp)
+        return None if every is None else ("many", every)
     parts = [_ids_of(a) for a in args]
     if all(f is None for f in parts):
         return None
@@ -350,27 +350,41 @@ def _same(value: Any) -> Any:
     return value
 
 
-def _id_check(cls: type[Message]) -> Callable[[Message], list[str]] | None:
-    """The ids of a ``cls`` message, field by field (None: it holds none)."""
-    hints = typing.get_type_hints(cls, include_extras=True)
-    ones: list[tuple[str, IdWalk]] = []
-    manys: list[tuple[str, IdWalk]] = []
-    for f in cls.__struct_fields__:
-        walk = _ids_of(hints[f])
-        if walk is not None:
-            (ones if walk == ("one", _same) else manys).append((f, walk))
-    if not ones and not manys:
+def _all_ids(cls: type[Message]) -> Callable[[Message], list[str]] | None:
+    """Every id of a ``cls`` message (None: the type holds none)."""
+    walks = _field_walks(cls)
+    if not walks:
         return None
-    names = [f for f, _ in ones]
+    return lambda m: [i for f, how, walk in walks for i in _listed(how, walk(getattr(m, f)))]
 
-    def ids(m: Message) -> list[str]:
-        found: list[str] = [getattr(m, f) for f in names]
-        for f, (how, walk) in manys:
-            v = walk(getattr(m, f))
-            found.extend((v,) if how == "one" else v)
-        return found
 
-    return ids
+def _field_walks(cls: type[Message]) -> list[tuple[str, str, Callable[[Any], Any]]]:
+    hints = typing.get_type_hints(cls, include_extras=True)
+    return [(f, *walk) for f in cls.__struct_fields__ if (walk := _ids_of(hints[f])) is not None]
+
+
+def _id_check(cls: type[Message]) -> Callable[[Message], list[str] | None] | None:
+    """A ``cls`` message's ids when one was not seen before (None: all were; or it has none)."""
+    walks, every = _field_walks(cls), _all_ids(cls)
+    if every is None:
+        return None
+    ones = [f for f, how, walk in walks if (how, walk) == ("one", _same)]  # a plain id field
+    manys = [(f, how, walk) for f, how, walk in walks if (how, walk) != ("one", _same)]
+    seen = _VALID_IDS.issuperset  # one C call per field: a dict's keys are not copied
+
+    def unseen(m: Message) -> list[str] | None:
+        if not seen([getattr(m, f) for f in ones]):
+            return every(m)
+        for f, how, walk in manys:
+            if not seen(_listed(how, walk(getattr(m, f)))):
+                return every(m)
+        return None
+
+    return unseen
+
+
+def _listed(how: str, ids: Any) -> Iterable[str]:
+    return (ids,) if how == "one" else ids
 
 
 def _bad_id(ids: Iterable[str]) -> str | None:
@@ -399,9 +413,8 @@ def _decoder_of(kind: str, cls: type[Message]) -> Callable[[bytes], Message]:
             raise MalformedMessage(f"not msgpack: {exc}") from None
         if message.__class__ is not cls:
             raise MalformedMessage(f"{kind}: expected schema version {SCHEMA_VERSION}, found 0")
-        if ids_of is not None:
-            ids = ids_of(message)
-            if not _VALID_IDS.issuperset(ids) and (bad := _bad_id(ids)) is not None:
+        if ids_of is not None and (ids := ids_of(message)) is not None:
+            if (bad := _bad_id(ids)) is not None:
                 raise MalformedMessage(
                     f"{kind}: {bad!r} is not an id (1 to 64 letters, digits, '_' or '-')"
                 )

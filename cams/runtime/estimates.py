@@ -35,6 +35,7 @@ class TeamEstimator:
         self.mission = node.mission
         self.robot_id = node.id
         self.poses: dict[str, deque[tuple[float, Pose]]] = {}
+        self._kinds: dict[tuple[str, str], str] = {}
 
     def saw(self, activity: Activity) -> None:
         """Keep a teammate's pose at its activity's time."""
@@ -65,5 +66,9 @@ class TeamEstimator:
         return float(seconds) if math.isfinite(seconds) and seconds >= 0 else None
 
     def kind(self, robot: str, task: str) -> str:
-        """``<model>/<behaviour>``: what learning files the sample under."""
-        return f"{self.mission.robot(robot).model}/{self.node.tasks[task].behavior}"
+        """``<model>/<behaviour>``: what learning files the sample under (asked every tick)."""
+        kind = self._kinds.get((robot, task))
+        if kind is None:
+            kind = f"{self.mission.robot(robot).model}/{self.node.tasks[task].behavior}"
+            self._kinds[robot, task] = kind
+        return kind

@@ -8,6 +8,7 @@ trusts teammates' progress by the same rules (:class:`Holders`).
 from __future__ import annotations
 
 import math
+from collections.abc import Container
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,12 +69,16 @@ class Holders:
             return f"{a.robot!r} reports finishing task {task!r}, which {others[0]!r} holds"
         return None
 
-    def own_finishes(self, a: Activity) -> list[str]:
-        """The tasks ``a.done`` reports as the sender's own finishes that count."""
+    def own_finishes(self, a: Activity, known: Container[str] = ()) -> list[str]:
+        """The tasks ``a.done`` reports as the sender's own finishes that count.
+
+        Tasks in ``known`` (already done for the receiver) are neither checked nor
+        listed: every activity repeats all of its sender's finishes.
+        """
         return [
             task
             for task, (robot, _) in sorted(a.done.items())
-            if robot == a.robot and self.finish_refusal(a, task) is None
+            if robot == a.robot and task not in known and self.finish_refusal(a, task) is None
         ]
 
 

@@ -243,7 +243,7 @@ class RobotNode(RobotIdentity):
 
     def _own_finishes(self, a: Activity) -> tuple[str, ...]:
         """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""
-        own = tuple(t for t in self.holders.own_finishes(a) if t in self.tasks)
+        own = tuple(t for t in self.holders.own_finishes(a, self.finishes) if t in self.tasks)
         self.done.update(own)
         for task in own:
             self.finishes.setdefault(task, a.done[task])

@@ -58,16 +58,12 @@ class Sense:
         if task is not None and task not in self.tasks:
             return f"task {task!r} is not in the mission"
         if isinstance(msg, Activity):
-            stray = next((k for k in msg.motivation if k not in self.tasks), None)
-            if stray is not None:
+            if stray := _stray(msg.motivation, self.tasks):
                 return f"motivation for task {stray!r}, which is not in the mission"
-            stray = next((k for k in msg.done if k not in self.tasks), None)
-            if stray is not None:
+            if stray := _stray(msg.done, self.tasks):
                 return f"finish of task {stray!r}, which is not in the mission"
-        if isinstance(msg, Clock):
-            stray = next((k for k in msg.sent if k not in self.robots), None)
-            if stray is not None:
-                return f"sent count of robot {stray!r}, which is not in the mission"
+        if isinstance(msg, Clock) and (stray := _stray(msg.sent, self.robots)):
+            return f"sent count of robot {stray!r}, which is not in the mission"
         return None
 
     def _clock(self, clock: Clock, after: int | None) -> str | None:
@@ -78,3 +74,10 @@ class Sense:
         if not math.isclose(clock.t, clock.tick * self.tick, rel_tol=1e-9, abs_tol=1e-9):
             return f"clock t {clock.t:g} at tick {clock.tick}: expected {clock.tick * self.tick:g}"
         return None
+
+
+def _stray(ids: dict[str, object], known: frozenset[str]) -> str | None:
+    """The first key of ``ids`` not in ``known`` (the common case, none, checked in C)."""
+    if known.issuperset(ids):
+        return None
+    return next(k for k in ids if k not in known)

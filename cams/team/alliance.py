@@ -168,6 +168,7 @@ class Alliance:
         self.gave_up: set[str] = set()
         self._m = dict.fromkeys(self.sets, 0.0)
         self._teammates: dict[str, _Claim] = {}
+        self._claimants: dict[str, list[str]] = {}  # task -> its claimants, in _teammates order
         self._first_heard: set[tuple[str, str]] = set()
         self._pending_reset: dict[str, set[str]] = {}  # task -> teammates' first claims
         self._progress: dict[str, float] = {}
@@ -240,7 +241,7 @@ class Alliance:
             since, progress = claim.since, max(claim.progress, activity.progress)
         else:
             since, moved, progress = activity.time, activity.time, activity.progress
-        self._teammates[k] = _Claim(task, since, activity.time, progress, moved)
+        self._claim(k, _Claim(task, since, activity.time, progress, moved))
         if task is not None and (k, task) not in self._first_heard:
             self._first_heard.add((k, task))
             if task in self.sets:
@@ -249,7 +250,21 @@ class Alliance:
     def lost(self, robot_id: str, now: float) -> None:
         """A teammate's liveliness token is gone: it counts as failed from ``now``."""
         if robot_id != self.robot_id:
-            self._teammates[robot_id] = _Claim(None, now, now)
+            self._claim(robot_id, _Claim(None, now, now))
+
+    def _claim(self, robot: str, claim: _Claim) -> None:
+        """Set a teammate's claim, keeping the index of claimants by task."""
+        old = self._teammates.get(robot)
+        self._teammates[robot] = claim
+        if old is not None and old.task == claim.task:
+            return
+        if old is not None and old.task is not None:
+            self._claimants[old.task].remove(robot)
+        if claim.task is not None:
+            order = list(self._teammates)  # a new claimant goes where it is in _teammates
+            claimants = self._claimants.setdefault(claim.task, [])
+            claimants.append(robot)
+            claimants.sort(key=order.index)
 
     def update(self, now: float, feedback: Mapping[str, bool]) -> str | None:
         """One ALLIANCE tick at time ``now``: apply the formula, return the active task.
@@ -297,8 +312,9 @@ class Alliance:
     def impatience(self, task_id: str, now: float) -> float:
         """Impatience rate of one set: delta_slow while a teammate is fairly on it."""
         p = self.sets[task_id]
-        for k, claim in self._teammates.items():
-            if claim.task != task_id or now - claim.heard > p.tau:
+        for k in self._claimants.get(task_id, ()):  # a set nobody claims: no loop at all
+            claim = self._teammates[k]
+            if now - claim.heard > p.tau:
                 continue
             phi = self.patience(k, task_id, now)
             if now - claim.since < phi:
