@@ -220,6 +220,34 @@ def test_ctrl_c_shuts_down_cleanly(tmp_path, launch, child_env):
     assert json.loads((out / "meta.json").read_text())["reason"].startswith("interrupted")
 
 
+@pytest.mark.parametrize("layout", [(), ("--routers", "2")], ids=["control-routes", "routers"])
+def test_a_launcher_killed_outright_leaves_nothing_running(tmp_path, launch, child_env, layout):
+    """SIGKILL gives the launcher no say: the kernel signals its processes (their parent,
+    the fork server, ends with the launcher); mission control takes SIGINT, ends the
+    mission and writes its summary; the robots take SIGTERM."""
+    mission = dwell_mission(
+        tmp_path, work=(1000.0,), time_limit=5000.0, speed=1.0, mission_id="orphaned"
+    )
+    out = tmp_path / "run"
+    run = launch(mission, out, *layout, env=child_env)
+    deadline = time.monotonic() + 120
+    keys = Keys("orphaned")
+    while not any(r.key == keys.clock() for r in _records(out)):
+        assert time.monotonic() < deadline and run.proc.poll() is None, "mission never started"
+        time.sleep(0.05)  # polling a file another process writes
+    assert our_processes(str(mission))  # control and the robots run
+    run.proc.kill()
+    run.proc.wait(60)
+    deadline = time.monotonic() + 120
+    while our_processes(str(mission)):
+        assert time.monotonic() < deadline, "processes outlived their launcher"
+        time.sleep(0.05)  # polling /proc: no event tells us a stranger's process ended
+    s = summary(out)
+    assert s["result"] == "failed" and not s["tasks"][0]["done"]
+    assert json.loads((out / "meta.json").read_text())["reason"].startswith("interrupted")
+    assert [r["id"] for r in s["robots"]] == ["r1", "r2"]
+
+
 def _records(out):
     try:
         return list(read_recording(out))

@@ -13,19 +13,27 @@ session after the fork. A child is otherwise what a cold start would be: a
 process in its own session, its log (appended to) as stdout and stderr, stdin from
 ``/dev/null``, the launcher's environment, and the command line of the cold
 start as its title (what ``ps`` and ``/proc/PID/cmdline`` show).
+
+The server ends when the launcher does, however it ends (its end of a pipe
+closes). A child may ask to be signalled then (``orphaned``, the kernel's
+parent-death signal), so a launcher killed with SIGKILL leaves nothing running:
+mission control takes SIGINT, as on Ctrl-C, and ends the mission.
 """
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import multiprocessing
 import multiprocessing.context
+import multiprocessing.forkserver
 import os
 import runpy
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import setproctitle
 
@@ -45,10 +53,17 @@ def _server() -> multiprocessing.context.ForkServerContext:
 class Forked:
     """``python -m cams.cli ARGS`` forked by the server; the part of ``Popen`` the launcher uses."""
 
-    def __init__(self, args: Sequence[str], log: Path, env: Mapping[str, str]):
+    def __init__(
+        self,
+        args: Sequence[str],
+        log: Path,
+        env: Mapping[str, str],
+        orphaned: int | None = None,
+    ):
+        """``orphaned``: the signal it takes when the server ends (None: none)."""
         self.args = [sys.executable, "-m", "cams.cli", *args]
         self._process = _server().Process(
-            target=_child, args=(self.args, str(log), dict(env)), name=" ".join(args[:1])
+            target=_child, args=(self.args, str(log), dict(env), orphaned), name=" ".join(args[:1])
         )
         self._process.start()
         self.pid: int = self._process.pid or 0
@@ -75,8 +90,11 @@ class Forked:
             os.kill(self.pid, sig)
 
 
-def _child(argv: list[str], log: str, env: dict[str, str]) -> None:
+def _child(argv: list[str], log: str, env: dict[str, str], orphaned: int | None) -> None:
     """In the forked child: become the cold start's process, then run the command."""
+    _let_the_server_go()
+    if orphaned is not None:
+        _signal_when_orphaned(orphaned)
     os.setsid()
     setproctitle.setproctitle(" ".join(argv))
     out = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)  # a resumed run's too
@@ -89,3 +107,29 @@ def _child(argv: list[str], log: str, env: dict[str, str]) -> None:
     os.environ.update(env)
     sys.argv = ["cams", *argv[3:]]
     runpy.run_module("cams.cli", run_name="__main__", alter_sys=True)
+
+
+def _let_the_server_go() -> None:
+    """Close the child's copy of the launcher's end of the server's pipe.
+
+    multiprocessing hands every child that end, so the server would live on
+    (and no child be orphaned) for as long as any child does. The child forks
+    nothing from the server itself.
+    """
+    server: Any = multiprocessing.forkserver._forkserver  # its fields are private
+    if server._forkserver_alive_fd is not None:
+        os.close(server._forkserver_alive_fd)
+        server._forkserver_alive_fd = None
+
+
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal this process gets when its parent ends
+
+
+def _signal_when_orphaned(sig: int) -> None:
+    """Take ``sig`` when the server ends; end at once if it already has (Linux)."""
+    server = os.getppid()
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, sig, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() != server:  # the launcher was gone before this child began
+        os._exit(1)

@@ -72,9 +72,14 @@ class Team:
         self.logs.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, Forked] = {}
 
-    def spawn(self, name: str, args: Sequence[str], env: dict[str, str]) -> None:
-        """Start ``cams ARGS`` as ``name`` (forked warm), its output in logs/<name>.log."""
-        self.procs[name] = Forked(args, self.logs / f"{name}.log", env)
+    def spawn(
+        self, name: str, args: Sequence[str], env: dict[str, str], orphaned: int | None = None
+    ) -> None:
+        """Start ``cams ARGS`` as ``name`` (forked warm), its output in logs/<name>.log.
+
+        ``orphaned``: the signal it takes if the launcher is gone (killed, say, by SIGKILL).
+        """
+        self.procs[name] = Forked(args, self.logs / f"{name}.log", env, orphaned)
 
     def stop(self, name: str, first: int | None = None) -> None:
         """End one process: optional signal ``first``, wait, then SIGTERM, then SIGKILL."""
@@ -173,7 +178,7 @@ def run(
         mission_file = str(mission.path)
         speed_args = ["--speed", "max" if speed == math.inf else f"{speed:g}"] if speed else []
         for i, name in enumerate(layout.names):  # routing first: everyone else joins it
-            team.spawn(name, layout.router_args(i) + zenoh_args, env)
+            team.spawn(name, layout.router_args(i) + zenoh_args, env, signal.SIGTERM)
         team.spawn(
             "control",
             [
@@ -189,6 +194,7 @@ def run(
                 *wait_args,
             ],
             env,
+            signal.SIGINT,  # a launcher gone ends the mission as Ctrl-C would
         )
         learn_args = ["--learn", str(learn)] if learn is not None else []
         # on the field clock each robot's own clock keeps the pace
@@ -202,6 +208,7 @@ def run(
                 + learn_args
                 + paced,
                 env,
+                signal.SIGTERM,
             )
         print(
             f"cams run: {mission.id}: control and {len(mission.robots)} robot(s) on "
