@@ -118,7 +118,6 @@ def run(
     speed: float | None,
     run_dir: Path,
     faults: Sequence[Fault] = (),
-    extra_env: dict[str, str] | None = None,
     quiet: bool = False,
     watchers: Sequence[Watcher] = (),
     secure: Path | None = None,
@@ -157,7 +156,7 @@ def run(
     layout = Layout.loopback(routers, tls=mtls)
     zenoh_args = ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
     common = (["--secure", str(secure)] if secure is not None else []) + zenoh_args
-    env = {**os.environ, **(extra_env or {})}
+    env = dict(os.environ)
     team = Team(run_dir)
     interrupted = False
 
