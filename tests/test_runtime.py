@@ -207,11 +207,7 @@ def test_ctrl_c_shuts_down_cleanly(tmp_path, launch, child_env):
     )
     out = tmp_path / "run"
     run = launch(mission, out, env=child_env)
-    deadline = time.monotonic() + 120
-    keys = Keys("ctrlc")
-    while not any(r.key == keys.clock() for r in _records(out)):
-        assert time.monotonic() < deadline and run.proc.poll() is None, "mission never started"
-        time.sleep(0.05)  # polling a file another process writes
+    _await_first_tick(run, out, Keys("ctrlc"))
     run.proc.send_signal(signal.SIGINT)
     assert run.wait() == 130, run.output
     assert our_processes(str(mission)) == []
@@ -230,11 +226,7 @@ def test_a_launcher_killed_outright_leaves_nothing_running(tmp_path, launch, chi
     )
     out = tmp_path / "run"
     run = launch(mission, out, *layout, env=child_env)
-    deadline = time.monotonic() + 120
-    keys = Keys("orphaned")
-    while not any(r.key == keys.clock() for r in _records(out)):
-        assert time.monotonic() < deadline and run.proc.poll() is None, "mission never started"
-        time.sleep(0.05)  # polling a file another process writes
+    _await_first_tick(run, out, Keys("orphaned"))
     assert our_processes(str(mission))  # control and the robots run
     run.proc.kill()
     run.proc.wait(60)
@@ -246,6 +238,14 @@ def test_a_launcher_killed_outright_leaves_nothing_running(tmp_path, launch, chi
     assert s["result"] == "failed" and not s["tasks"][0]["done"]
     assert json.loads((out / "meta.json").read_text())["reason"].startswith("interrupted")
     assert [r["id"] for r in s["robots"]] == ["r1", "r2"]
+
+
+def _await_first_tick(run, out, keys):
+    """Until the recording holds a clock tick; fails if the launcher ends first."""
+    deadline = time.monotonic() + 120
+    while not any(r.key == keys.clock() for r in _records(out)):
+        assert time.monotonic() < deadline and run.proc.poll() is None, "mission never started"
+        time.sleep(0.05)  # polling a file another process writes
 
 
 def _records(out):
