@@ -45,7 +45,7 @@ Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 #: Robot, task and sender ids: one zenoh key chunk (no ``/``, ``*``, ``$``, spaces).
 ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}\Z"
 #: msgspec checks an id's length; its characters are checked after decoding
-#: (:func:`_id_check`), against ids seen before: msgspec's ``pattern`` runs a regex per
+#: (:func:`_all_ids`), against ids seen before: msgspec's ``pattern`` runs a regex per
 #: id, 40 or more of them in every activity, and was most of a robot's decoding time.
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 MAX_TEXT = 1024  # characters of any other string (event kinds, reasons, detail values)
@@ -352,35 +352,11 @@ def _same(value: Any) -> Any:
 
 def _all_ids(cls: type[Message]) -> Callable[[Message], list[str]] | None:
     """Every id of a ``cls`` message (None: the type holds none)."""
-    walks = _field_walks(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
+    walks = [(f, *w) for f in cls.__struct_fields__ if (w := _ids_of(hints[f])) is not None]
     if not walks:
         return None
     return lambda m: [i for f, how, walk in walks for i in _listed(how, walk(getattr(m, f)))]
-
-
-def _field_walks(cls: type[Message]) -> list[tuple[str, str, Callable[[Any], Any]]]:
-    hints = typing.get_type_hints(cls, include_extras=True)
-    return [(f, *walk) for f in cls.__struct_fields__ if (walk := _ids_of(hints[f])) is not None]
-
-
-def _id_check(cls: type[Message]) -> Callable[[Message], list[str] | None] | None:
-    """A ``cls`` message's ids when one was not seen before (None: all were; or it has none)."""
-    walks, every = _field_walks(cls), _all_ids(cls)
-    if every is None:
-        return None
-    ones = [f for f, how, walk in walks if (how, walk) == ("one", _same)]  # a plain id field
-    manys = [(f, how, walk) for f, how, walk in walks if (how, walk) != ("one", _same)]
-    seen = _VALID_IDS.issuperset  # one C call per field: a dict's keys are not copied
-
-    def unseen(m: Message) -> list[str] | None:
-        if not seen([getattr(m, f) for f in ones]):
-            return every(m)
-        for f, how, walk in manys:
-            if not seen(_listed(how, walk(getattr(m, f)))):
-                return every(m)
-        return None
-
-    return unseen
 
 
 def _listed(how: str, ids: Any) -> Iterable[str]:
@@ -402,7 +378,7 @@ def _bad_id(ids: Iterable[str]) -> str | None:
 def _decoder_of(kind: str, cls: type[Message]) -> Callable[[bytes], Message]:
     """Payload → validated ``cls``, with msgspec's errors as :class:`MalformedMessage`."""
     unpack = msgspec.msgpack.Decoder(cls | _Version0).decode
-    ids_of = _id_check(cls)
+    ids_of = _all_ids(cls)
 
     def decode(payload: bytes) -> Message:
         try:
@@ -413,7 +389,7 @@ def _decoder_of(kind: str, cls: type[Message]) -> Callable[[bytes], Message]:
             raise MalformedMessage(f"not msgpack: {exc}") from None
         if message.__class__ is not cls:
             raise MalformedMessage(f"{kind}: expected schema version {SCHEMA_VERSION}, found 0")
-        if ids_of is not None and (ids := ids_of(message)) is not None:
+        if ids_of is not None and not _VALID_IDS.issuperset(ids := ids_of(message)):
             if (bad := _bad_id(ids)) is not None:
                 raise MalformedMessage(
                     f"{kind}: {bad!r} is not an id (1 to 64 letters, digits, '_' or '-')"
