@@ -2,13 +2,17 @@
 
 For each size prints simulated/wall for the clock loop (control/start to
 control/end, from the recording) and for the whole run, start-up (launch to
-control/start), peak RSS per robot process (VmHWM) and in total, the largest
+control/start), peak RSS per robot (VmHWM) and in total, the largest
 proportional share (Pss) per robot and their sum, and bus messages sent and
-received per tick. Targets (issue 16, 2 cores): 32 robots >= 10x real time for
-the whole run, 64 robots finish at >= 4x, <= 100 MB per robot, start-up of 32
-robots <= 10 s, messages per tick linear in the robots.
+received per tick. A process of several robots (``--robots-per-process``) counts
+its memory shared evenly among them. Targets (issue 16, 2 cores): 32 robots >= 10x
+real time for the whole run, 64 robots finish at >= 4x, <= 100 MB per robot,
+start-up of 32 robots <= 10 s, messages per tick linear in the robots.
 
-    python benchmarks/scale.py [--sizes 4,8,16,32,64]
+Each size runs once per ``--per-process`` value; the first (default 1: a process
+per robot) is the peer the others' speed-ups are compared with.
+
+    python benchmarks/scale.py [--sizes 4,8,16,32,64] [--per-process 1,16]
 """
 
 from __future__ import annotations
@@ -28,9 +32,12 @@ from cams.tools.fleet import fleet_mission
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def robot_pids(mission: Path) -> list[int]:
-    """Robot processes of this run (their command line names the mission file)."""
-    out = []
+def robot_pids(mission: Path) -> dict[int, int]:
+    """Robot and host processes of this run (their command line names the mission file).
+
+    Each pid with the number of robots it runs.
+    """
+    out = {}
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
             continue
@@ -38,8 +45,12 @@ def robot_pids(mission: Path) -> list[int]:
             cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").split()  # a title or argv
         except OSError:
             continue
-        if b"robot" in cmd and str(mission).encode() in cmd:
-            out.append(int(proc.name))
+        if str(mission).encode() not in cmd:
+            continue
+        if b"robot" in cmd:
+            out[int(proc.name)] = 1
+        elif b"host" in cmd and b"--ids" in cmd:
+            out[int(proc.name)] = len(cmd[cmd.index(b"--ids") + 1].split(b","))
     return out
 
 
@@ -67,7 +78,7 @@ def _field(path: Path, name: str) -> float | None:
     return None
 
 
-def run(robots: int) -> dict[str, float | int | str]:
+def run(robots: int, per_process: int) -> dict[str, float | int | str]:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"fleet-{robots}.toml"
         path.write_text(fleet_mission(robots))
@@ -86,18 +97,22 @@ def run(robots: int) -> dict[str, float | int | str]:
                 "--quiet",
                 "--out",
                 str(out),
+                "--robots-per-process",
+                str(per_process),
             ],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
         )
-        peaks: dict[int, float] = {}
-        shares: dict[int, float] = {}  # the largest Pss seen per robot
+        peaks: dict[int, float] = {}  # per robot: its process's peak over its robots
+        shares: dict[int, float] = {}  # the largest Pss seen per robot, likewise
+        hosted: dict[int, int] = {}
         while proc.poll() is None:
-            for pid in robot_pids(path):
+            for pid, n in robot_pids(path).items():
                 got = memory_mb(pid)
                 if got is not None:
-                    peaks[pid] = max(peaks.get(pid, 0.0), got[0])
-                    shares[pid] = max(shares.get(pid, 0.0), got[1])
+                    hosted[pid] = n
+                    peaks[pid] = max(peaks.get(pid, 0.0), got[0] / n)
+                    shares[pid] = max(shares.get(pid, 0.0), got[1] / n)
             time.sleep(0.5)  # VmHWM is a high-water mark; Pss is sampled (it only grows here)
         wall = time.time() - t0
         summary = json.loads((out / "summary.json").read_text())
@@ -110,15 +125,16 @@ def run(robots: int) -> dict[str, float | int | str]:
     ticks = summary["sim_time"] / mission.file.mission.tick
     return {
         "robots": robots,
+        "per_process": per_process,
         "result": summary["result"],
         "sim_s": summary["sim_time"],
         "whole_x": summary["sim_time"] / wall,
         "loop_x": summary["sim_time"] / loop,
         "startup_s": stamps["start"] - t0,
         "rss_robot_mb": max(peaks.values()) if peaks else float("nan"),
-        "rss_total_mb": sum(peaks.values()),
+        "rss_total_mb": sum(peaks[pid] * hosted[pid] for pid in peaks),
         "pss_robot_mb": max(shares.values()) if shares else float("nan"),
-        "pss_total_mb": sum(shares.values()),
+        "pss_total_mb": sum(shares[pid] * hosted[pid] for pid in shares),
         "msgs_per_tick": summary["messages"]["sent"] / ticks if ticks else float("nan"),
         "received_per_tick": summary["messages"]["received"] / ticks if ticks else float("nan"),
     }
@@ -127,15 +143,33 @@ def run(robots: int) -> dict[str, float | int | str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="4,8,16,32,64", help="robot counts, multiples of 4")
-    sizes = [int(s) for s in ap.parse_args().sizes.split(",")]
+    ap.add_argument(
+        "--per-process",
+        default="1",
+        help="robots per process to compare, the first being the peer (e.g. 1,16)",
+    )
+    args = ap.parse_args()
+    sizes = [int(s) for s in args.sizes.split(",")]
+    ways = [int(s) for s in args.per_process.split(",")]
     rows = []
     for n in sizes:  # each row as soon as it is measured: a 64-robot run takes minutes
-        rows.append(run(n))
-        if len(rows) == 1:
-            print(" | ".join(rows[0]), flush=True)
-        print(" | ".join(_cell(v) for v in rows[-1].values()), flush=True)
-    base = rows[0]
-    for r in rows[1:]:
+        for way in ways:
+            rows.append(run(n, way))
+            if len(rows) == 1:
+                print(" | ".join(rows[0]), flush=True)
+            print(" | ".join(_cell(v) for v in rows[-1].values()), flush=True)
+            peer = rows[-1 - ways.index(way)]
+            if way != ways[0]:
+                print(
+                    f"{n} robots, {way} per process vs {ways[0]}: whole run x"
+                    f"{float(rows[-1]['whole_x']) / float(peer['whole_x']):.2f}, clock loop x"
+                    f"{float(rows[-1]['loop_x']) / float(peer['loop_x']):.2f}, Pss per robot x"
+                    f"{float(rows[-1]['pss_robot_mb']) / float(peer['pss_robot_mb']):.2f}",
+                    flush=True,
+                )
+    singles = [r for r in rows if r["per_process"] == ways[0]]
+    base = singles[0]
+    for r in singles[1:]:
         print(
             f"{r['robots']} vs {base['robots']} robots: messages per tick x"
             f"{r['msgs_per_tick'] / base['msgs_per_tick']:.2f} sent, x"

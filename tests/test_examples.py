@@ -16,12 +16,14 @@ MISSIONS = sorted((ROOT / "missions").glob("*.toml"))
 @pytest.mark.timeout(900)  # mars-site-prep simulates about half an hour
 @pytest.mark.parametrize("mission", MISSIONS, ids=lambda p: p.stem)
 def test_shipped_mission_succeeds(tmp_path, launch, mission):
+    hosts = []
     if mission.stem.startswith("fleet-"):  # the quick form: the same generator, 8 robots
         robots = int(mission.stem.split("-")[1])
         assert mission.read_text() == fleet_mission(robots)  # the shipped file is generated
         mission = tmp_path / "fleet-8.toml"
         mission.write_text(fleet_mission(8))
-    run = launch(mission, tmp_path / "run", "--speed", "max", "--quiet", "--report")
+        hosts = ["--robots-per-process", "4"]  # as a fleet would run: shared hosts
+    run = launch(mission, tmp_path / "run", "--speed", "max", "--quiet", "--report", *hosts)
     code = run.wait(timeout=900)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert code == 0, run.output

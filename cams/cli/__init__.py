@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     mission.add_run(sub)
     nodes.add_control(sub)
     nodes.add_robot(sub)
+    nodes.add_host(sub)
     router.add_router(sub)
     mission.add_replay(sub)
     mission.add_report(sub)

@@ -280,12 +280,16 @@ def already_recorded(run_dir: Path, resume: bool, command: str) -> str | None:
     )
 
 
-def setup_logging() -> None:
-    """Log lines on stdout, which the launcher sends to logs/<process>.log."""
+def setup_logging(by_thread: bool = False) -> None:
+    """Log lines on stdout, which the launcher sends to logs/<process>.log.
+
+    ``by_thread``: each line names its thread (a host's robot, by its id).
+    """
     logging.basicConfig(
         level=logging.INFO,
         stream=sys.stdout,
-        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+        format="%(asctime)s " + ("%(threadName)s " if by_thread else "") + "%(name)s "
+        "%(levelname)s %(message)s",
     )
 
 

@@ -154,6 +154,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             control_args=passed,
             routers=args.routers,
             resume=bool(args.resume),
+            robots_per_process=args.robots_per_process,
         )
     finally:
         if live is not None:
@@ -217,7 +218,9 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         help="inject a fault into that robot at that simulated time (repeatable); kinds: "
         + "; ".join(
             f"{k.name}" + (f":{k.arg}" if k.arg else "") + f" = {k.doc}" for k in KINDS.values()
-        ),
+        )
+        + " (a robot in a shared host, --robots-per-process: kill ends its node alone, "
+        "hang blocks it like freeze)",
     )
     p.add_argument("--quiet", action="store_true", help="no live progress view while it runs")
     lockstep_options(p, defaults=False)
@@ -238,6 +241,16 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         help="routers on loopback: 1 = mission control is the router (default); N >= 2 = N "
         "'cams router' processes apart from control, linked to each other, that every process "
         "joins as a client (a fault may name router.1 .. router.N: kill or hang)",
+    )
+    p.add_argument(
+        "--robots-per-process",
+        type=count,
+        default=1,
+        metavar="N",
+        help="robots to a process: 1 = a 'cams robot' process each (default); N >= 2 = "
+        "'cams host' processes of N robots, each robot still with its own zenoh session "
+        "and liveliness token (fewer processes: less memory, each message decoded once "
+        "per host)",
     )
     p.add_argument(
         "--learn",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from cams.cli.common import (
@@ -24,7 +25,8 @@ from cams.cli.common import (
     wall_speed_refusal,
 )
 from cams.cli.foxglove import foxglove_option, spawn_viewer, stop_viewer
-from cams.net.bus import BusRefused
+from cams.config.mission import Mission
+from cams.net.bus import BusConfig, BusRefused
 from cams.net.record import unwritable
 from cams.team.learning import Performance
 
@@ -131,50 +133,68 @@ def add_control(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_control)
 
 
-def cmd_robot(args: argparse.Namespace) -> int:
-    """Run one robot node until mission control ends the mission."""
-    from cams.runtime import robot_process
-
+def _serve_robots(
+    args: argparse.Namespace,
+    prog: str,
+    ids: Callable[[Mission], Sequence[str]],
+    serve: Callable[[Mission, dict[str, BusConfig], Performance | None], bool],
+) -> int:
+    """Check what ``cams robot`` or ``cams host`` was given, then serve its robots."""
     mission = load(args.mission)
     if mission is None:
         return EXIT_INVALID
     if (why := wall_speed_refusal(mission, args.speed)) is not None:
-        print(f"cams robot: {why}", file=sys.stderr)
+        print(f"{prog}: {why}", file=sys.stderr)
         return EXIT_INVALID
     try:
-        mission.robot(args.id)
-        config = bus_config(args, mission, "robot", args.id)
+        configs = {rid: bus_config(args, mission, "robot", rid) for rid in ids(mission)}
     except (KeyError, ValueError) as exc:
-        print(f"cams robot: {exc.args[0]}", file=sys.stderr)
+        print(f"{prog}: {exc.args[0]}", file=sys.stderr)
         return EXIT_INVALID
     try:
         performance = Performance.load(args.learn) if args.learn else None
     except ValueError as exc:
-        print(f"cams robot: {exc}", file=sys.stderr)
+        print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_INVALID
-    setup_logging()
+    setup_logging(by_thread=len(configs) > 1)
     try:
-        ended = robot_process.main(
-            mission, args.id, config, performance, args.control_timeout, args.speed
-        )
-        return EXIT_OK if ended else EXIT_FAILED
+        return EXIT_OK if serve(mission, configs, performance) else EXIT_FAILED
     except BusRefused as exc:
-        print(f"cams robot {args.id}: {exc}", file=sys.stderr, flush=True)
+        print(f"{prog} {','.join(configs)}: {exc}", file=sys.stderr, flush=True)
         return EXIT_FAILED
 
 
-def add_robot(sub: argparse._SubParsersAction) -> None:
-    """Add ``cams robot`` to the sub-commands."""
-    p = command(
-        sub,
-        "robot",
-        help="run one robot node (body, behaviours, ALLIANCE)",
-        description="One robot: the simulated body, its behaviours and its "
-        "ALLIANCE engine, stepping on mission control's clock (or its own, "
-        'with [mission] clock = "wall").',
+def cmd_robot(args: argparse.Namespace) -> int:
+    """Run one robot node until mission control ends the mission."""
+    from cams.runtime import robot_process
+
+    return _serve_robots(
+        args,
+        "cams robot",
+        lambda mission: [mission.robot(args.id).id],
+        lambda mission, configs, performance: robot_process.main(
+            mission, args.id, configs[args.id], performance, args.control_timeout, args.speed
+        ),
     )
+
+
+def cmd_host(args: argparse.Namespace) -> int:
+    """Run several robot nodes in this process until mission control ends the mission."""
+    from cams.runtime import host
+
+    return _serve_robots(
+        args,
+        "cams host",
+        lambda mission: host.ids_of(args.ids, mission),
+        lambda mission, configs, performance: host.main(
+            mission, configs, performance, args.control_timeout, args.speed
+        ),
+    )
+
+
+def _node_options(p: argparse.ArgumentParser) -> None:
+    """The options ``cams robot`` and ``cams host`` share (all but which robots)."""
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (TOML)")
-    p.add_argument("--id", required=True, help="robot id from the mission")
     join_timeout_option(p, 120.0, "reach a router (or control's endpoint), then see control")
     p.add_argument(
         "--control-timeout",
@@ -187,4 +207,37 @@ def add_robot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--learn", type=Path, metavar="FILE", help="start from this learning file")
     speed_options(p, 'with [mission] clock = "wall", the pace of the robot\'s own clock')
     bus_options(p, "client")
+
+
+def add_robot(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams robot`` to the sub-commands."""
+    p = command(
+        sub,
+        "robot",
+        help="run one robot node (body, behaviours, ALLIANCE)",
+        description="One robot: the simulated body, its behaviours and its "
+        "ALLIANCE engine, stepping on mission control's clock (or its own, "
+        'with [mission] clock = "wall").',
+    )
+    p.add_argument("--id", required=True, help="robot id from the mission")
+    _node_options(p)
     p.set_defaults(handler=cmd_robot)
+
+
+def add_host(sub: argparse._SubParsersAction) -> None:
+    """Add ``cams host`` to the sub-commands."""
+    p = command(
+        sub,
+        "host",
+        help="run several robot nodes in one process (each its own session and token)",
+        description="Several robots in one process, like a ROS 2 component container: "
+        "each node has its own zenoh session, liveliness token and thread and fails on "
+        "its own; they share the process's imports and one subscription to what every "
+        "robot hears, decoded once. Faults reach a hosted robot on control/fault "
+        "(cams run tells them): kill ends that node alone, hang blocks it like freeze.",
+    )
+    p.add_argument(
+        "--ids", required=True, metavar="A,B,...", help="robot ids from the mission, by commas"
+    )
+    _node_options(p)
+    p.set_defaults(handler=cmd_host)

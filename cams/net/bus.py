@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import zenoh
 
@@ -29,6 +29,9 @@ from cams.net.access import zenoh_settings
 from cams.net.credentials import CONTROL_ID, OPERATOR_ID, open_dir
 from cams.net.messages import MalformedMessage, Message
 from cams.net.senders import SenderCheck
+
+if TYPE_CHECKING:
+    from cams.net.fanout import Fanout
 
 log = logging.getLogger("cams.bus")
 
@@ -226,6 +229,9 @@ class BusRefused(RuntimeError):
         )
 
 
+Raw = failover.Item  # a sample as a zenoh callback queues it
+
+
 @dataclass(slots=True)
 class Inbound:
     """One received bus sample, decoded: its key, kind, id, message and receive time."""
@@ -253,17 +259,24 @@ class Bus:
     """One zenoh session with CAMS keys, an inbound queue and message counters.
 
     With ``senders``, every decoded message must pass :class:`SenderCheck`;
-    what fails is dropped and counted as unauthorized.
+    what fails is dropped and counted as unauthorized. With ``fanout`` (a robot
+    of a ``cams host``), the keys the fan-out serves are heard through it, decoded
+    once for the whole host, and only the others on this session.
     """
 
-    def __init__(self, keys: Keys, config: BusConfig, senders: SenderCheck | None = None):
+    def __init__(
+        self,
+        keys: Keys,
+        config: BusConfig,
+        senders: SenderCheck | None = None,
+        fanout: Fanout | None = None,
+    ):
         self.keys = keys
         self.config = config
         self.senders = senders
         self.counters = Counters()
-        self._queue: queue.SimpleQueue[tuple[str, bytes | None, float, bool | None]] = (
-            queue.SimpleQueue()
-        )
+        self._queue: queue.SimpleQueue[Raw | Inbound] = queue.SimpleQueue()
+        self._fanout = fanout
         if config.connect:  # the one place a process may wait on the network: say where
             limit = config.connect_timeout
             log.info(
@@ -311,6 +324,9 @@ class Bus:
     # -- receiving ---------------------------------------------------------------------
     def subscribe(self, key_expr: str) -> None:
         """Queue every sample whose key matches ``key_expr``."""
+        if self._fanout is not None and self._fanout.serves(key_expr):
+            self._fanout.attach(self._queue)
+            return
         put, now = self._queue.put, time.time
 
         def enqueue(sample: zenoh.Sample) -> None:
@@ -333,16 +349,27 @@ class Bus:
             self._session.liveliness().declare_subscriber(key_expr, enqueue, history=True)
         )
 
-    def raw(self, timeout: float | None = None) -> tuple[str, bytes | None, float, bool | None]:
+    def raw(self, timeout: float | None = None) -> Raw:
         """The next queued sample undecoded; raises queue.Empty after ``timeout``."""
+        item = self._next(timeout)
+        assert not isinstance(item, Inbound), "a bus with a fan-out is only polled"
+        return item
+
+    def _next(self, timeout: float | None) -> Raw | Inbound:
         if self._relink is not None:
-            return self._relink.take(self._queue, timeout)
+            return cast(Raw | Inbound, self._relink.take(self._queue, timeout))
         if timeout is not None and timeout <= 0:
             return self._queue.get_nowait()
         return self._queue.get(timeout=timeout)
 
-    def decode(self, item: tuple[str, bytes | None, float, bool | None]) -> Inbound | None:
-        """Decode a queued sample; a malformed or foreign one is counted and dropped (None)."""
+    def decode(self, item: Raw | Inbound) -> Inbound | None:
+        """Decode a queued sample; a malformed or foreign one is counted and dropped (None).
+
+        One the fan-out decoded already is only counted.
+        """
+        if isinstance(item, Inbound):
+            self.counters.received += 1
+            return item
         key, payload, received, alive = item
         known = self._kinds.get(key)
         if known is None:
@@ -383,7 +410,7 @@ class Bus:
     def poll(self, timeout: float | None = None) -> Inbound | None:
         """The next valid inbound sample, or None when nothing valid came within ``timeout``."""
         try:
-            inbound = self.decode(self.raw(timeout))
+            inbound = self.decode(self._next(timeout))
         except queue.Empty:
             return None
         if inbound is not None:
@@ -392,7 +419,7 @@ class Bus:
         while True:  # only after a drop: keep waiting for the rest of the timeout
             left = None if deadline is None else max(deadline - time.monotonic(), 0.0)
             try:
-                inbound = self.decode(self.raw(left))
+                inbound = self.decode(self._next(left))
             except queue.Empty:
                 return None
             if inbound is not None:
@@ -425,6 +452,8 @@ class Bus:
 
     def close(self) -> None:
         """Undeclare everything and close the session (liveliness tokens go away)."""
+        if self._fanout is not None:
+            self._fanout.detach(self._queue)
         for entity in reversed(self._declared + list(self._publishers.values())):
             try:
                 entity.undeclare()

@@ -1,4 +1,4 @@
-"""The launcher behind ``cams run``: mission control plus one process per robot, supervised.
+"""The launcher behind ``cams run``: mission control plus the robots' processes, supervised.
 
 Every process is ``python -m cams.cli ...``, forked warm (:mod:`cams.runtime.forkserver`)
 in its own session, so a Ctrl-C in the terminal reaches only the launcher, which
@@ -6,12 +6,15 @@ then shuts the team down in order: mission control first (it writes the summary 
 the robots to end), then each robot, escalating from waiting to SIGTERM to
 SIGKILL. Control listens on a free loopback port and the robots connect to it,
 or, with ``routers`` >= 2, every process joins that many ``cams router``
-processes started first (:mod:`cams.runtime.layout`).
+processes started first (:mod:`cams.runtime.layout`). Each robot is a process of
+its own, or with ``robots_per_process`` N a node of a ``cams host`` of N robots
+(:mod:`cams.runtime.host`).
 The launcher opens its own zenoh session, after spawning, only to inject faults
 (``--fault ROBOT@SECONDS:KIND[:ARG]``, :mod:`cams.runtime.faults`, strikes when the
 simulated clock reaches it) and to show progress. Each kind is carried out by
 the signals in :data:`STRIKES`: one when it strikes, one when its DURATION is
-over (robot-side kinds by :mod:`cams.runtime.robot_faults`).
+over (robot-side kinds by :mod:`cams.runtime.robot_faults`). A robot of a shared
+host takes no signal of its own: every fault is told to it on ``control/fault``.
 """
 
 from __future__ import annotations
@@ -93,15 +96,15 @@ class Team:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 proc.wait(GRACE)
 
-    def report_exits(self, reported: set[str], killed: set[str], routers: list[str]) -> None:
-        """Say once which robot or router process ended early, and where its log is."""
+    def report_exits(self, reported: set[str], killed: set[str], robots: list[str]) -> None:
+        """Say once which robot, host or router process ended early, and where its log is."""
         for name, proc in self.procs.items():
             code = proc.poll()
             if name == "control" or name in reported or code is None:
                 continue
             reported.add(name)
             why = "killed as asked (--kill)" if name in killed else f"exited with code {code}"
-            what = "" if name in routers else "robot "
+            what = "robot " if name in robots else ""
             print(
                 f"cams run: {what}{name} {why}; its log: {self.logs / (name + '.log')}", flush=True
             )
@@ -127,8 +130,9 @@ def run(
     control_args: Sequence[str] = (),
     routers: int = 1,
     resume: bool = False,
+    robots_per_process: int = 1,
 ) -> str:
-    """Run ``mission`` with one process per robot and print the summary.
+    """Run ``mission`` with its robots' processes and print the summary.
 
     Returns ``"succeeded"``, ``"failed"`` (mission failed or timed out, or control
     faulted) or ``"interrupted"`` (Ctrl-C or SIGTERM to the launcher). Unless
@@ -145,8 +149,13 @@ def run(
     With ``resume``, ``run_dir`` holds the recording of a run whose control died:
     control rebuilds it (``cams control --resume``) and fresh robot processes are
     taken back with their last recorded states.
+    With ``robots_per_process`` N >= 2 the robots run N to a ``cams host`` process.
     """
     check_faults(mission, faults, routers)  # ValueError before anything starts
+    if robots_per_process < 1:
+        raise ValueError(f"--robots-per-process expects a number >= 1, found {robots_per_process}")
+    hosts = _hosts(mission, robots_per_process)
+    host_of = {rid: name for name, ids in hosts.items() for rid in ids if name not in ids}
     check_secure(routers, secure is not None or throwaway)
     run_dir.mkdir(parents=True, exist_ok=True)
     if throwaway:
@@ -200,17 +209,27 @@ def run(
         wall = mission.file.mission.clock == "wall"
         paced = speed_args if wall else []
         timer = (Clock, State) if wall else (Clock,)  # the field clock: the newest state's t
-        for i, r in enumerate(mission.robots):
+        index = {r.id: i for i, r in enumerate(mission.robots)}
+        for name, ids in hosts.items():
+            which = ["--id", ids[0]] if name in ids else ["--ids", ",".join(ids)]
             team.spawn(
-                r.id,
-                ["robot", "--mission", mission_file, "--id", r.id, *layout.robot_args(i), *common]
+                name,
+                [
+                    "robot" if name in ids else "host",
+                    "--mission",
+                    mission_file,
+                    *which,
+                    *layout.robot_args(index[ids[0]]),
+                    *common,
+                ]
                 + learn_args
                 + paced,
                 env,
                 signal.SIGTERM,
             )
+        shared = f" in {len(hosts)} host process(es)" if host_of else ""
         print(
-            f"cams run: {mission.id}: control and {len(mission.robots)} robot(s) on "
+            f"cams run: {mission.id}: control and {len(mission.robots)} robot(s){shared} on "
             f"{layout.describe()}; {'resuming, ' if resume else ''}recording to {run_dir}"
             + (f"; identities from {secure}" if secure is not None else ""),
             flush=True,
@@ -241,7 +260,7 @@ def run(
             team.report_exits(
                 reported,
                 killed={f.robot for f in faults if f not in pending and f.kind == "kill"},
-                routers=layout.names,
+                robots=[r.id for r in mission.robots],
             )
             if interrupted:
                 team.stop("control", signal.SIGINT)
@@ -259,12 +278,13 @@ def run(
                 notes = []
                 while pending and now >= pending[0].at:
                     fault = pending.pop(0)
-                    notes.append(f"fault injected: {inject(team, fault, bus)} at t={now:.2f} s")
+                    done = inject(team, fault, bus, host_of)
+                    notes.append(f"fault injected: {done} at t={now:.2f} s")
                     if STRIKES.get(fault.kind, (0, None))[1] is not None:
                         ending.append((now + (fault.arg or 0.0), fault))
                 for end in [e for e in ending if now >= e[0] - 1e-9]:
                     ending.remove(end)
-                    done = inject(team, end[1], bus, end=True)
+                    done = inject(team, end[1], bus, host_of, end=True)
                     notes.append(f"fault ended: {done} at t={now:.2f} s")
                 for note in notes:
                     if view is not None:
@@ -277,9 +297,9 @@ def run(
         for v in views:
             v.close()
         for _, fault in ending:  # let a robot still under a fault end by itself
-            inject(team, fault, bus, end=True)
-        for r in mission.robots:  # robots end by themselves on control/end
-            team.stop(r.id)
+            inject(team, fault, bus, host_of, end=True)
+        for name in hosts:  # robots end by themselves on control/end
+            team.stop(name)
         for name in layout.names:  # routing last: the robots' goodbyes travel on it
             team.stop(name, signal.SIGTERM)
         wall = time.monotonic() - wall0
@@ -300,6 +320,16 @@ def run(
 
 #: Kinds the robot node carries out itself (its wheels), told on ``control/fault``.
 TOLD = ("stall", "slow")
+HOST = "host.{}"  # a shared host's process and log name; a '.' is never in a robot id
+
+
+def _hosts(mission: Mission, per_process: int) -> dict[str, list[str]]:
+    """Process name -> its robots: each robot its own (named by its id), or N to a host."""
+    ids = [r.id for r in mission.robots]
+    if per_process == 1:
+        return {rid: [rid] for rid in ids}
+    chunks = [ids[i : i + per_process] for i in range(0, len(ids), per_process)]
+    return {HOST.format(k + 1): chunk for k, chunk in enumerate(chunks)}
 
 
 def _join(config: BusConfig, keys: Keys, waiting: Callable[[], bool]) -> Bus | None:
@@ -314,18 +344,23 @@ def _join(config: BusConfig, keys: Keys, waiting: Callable[[], bool]) -> Bus | N
     return None
 
 
-def inject(team: Team, fault: Fault, bus: Bus | None, *, end: bool = False) -> str:
+def inject(
+    team: Team, fault: Fault, bus: Bus | None, host_of: dict[str, str], *, end: bool = False
+) -> str:
     """Strike (or, with ``end``, end) one fault on its robot; what was done, for the console.
 
     Process faults are the signals of :data:`STRIKES`; the wheel faults of
-    :data:`TOLD` go to the node as a ``control/fault`` message naming robot and kind.
+    :data:`TOLD`, and every fault of a robot in a shared host (``host_of``: robot ->
+    its host), go as a ``control/fault`` message naming robot and kind, its end as
+    the same message again.
     """
-    if fault.kind in TOLD:
-        assert bus is not None, "wheel faults travel on the bus"
+    if fault.kind in TOLD or fault.robot in host_of:
+        assert bus is not None, "told faults travel on the bus"
         bus.put(
             bus.keys.control("fault"), Control(sender=OPERATOR_ID, t=fault.at, reason=str(fault))
         )
-        return f"{fault} told to {fault.robot}"
+        where = f" in {host_of[fault.robot]}" if fault.robot in host_of else ""
+        return f"{fault}{' ended,' if end else ''} told to {fault.robot}{where}"
     sig = STRIKES[fault.kind][1 if end else 0]
     assert sig is not None, f"fault kind {fault.kind!r} has no end"
     with contextlib.suppress(ProcessLookupError):

@@ -12,6 +12,10 @@ the kind; the node acts on it in its own loop (:meth:`FaultSwitch.take`):
 Zenoh's threads are started with these signals blocked (:meth:`FaultSwitch.shielded`),
 so the signals reach the main thread, where a blocked node waits for the end
 with ``sigtimedwait``.
+
+A robot of a shared host (``cams host``) cannot take a signal of its own: its
+faults come by the bus to the host, which hands each kind to that robot's
+:class:`ThreadSwitch`; ``kill`` then ends its node at once (:class:`Killed`).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import signal
+import threading
 from collections.abc import Iterator
 from typing import Any
 
@@ -31,11 +36,47 @@ SIGNALS: dict[str, int] = {
 _KIND_OF = {sig: kind for kind, sig in SIGNALS.items()}
 
 
-class FaultSwitch:
-    """The fault signals of one robot process: queued as they come, taken by the node."""
+class Killed(Exception):
+    """A hosted robot's kill fault: its node ends at once, without a goodbye."""
+
+
+class Switch:
+    """Fault kinds queued as they come and taken by the node between messages."""
 
     def __init__(self) -> None:
         self._queue: collections.deque[str] = collections.deque()
+
+    def take(self) -> str | None:
+        """The next fault kind signalled, or None."""
+        return self._queue.popleft() if self._queue else None
+
+    def hold(self, kind: str) -> None:
+        """Block the node until ``kind`` comes again (the fault's end)."""
+        raise NotImplementedError
+
+
+class ThreadSwitch(Switch):
+    """The faults of one robot of a shared host, put by the host's fan-out thread."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._came = threading.Condition()
+
+    def put(self, kind: str) -> None:
+        """Queue ``kind`` (a strike, or the end of one held)."""
+        with self._came:
+            self._queue.append(kind)
+            self._came.notify_all()
+
+    def hold(self, kind: str) -> None:
+        """Block the node's thread until ``kind`` comes again."""
+        with self._came:
+            self._came.wait_for(lambda: kind in self._queue)
+            self._queue.remove(kind)
+
+
+class FaultSwitch(Switch):
+    """The fault signals of one robot process: queued as they come, taken by the node."""
 
     def install(self) -> FaultSwitch:
         """Handle every signal of :data:`SIGNALS` (main thread only)."""
@@ -45,10 +86,6 @@ class FaultSwitch:
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         self._queue.append(_KIND_OF[signum])
-
-    def take(self) -> str | None:
-        """The next fault kind signalled, or None."""
-        return self._queue.popleft() if self._queue else None
 
     @contextlib.contextmanager
     def shielded(self) -> Iterator[None]:

@@ -28,7 +28,7 @@ from cams.net.senders import SenderCheck
 from cams.planning import warm_up
 from cams.runtime.field_clock import FieldClock
 from cams.runtime.rejoin import resume
-from cams.runtime.robot_faults import FaultSwitch
+from cams.runtime.robot_faults import FaultSwitch, Killed, Switch
 from cams.runtime.robot_node import RobotNode
 from cams.team.learning import Performance
 
@@ -39,10 +39,15 @@ HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by
 CONTROL_TIMEOUT = 60.0  # wall seconds mission control may be unreachable before the robot ends
 
 
+def team_keys(k: Keys) -> tuple[str, ...]:
+    """What every robot hears; not teammates' states: activities carry what a robot needs."""
+    return (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles())
+
+
 class RobotProcess(RobotNode):
     """The node of ``cams robot``: served from the bus until the mission ends."""
 
-    switch: FaultSwitch | None = None  # fault signals (None: not obeyed)
+    switch: Switch | None = None  # fault kinds (None: not obeyed)
     join_timeout: float = JOIN_TIMEOUT  # wall seconds control's token may take to appear
     control_timeout: float = CONTROL_TIMEOUT  # wall seconds control's token may be gone
     reopen: Callable[[], Bus] | None = None  # a new session after a partition
@@ -51,8 +56,8 @@ class RobotProcess(RobotNode):
     def _declare(self) -> None:
         """Subscribe to what a robot hears and hold its liveliness token."""
         b, k = self.bus, self.keys
-        for key in (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles()):
-            b.subscribe(key)  # not teammates' states: activities carry what a robot needs
+        for key in team_keys(k):
+            b.subscribe(key)
         b.subscribe(k.admit(self._id))
         b.watch_liveliness(k.alive())
         b.token(k.alive(self._id))
@@ -160,12 +165,18 @@ class RobotProcess(RobotNode):
         return True
 
     def _obey_faults(self) -> None:
-        """Carry out fault signals: mute toggles, freeze and partition block until they end."""
+        """Carry out faults: mute toggles, freeze and partition block until they end.
+
+        Only a robot of a shared host is told ``kill`` (it raises :class:`Killed`) or
+        ``hang`` (a freeze: its process, and zenoh, go on for the others).
+        """
         while self.switch is not None and (kind := self.switch.take()) is not None:
             log.warning("fault %s", kind)
+            if kind == "kill":
+                raise Killed
             if kind == "mute":
                 self.muted = not self.muted
-            elif kind == "freeze":
+            elif kind in ("freeze", "hang"):
                 self.switch.hold(kind)
             elif kind == "partition" and self.reopen is not None:
                 self.bus.close()
