@@ -11,6 +11,7 @@ Key expressions (DESIGN §7) live in :class:`Keys` and nowhere else.
 
 from __future__ import annotations
 
+import collections
 import functools
 import json
 import logging
@@ -275,8 +276,9 @@ class Bus:
         self.config = config
         self.senders = senders
         self.counters = Counters()
-        self._queue: queue.SimpleQueue[Raw | Inbound] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[Raw | list[Inbound]] = queue.SimpleQueue()
         self._fanout = fanout
+        self._batch: collections.deque[Inbound] = collections.deque()  # the fan-out's, taken
         if config.connect:  # the one place a process may wait on the network: say where
             limit = config.connect_timeout
             log.info(
@@ -356,11 +358,18 @@ class Bus:
         return item
 
     def _next(self, timeout: float | None) -> Raw | Inbound:
+        if self._batch:
+            return self._batch.popleft()
         if self._relink is not None:
-            return cast(Raw | Inbound, self._relink.take(self._queue, timeout))
-        if timeout is not None and timeout <= 0:
-            return self._queue.get_nowait()
-        return self._queue.get(timeout=timeout)
+            item = cast(Raw | list[Inbound], self._relink.take(self._queue, timeout))
+        elif timeout is not None and timeout <= 0:
+            item = self._queue.get_nowait()
+        else:
+            item = self._queue.get(timeout=timeout)
+        if isinstance(item, list):  # a fan-out's batch, decoded: one wake-up for all of it
+            self._batch.extend(item)
+            return self._batch.popleft()
+        return item
 
     def decode(self, item: Raw | Inbound) -> Inbound | None:
         """Decode a queued sample; a malformed or foreign one is counted and dropped (None).

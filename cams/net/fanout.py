@@ -6,7 +6,8 @@ every message would reach the host once per node over loopback and be decoded
 once per node: the cost that grows with the square of the fleet. The host's
 :class:`Fanout` subscribes once, on a session of its own, decodes (and checks the
 sender of) each sample on its own thread and puts the decoded message on the queue
-of every node bus attached to it. A node's own keys (its admission) and its
+of every node bus attached to it, as one batch of all that came meanwhile (a node
+wakes once per batch, not once per message). A node's own keys (its admission) and its
 liveliness watch stay on its own session; a node whose bus closes (a partition)
 is detached and hears nothing until it attaches again.
 """
@@ -62,15 +63,17 @@ class Fanout:
 
     def _serve(self) -> None:
         while not self._closed.is_set():
-            inbound = self._bus.poll(0.2)
-            if inbound is None:
+            first = self._bus.poll(0.2)
+            if first is None:
                 continue
+            batch = [first, *self._bus.drain()]  # all that came meanwhile: one wake-up per node
             if self._observe is not None:
-                self._observe(inbound)
+                for inbound in batch:
+                    self._observe(inbound)
             with self._lock:
                 inboxes = tuple(self._queues)
             for inbox in inboxes:
-                inbox.put(inbound)
+                inbox.put(batch)
 
     def close(self) -> None:
         """Stop the fan-out thread and close its session."""

@@ -7,13 +7,12 @@ from a node-cost array or from terrain, robot model and weights.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from cams.config.mission import PlannerSpec
 from cams.config.robot_model import RobotModel
 from cams.planning import kernels
+from cams.planning.memo import Recent
 from cams.world import site as site_mod
 from cams.world.energy import EnergyModel, RollingEnergy
 from cams.world.site import SiteMaps
@@ -159,16 +158,23 @@ def changed_cells(old: np.ndarray, new: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- search
-@functools.lru_cache(maxsize=4)
+#: Edge costs kept: a robot's own map, its estimates of teammates of each model, and (in
+#: a host) its neighbours'; a build of a 512² site takes about 150 ms.
+_edge_costs: Recent[np.ndarray] = Recent(8)
+
+
 def site_edge_costs(site: SiteMaps, model: RobotModel, weights: PlannerSpec) -> np.ndarray:
     """The edge costs of a site for one robot model and weights, built once and shared.
 
-    The array is read-only (copy it before :func:`forbid`). The four latest are
-    kept: a robot's own map, and its estimates of teammates of each model (a
-    build of a 512² site takes about 150 ms, so two entries thrashed in a mixed team).
+    The array is read-only (copy it before :func:`forbid`). Kept by the site's
+    content, so the robots of a host with equal maps build it once.
     """
-    cost = edge_costs_from_terrain(
-        site.terrain, model, weights, roughness=site.roughness, forbidden=site.forbidden
-    )
-    cost.flags.writeable = False
-    return cost
+
+    def build() -> np.ndarray:
+        cost = edge_costs_from_terrain(
+            site.terrain, model, weights, roughness=site.roughness, forbidden=site.forbidden
+        )
+        cost.flags.writeable = False
+        return cost
+
+    return _edge_costs.get((site.fingerprint, model, weights), build)

@@ -7,14 +7,14 @@ estimating robot's prior site maps (its navigator's), then the time-optimal
 trajectory along that path with the model's limits, the same two steps PP takes
 before driving. Where no map or no path is available the straight line at the
 model's top speed stands in (a lower bound, so a claimant is never cut short by
-an estimate that is too long). Answers are cached per map, model and end cells:
-every claim a robot hears asks again for the same few legs.
+an estimate that is too long). Answers are cached per map (by content), model and
+end cells: every claim a robot hears asks again for the same few legs, and the
+robots of a host with equal maps ask for the same ones.
 """
 
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -22,6 +22,7 @@ import numpy as np
 
 from cams.motion.trajectory import trajectory_from_path
 from cams.planning import NoPath
+from cams.planning.memo import Recent
 from cams.planning.search import plan_on_site
 from cams.team.behavior import RobotHandle, straight_time
 
@@ -29,8 +30,7 @@ if TYPE_CHECKING:
     from cams.config.robot_model import RobotModel
     from cams.world.site import SiteMaps
 
-_CACHE_SIZE = 4096
-_cache: OrderedDict[tuple, float] = OrderedDict()
+_legs: Recent[float] = Recent(4096)  # seconds per (map, model, planner, end cells, heading)
 
 
 def travel_time(
@@ -47,22 +47,19 @@ def travel_time(
     terrain = site.terrain
     a = terrain.world_to_cell(float(start[0]), float(start[1]))
     b = terrain.world_to_cell(float(goal[0]), float(goal[1]))
-    theta = float(start[2]) if len(start) > 2 else 0.0
-    key = (id(site), model.name, a, b, round(theta, 1))
-    if key in _cache:
-        _cache.move_to_end(key)
-        return _cache[key]
-    try:
-        path = plan_on_site(site, model, robot.mission.file.planner, start[:2], goal[:2])
-        xs, ys = terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1])
-        points = np.vstack([start[:2], np.column_stack([xs, ys])[1:-1], goal[:2]])
-        seconds = float(trajectory_from_path(points, model, start_theta=theta).duration)
-    except (NoPath, ValueError):  # no path, or a point off the map: the straight line
-        seconds = straight_time(model, start, goal)
-    _cache[key] = seconds
-    if len(_cache) > _CACHE_SIZE:
-        _cache.popitem(last=False)
-    return seconds
+    theta = round(float(start[2]) if len(start) > 2 else 0.0, 1)
+    weights = robot.mission.file.planner
+
+    def plan() -> float:  # cell to cell: the answer is the key's alone, whoever asks first
+        here, there = terrain.cell_to_world(*a), terrain.cell_to_world(*b)
+        try:
+            path = plan_on_site(site, model, weights, here, there)
+            points = np.column_stack(terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1]))
+            return float(trajectory_from_path(points, model, start_theta=theta).duration)
+        except (NoPath, ValueError):  # no path, or a single cell: the straight line
+            return straight_time(model, (*here, theta), there)
+
+    return _legs.get((site.fingerprint, model.name, weights, a, b, theta), plan)
 
 
 def tour_time(

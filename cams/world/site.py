@@ -9,6 +9,8 @@ once per robot model with :func:`site_maps` and look values up with
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -271,6 +273,19 @@ class SiteMaps:
     slow_zone: np.ndarray
     rough_patch: np.ndarray
     include_hidden: bool
+
+    @functools.cached_property
+    def fingerprint(self) -> bytes:
+        """What a path planned on these maps depends on: elevation, roughness, forbidden space.
+
+        By content, so equal maps built apart (a host's robots of one model) share
+        the planner's caches (:mod:`cams.planning.memo`).
+        """
+        t, digest = self.terrain, hashlib.blake2b(digest_size=16)
+        digest.update(repr((t.shape, t.resolution, t.origin)).encode())
+        for layer in (t.elevation, self.roughness, self.forbidden):
+            digest.update(np.ascontiguousarray(layer).tobytes())
+        return digest.digest()
 
     def at(self, layer: np.ndarray, x, y):
         """Value of one of these grids at world point(s) (nearest sample, clipped to the grid)."""
