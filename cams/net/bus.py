@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, Protocol, cast
 
 import zenoh
 
@@ -30,9 +30,6 @@ from cams.net.access import zenoh_settings
 from cams.net.credentials import CONTROL_ID, OPERATOR_ID, open_dir
 from cams.net.messages import MalformedMessage, Message
 from cams.net.senders import SenderCheck
-
-if TYPE_CHECKING:
-    from cams.net.fanout import Fanout
 
 log = logging.getLogger("cams.bus")
 
@@ -233,6 +230,14 @@ class BusRefused(RuntimeError):
 Raw = failover.Item  # a sample as a zenoh callback queues it
 
 
+class Shared(Protocol):
+    """What a bus hears some keys through instead of its own session (:mod:`cams.net.fanout`)."""
+
+    def serves(self, key_expr: str) -> bool: ...  # noqa: D102 (see Fanout)
+    def attach(self, inbox: queue.SimpleQueue[Any]) -> None: ...  # noqa: D102
+    def detach(self, inbox: queue.SimpleQueue[Any]) -> None: ...  # noqa: D102
+
+
 @dataclass(slots=True)
 class Inbound:
     """One received bus sample, decoded: its key, kind, id, message and receive time."""
@@ -270,7 +275,7 @@ class Bus:
         keys: Keys,
         config: BusConfig,
         senders: SenderCheck | None = None,
-        fanout: Fanout | None = None,
+        fanout: Shared | None = None,
     ):
         self.keys = keys
         self.config = config
