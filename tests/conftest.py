@@ -261,6 +261,8 @@ goal = [17.0, 17.0, 0.0]
 def recorded_run(tmp_path_factory):
     """One real short mission: ``cams run --kill r2@12 --report``, stdout a pipe.
 
+    At 30 x real time (or slower, if that is all the machine does), so that its
+    60 s last the 1 s of wall time the live view needs to show a speed-up.
     Returns (run directory, everything the launcher printed). Every process it
     started is stopped, even when the run hangs.
     """
@@ -278,7 +280,7 @@ def recorded_run(tmp_path_factory):
             "--out",
             str(out),
             "--speed",
-            "max",
+            "30",
             "--kill",
             "r2@12",
             "--report",

@@ -15,7 +15,7 @@ from test_robot_faults import Recording, assert_ledger, two_tasks
 
 from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
 from cams.net.fanout import Fanout
-from cams.net.messages import Clock, Progress
+from cams.net.messages import Clock, Control, Progress
 from cams.net.record import read_recording
 from cams.net.senders import SenderCheck
 
@@ -23,13 +23,20 @@ KEYS = Keys("h1")
 
 
 @pytest.fixture
-def hosted():
-    """A router, a fan-out for clock and progress, and two node buses that hear through it."""
+def observed():
+    """What the fan-out's observer (a host's fault switch) was shown."""
+    return []
+
+
+@pytest.fixture
+def hosted(observed):
+    """A router, a fan-out for clock, progress and control, and two node buses behind it."""
     ep = free_endpoint()
     client = BusConfig(mode="client", connect=(ep,))
     made = [Bus(KEYS, BusConfig(mode="router", listen=(ep,)))]
     try:
-        fanout = Fanout(KEYS, client, SenderCheck(["r1", "r2"]), [KEYS.clock(), KEYS.progress()])
+        exprs = [KEYS.clock(), KEYS.progress(), KEYS.control()]
+        fanout = Fanout(KEYS, client, SenderCheck(["r1", "r2"]), exprs, observed.append)
         try:
             made += [Bus(KEYS, client, fanout=fanout) for _ in range(2)]
             yield fanout, *made
@@ -40,11 +47,11 @@ def hosted():
             bus.close()
 
 
-def test_a_host_decodes_each_message_once_for_all_its_nodes(hosted):
+def test_a_host_decodes_each_message_once_for_all_its_nodes(hosted, observed):
     fanout, hub, a, b = hosted
     for bus in (a, b):
-        bus.subscribe(KEYS.clock())
-        bus.subscribe(KEYS.progress())  # both served by the one fan-out subscription
+        for expr in (KEYS.clock(), KEYS.progress(), KEYS.control()):
+            bus.subscribe(expr)  # all served by the one fan-out subscription
     deadline, got = time.monotonic() + 10, None
     while got is None and time.monotonic() < deadline:  # until the routes settle
         hub.put(KEYS.clock(), Clock(tick=1, t=0.1, dt=0.1, sent={}))
@@ -64,6 +71,15 @@ def test_a_host_decodes_each_message_once_for_all_its_nodes(hosted):
     assert heard_a.message == real and heard_a is heard_b  # one decoded message for both
     assert a.poll(0.3) is None and b.poll(0.0) is None  # the garbage and the forgery: neither
     assert (a.counters.received, b.counters.received) == (before[0] + 1, before[1] + 1)
+    progress = [i.message for i in observed if i.kind == "progress"]
+    assert progress == [real]  # the observer saw only what the nodes were given
+    # a fault told by anyone but the operator is refused before the host acts on it
+    fake = Control(sender="r2", t=0.3, reason="r1@0:kill")
+    told = Control(sender="operator", t=0.3, reason="r2@0:stall")
+    hub.put(KEYS.control("fault"), fake)
+    hub.put(KEYS.control("fault"), told)
+    assert a.poll(10.0).message == told and b.poll(10.0).message == told
+    assert fake not in [i.message for i in observed] and observed[-1].message == told
     b.close()  # detached: hears nothing more, while a goes on
     hub.put(KEYS.clock(), Clock(tick=2, t=0.2, dt=0.1, sent={}))
     assert a.poll(10.0).message.tick == 2

@@ -4,7 +4,8 @@ The wire (:mod:`cams.net.access`) decides who may publish under which key; these
 checks tie a payload to its key, in every mode, as a second line of defence:
 the id in a ``robot/<id>/...`` key must be a robot of the mission and equal the
 payload's ``robot``; a progress key's task must equal the payload's ``task``;
-``control/start`` and ``control/end`` count only from mission control. What
+``control/start`` and ``control/end`` count only from mission control, and
+``control/fault`` (which can end a robot of a shared host) only from the operator. What
 fails is dropped and counted (``messages.dropped_unauthorized``).
 """
 
@@ -12,11 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from cams.net.credentials import CONTROL_ID
+from cams.net.credentials import CONTROL_ID, OPERATOR_ID
 from cams.net.messages import Control, Message
 
 #: Commands only mission control gives (the clock has no sender: the wire decides).
 CONTROL_ONLY = ("start", "end")
+OPERATOR_ONLY = ("fault",)  # what only the operator (``cams run``) tells
 
 
 class SenderCheck:
@@ -30,6 +32,8 @@ class SenderCheck:
         if isinstance(message, Control):
             if ident in CONTROL_ONLY and message.sender != CONTROL_ID:
                 return f"control/{ident} from {message.sender!r}, not from mission control"
+            if ident in OPERATOR_ONLY and message.sender != OPERATOR_ID:
+                return f"control/{ident} from {message.sender!r}, not from the operator"
             return None
         robot = getattr(message, "robot", None)
         if robot is None or ident is None:
