@@ -184,10 +184,10 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p = command(
         sub,
         "run",
-        help="run a mission: control and one process per robot",
-        description="Start mission control and one process per robot on this "
-        "machine over loopback, supervise them, shut down cleanly at the end or "
-        "on Ctrl-C, and print who did what.",
+        help="run a mission: control and one process per robot (or hosts of several)",
+        description="Start mission control and one process per robot (or, with "
+        "--robots-per-process, hosts of several) on this machine over loopback, "
+        "supervise them, shut down cleanly at the end or on Ctrl-C, and print who did what.",
     )
     p.add_argument(
         "file", metavar="FILE", nargs="?", help="mission file (TOML; with --resume, optional)"
