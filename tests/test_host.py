@@ -10,8 +10,8 @@ import time
 
 import msgpack
 import pytest
-from conftest import CAMS, ROOT, dwell_mission, summary
-from test_robot_faults import Recording, assert_ledger, two_tasks
+from conftest import CAMS, ROOT, dwell_mission, plugin_env, summary
+from test_robot_faults import Recording, assert_ledger, mission_with, two_tasks
 
 from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
 from cams.net.fanout import Fanout
@@ -20,6 +20,29 @@ from cams.net.record import read_recording
 from cams.net.senders import SenderCheck
 
 KEYS = Keys("h1")
+
+CRASHY = '''
+"""dwell with a bug that shows only on robot r2, once a third of its task is done."""
+from cams_test_dwell import Dwell
+
+
+class Crashy(Dwell):
+    name = "crashy"
+
+    def step(self, dt):
+        if self.robot.id == "r2" and self.progress > 0.3:
+            raise RuntimeError("crashy: a bug on r2")
+        return super().step(dt)
+'''
+
+
+@pytest.fixture(scope="module")
+def crashy_env(tmp_path_factory, plugin_path):
+    """Child environment with the dwell plug-in and the crashy behaviour."""
+    root = tmp_path_factory.mktemp("crashy")
+    return plugin_env(
+        root, "cams_test_crashy", CRASHY, {"crashy": "cams_test_crashy:Crashy"}, plugin_path
+    )
 
 
 @pytest.fixture
@@ -146,6 +169,25 @@ def test_a_hosted_robot_under_a_fault_is_dropped_and_taken_back_alone(
     assert all(r["alive"] for r in s["robots"])
     energy = [st.energy for st in rec.states["r2"]]
     assert energy == sorted(energy)
+
+
+def test_a_hosted_robot_whose_behaviour_raises_ends_alone(tmp_path, launch, crashy_env):
+    mission = mission_with(
+        two_tasks(tmp_path, "hcrash", work=(6.0, 6.0)),
+        behaviors={"r1": ["crashy"], "r2": ["crashy"]},
+        tasks={"job0": "crashy", "job1": "crashy"},
+    )
+    out = tmp_path / "run"
+    run = launch(
+        mission, out, "--robots-per-process", "2", "--speed", "max", "--quiet", env=crashy_env
+    )
+    assert run.wait() == 0, run.output
+    s = summary(out)
+    assert {r["id"]: r["alive"] for r in s["robots"]} == {"r1": True, "r2": False}
+    assert all(t["done"] and t["done_by"] == "r1" for t in s["tasks"]), s["tasks"]
+    log = (out / "logs" / "host.1.log").read_text()
+    assert "robot r2: failed: RuntimeError: crashy: a bug on r2" in log
+    assert "robot r1: control/end: succeeded" in log
 
 
 @pytest.mark.parametrize(

@@ -8,11 +8,10 @@ was in the lockstep when it finished.
 
 import os
 import subprocess
-import textwrap
 from pathlib import Path
 
 import pytest
-from conftest import CAMS, ROOT, dwell_mission, summary
+from conftest import CAMS, ROOT, dwell_mission, plugin_env, summary
 
 from cams.net import messages
 from cams.net.bus import Keys, free_endpoint
@@ -44,16 +43,9 @@ class Roll(Dwell):
 @pytest.fixture(scope="module")
 def more_env(tmp_path_factory, plugin_path):
     """Child environment with the dwell plug-in and the dwell_b and roll behaviours."""
+    entries = {"dwell_b": "cams_test_more:DwellB", "roll": "cams_test_more:Roll"}
     root = tmp_path_factory.mktemp("more")
-    (root / "cams_test_more.py").write_text(textwrap.dedent(MORE))
-    info = root / "cams_test_more-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: cams-test-more\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(
-        "[cams.behaviors]\ndwell_b = cams_test_more:DwellB\nroll = cams_test_more:Roll\n"
-    )
-    path = os.pathsep.join([str(root), str(plugin_path), os.environ.get("PYTHONPATH", "")])
-    return {"PYTHONPATH": path}
+    return plugin_env(root, "cams_test_more", MORE, entries, plugin_path)
 
 
 def mission_with(path: Path, behaviors: dict, tasks: dict, **mission_keys) -> Path:
