@@ -5,7 +5,7 @@ import pytest
 
 from cams.config.robot_model import load_robot_model
 from cams.world.kinematics import wheel_speeds
-from cams.world.sim import Body
+from cams.world.sim import Body, Normals
 
 MODEL = load_robot_model("robots/atrv-mini.toml")
 PERFECT = dict(
@@ -89,3 +89,9 @@ def test_a_held_body_stands_still_and_draws_only_idle_power():
     assert stepped.pose != pytest.approx(held.pose, abs=1e-9)
     assert held.energy == pytest.approx(MODEL.power.idle_power * 50 * DT, rel=1e-12)
     assert held.time == pytest.approx(50 * DT) and held.odometer == 0.0
+
+
+def test_block_draws_are_the_generators_own_stream():
+    normals = Normals(np.random.default_rng(7), block=5)  # takes straddle the blocks
+    taken = [x for k in (3, 2, 3, 1, 4, 2, 3) for x in normals.take(k)]
+    assert taken == np.random.default_rng(7).standard_normal(20)[: len(taken)].tolist()

@@ -75,11 +75,9 @@ class Holders:
         Tasks in ``known`` (already done for the receiver) are neither checked nor
         listed: every activity repeats all of its sender's finishes.
         """
-        return [
-            task
-            for task, (robot, _) in sorted(a.done.items())
-            if robot == a.robot and task not in known and self.finish_refusal(a, task) is None
-        ]
+        mine = [task for task, (robot, _) in a.done.items() if robot == a.robot]
+        new = sorted(task for task in mine if task not in known)  # most are known: sort after
+        return [task for task in new if self.finish_refusal(a, task) is None]
 
 
 @dataclass

@@ -3,7 +3,10 @@
 The controller believes the robot file's r_w and d_w; the body moves with its
 own, off by the ``[body]`` errors, adds Gaussian wheel-rate noise, loses a
 fraction of its motion to slip on rough ground, and reports a noisy pose. All
-randomness comes from one seeded generator, so a run is repeatable.
+randomness comes from one seeded generator, so a run is repeatable. Its normal
+draws are taken a block at a time (:class:`Normals`): each draw of numpy's lets go
+of Python's interpreter lock, which in a host of many robots hands it to another
+robot's thread at every control sub-step.
 """
 
 from __future__ import annotations
@@ -15,6 +18,23 @@ import numpy as np
 from cams.config.robot_model import RobotModel
 from cams.world.energy import RollingEnergy
 from cams.world.kinematics import Pose, body_velocity
+
+
+class Normals:
+    """Standard normal draws of one generator, drawn ``block`` at a time."""
+
+    def __init__(self, rng: np.random.Generator, block: int = 1024):
+        self.rng, self.block = rng, block
+        self._drawn: list[float] = []
+        self._next = 0
+
+    def take(self, k: int) -> list[float]:
+        """The next ``k`` draws."""
+        if self._next + k > len(self._drawn):
+            self._drawn = self._drawn[self._next :] + self.rng.standard_normal(self.block).tolist()
+            self._next = 0
+        self._next += k
+        return self._drawn[self._next - k : self._next]
 
 
 class Body:
@@ -53,7 +73,7 @@ class Body:
         self.pose_noise = b.pose_noise if pose_noise is None else pose_noise
         self.slip = b.slip if slip is None else slip
         self.energy_model = RollingEnergy.of(model)
-        self.rng = np.random.default_rng(seed)
+        self.normals = Normals(np.random.default_rng(seed))
         self.x, self.y, self.theta = (float(c) for c in pose)
         self.v = self.omega = 0.0
         self.time = self.odometer = self.energy = 0.0
@@ -70,7 +90,7 @@ class Body:
         """
         if self.pose_noise == 0.0:
             return self.pose
-        nx, ny, nt = self.rng.normal(0.0, self.pose_noise, 3)
+        nx, ny, nt = (self.pose_noise * n for n in self.normals.take(3))
         return self.x + nx, self.y + ny, self.theta + nt / self.model.geometry.track_width
 
     def hold(self, dt: float) -> Pose:
@@ -101,8 +121,9 @@ class Body:
         The unicycle (1) is integrated exactly for constant (v, ω) over the step.
         """
         if self.wheel_speed_noise > 0.0:
-            nl, nr = self.rng.normal(0.0, self.wheel_speed_noise, 2)
-            wheel_left, wheel_right = wheel_left + nl, wheel_right + nr
+            nl, nr = self.normals.take(2)
+            wheel_left += self.wheel_speed_noise * nl
+            wheel_right += self.wheel_speed_noise * nr
         rl, rr = self.wheel_radius
         # (2) with unequal radii: scale the left rate so both wheels share radius rr
         v, omega = body_velocity(wheel_left * rl / rr, wheel_right, rr, self.track_width)
