@@ -2,6 +2,7 @@
 
 import json
 import random
+import re
 import signal
 import sys
 import time
@@ -227,12 +228,14 @@ def test_a_launcher_killed_outright_leaves_nothing_running(tmp_path, launch, chi
     out = tmp_path / "run"
     run = launch(mission, out, *layout, env=child_env)
     _await_first_tick(run, out, Keys("orphaned"))
-    assert our_processes(str(mission))  # control and the robots run
+    # the mission file names control and the robots; the routers, their endpoints
+    markers = [str(mission), *re.findall(r"tcp/127\.0\.0\.1:\d+", run.endpoint)]
+    assert all(our_processes(m) for m in markers)  # control, the robots, the routers run
     run.proc.kill()
     run.proc.wait(60)
     deadline = time.monotonic() + 120
-    while our_processes(str(mission)):
-        assert time.monotonic() < deadline, "processes outlived their launcher"
+    while left := [pid for m in markers for pid in our_processes(m)]:
+        assert time.monotonic() < deadline, f"processes outlived their launcher: {left}"
         time.sleep(0.05)  # polling /proc: no event tells us a stranger's process ended
     s = summary(out)
     assert s["result"] == "failed" and not s["tasks"][0]["done"]

@@ -44,7 +44,8 @@ def serve(config: BusConfig) -> None:
             f"; linking to {', '.join(config.connect)}" if config.connect else "",
         )
         try:
-            stop.wait()
+            while not stop.wait(0.5):  # not one untimed wait: a signal that one of zenoh's
+                pass  # threads takes runs its Python handler only when this thread wakes
             log.info("stopping")
         finally:
             with contextlib.suppress(zenoh.ZError):
