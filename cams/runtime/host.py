@@ -27,15 +27,12 @@ from cams.config.mission import Mission
 from cams.net.bus import Bus, BusConfig, Inbound, Keys
 from cams.net.fanout import Fanout
 from cams.net.senders import SenderCheck
-from cams.runtime.faults import parse_fault
+from cams.runtime.faults import WHEEL_KINDS, parse_fault
 from cams.runtime.robot_faults import Killed, ThreadSwitch
 from cams.runtime.robot_process import CONTROL_TIMEOUT, JOIN_TIMEOUT, RobotProcess, team_keys
 from cams.team.learning import Performance
 
 log = logging.getLogger("cams.host")
-
-#: The fault kinds a hosted robot is told on ``control/fault`` (the wheel kinds it reads itself).
-TOLD = ("kill", "hang", "freeze", "mute", "partition")
 
 
 class Host:
@@ -73,7 +70,7 @@ class Host:
             fault = parse_fault(getattr(inbound.message, "reason", ""))
         except ValueError:
             return
-        if fault.robot in self.switches and fault.kind in TOLD:
+        if fault.robot in self.switches and fault.kind not in WHEEL_KINDS:  # those it reads itself
             self.switches[fault.robot].put(fault.kind)
 
     def _serve(self, rid: str) -> None:

@@ -36,7 +36,7 @@ from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, BusRefused, In
 from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock, Control, Event, State, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
-from cams.runtime.faults import Fault
+from cams.runtime.faults import WHEEL_KINDS, Fault
 from cams.runtime.forkserver import Forked
 from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
@@ -318,8 +318,7 @@ def run(
     return "succeeded" if code == 0 else "failed"
 
 
-#: Kinds the robot node carries out itself (its wheels), told on ``control/fault``.
-TOLD = ("stall", "slow")
+TOLD = tuple(WHEEL_KINDS)  # kinds the node carries out itself (its wheels), on control/fault
 HOST = "host.{}"  # a shared host's process and log name; a '.' is never in a robot id
 
 

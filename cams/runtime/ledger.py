@@ -75,8 +75,7 @@ class Holders:
         Tasks in ``known`` (already done for the receiver) are neither checked nor
         listed: every activity repeats all of its sender's finishes.
         """
-        mine = [task for task, (robot, _) in a.done.items() if robot == a.robot]
-        new = sorted(task for task in mine if task not in known)  # most are known: sort after
+        new = sorted(t for t, (robot, _) in a.done.items() if robot == a.robot and t not in known)
         return [task for task in new if self.finish_refusal(a, task) is None]
 
 
