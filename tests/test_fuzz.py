@@ -430,6 +430,8 @@ def _handlers_case(receivers, case) -> None:
     ledger = [dict(e.__dict__) for e in control.ledger.tasks.values()]
     dropped = node.bus.counters.dropped_malformed
     inbound = Inbound(key, kind, None, message, time.time())
+    node.sense.vouch(inbound)  # a host's check once for all its robots passes no nonsense
+    assert not inbound.sound
     if isinstance(message, Clock):
         assert not node.sensible(inbound)
     else:
@@ -459,6 +461,15 @@ def _handlers_case(receivers, case) -> None:
 @given(case=nonsense())
 def test_nonsense_is_dropped_by_node_and_control_and_ends_no_live_view(receivers, case):
     _handlers_case(receivers, case)
+
+
+def test_a_vouched_clock_is_still_checked_against_the_receivers_own_tick(receivers):
+    keys, node, _, _ = receivers
+    clock = Inbound(keys.clock(), "clock", None, Clock(tick=2, t=0.2, dt=0.1, sent={}), 0.0)
+    node.sense.vouch(clock)
+    assert clock.sound  # its tick, time and length agree: the host passes it to every robot
+    assert node.sense.nonsense(clock, after=1) is None
+    assert node.sense.nonsense(clock, after=2) == "clock tick 2 after tick 2: expected tick 3"
 
 
 # -- the same at 100 000 inputs each: pytest -m fuzz ------------------------------------

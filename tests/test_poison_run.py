@@ -10,7 +10,7 @@ from conftest import our_processes, summary
 from poison import huge, poison
 
 from cams.config.mission import load_mission
-from cams.net.bus import Bus, BusConfig, Keys
+from cams.net.bus import Bus, BusConfig, Inbound, Keys
 from cams.net.messages import MalformedMessage, decode
 from cams.net.record import read_recording
 from cams.runtime.sanity import Sense
@@ -19,11 +19,6 @@ from cams.tools.run import load_run
 ROOT = Path(__file__).resolve().parent.parent
 QUICKSTART = ROOT / "missions" / "quickstart.toml"
 CAMS = [sys.executable, "-m", "cams.cli"]
-
-
-class _Inbound:
-    def __init__(self, key, message):
-        self.key, self.message = key, message
 
 
 def test_every_poison_message_is_refused_by_the_codec_or_makes_no_sense():
@@ -36,7 +31,7 @@ def test_every_poison_message_is_refused_by_the_codec_or_makes_no_sense():
             message = decode(kind, payload)
         except MalformedMessage:
             continue
-        why = sense.nonsense(_Inbound(key, message), after=5)
+        why = sense.nonsense(Inbound(key, kind, None, message, 0.0), after=5)
         assert why is not None, (key, message)
 
 

@@ -6,7 +6,7 @@ callbacks only enqueue ``(key, payload bytes, receive time)``; the node's own
 thread decodes with :mod:`cams.net.messages` in :meth:`Bus.poll`, where a malformed
 payload is dropped, counted and logged once per sender key.
 
-Key expressions (DESIGN §7) live in :class:`Keys` and nowhere else.
+Key expressions (DESIGN §7) live in :class:`cams.net.keys.Keys` and nowhere else.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import json
 import logging
 import queue
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -28,15 +29,14 @@ import zenoh
 from cams.net import failover, messages
 from cams.net.access import zenoh_settings
 from cams.net.credentials import CONTROL_ID, OPERATOR_ID, open_dir
+from cams.net.keys import Keys
 from cams.net.messages import MalformedMessage, Message
 from cams.net.senders import SenderCheck
 
 log = logging.getLogger("cams.bus")
 
 MODES = ("peer", "client", "router")
-ROOT = "cams"
-ROBOT_KINDS = ("state", "activity", "plan", "event", "obstacles", "admit")  # robot/<id>/<kind>
-__all__ = ["CONTROL_ID", "OPERATOR_ID"]  # re-exported: the ids every process names
+__all__ = ["CONTROL_ID", "OPERATOR_ID", "Keys"]  # re-exported: what every process names
 #: Quality of service of every CAMS publisher (a raw peer in a benchmark uses the same);
 #: zenoh-python's own default reliability is best effort.
 PUBLISH_QOS: dict[str, Any] = {
@@ -50,85 +50,6 @@ def free_endpoint(host: str = "127.0.0.1") -> str:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return f"tcp/{host}:{s.getsockname()[1]}"
-
-
-class Keys:
-    """The key expressions of one mission, all under ``cams/<mission-id>/``.
-
-    Each method with an id argument returns the concrete key for that id, or
-    the wildcard expression for every id when called without one.
-    """
-
-    def __init__(self, mission_id: str):
-        self.prefix = f"{ROOT}/{mission_id}"
-
-    def all(self) -> str:
-        """Every key of the mission (what the recorder subscribes to)."""
-        return f"{self.prefix}/**"
-
-    def state(self, robot: str = "*") -> str:
-        """``robot/<id>/state``: pose, velocity, wheel speeds, energy; acknowledges a tick."""
-        return f"{self.prefix}/robot/{robot}/state"
-
-    def activity(self, robot: str = "*") -> str:
-        """``robot/<id>/activity``: the ALLIANCE broadcast at rate rho."""
-        return f"{self.prefix}/robot/{robot}/activity"
-
-    def plan(self, robot: str = "*") -> str:
-        """``robot/<id>/plan``: the trajectory table when it changes."""
-        return f"{self.prefix}/robot/{robot}/plan"
-
-    def event(self, robot: str = "*") -> str:
-        """``robot/<id>/event``: obstacle_seen, stop_inserted, replanned, startup, takeover."""
-        return f"{self.prefix}/robot/{robot}/event"
-
-    def admit(self, robot: str = "*") -> str:
-        """``robot/<id>/admit``: control takes the robot back, with its last known state."""
-        return f"{self.prefix}/robot/{robot}/admit"
-
-    def progress(self, robot: str = "*", task: str = "*") -> str:
-        """``robot/<id>/progress/<task-id>``: progress 0..1 of a task, from its holder.
-
-        Under the holder's own key space (schema 2) so that the access-control
-        list can let each robot write only its own.
-        """
-        return f"{self.prefix}/robot/{robot}/progress/{task}"
-
-    def obstacles(self, robot: str = "*") -> str:
-        """``robot/<id>/obstacles``: obstacles a robot discovered."""
-        return f"{self.prefix}/robot/{robot}/obstacles"
-
-    def clock(self) -> str:
-        """``clock``: simulated time ticks from mission control."""
-        return f"{self.prefix}/clock"
-
-    def control(self, cmd: str = "*") -> str:
-        """``control/<cmd>``: start, pause, resume, abort, end."""
-        return f"{self.prefix}/control/{cmd}"
-
-    def alive(self, ident: str = "*") -> str:
-        """``alive/<id>``: liveliness tokens of robots and mission control."""
-        return f"{self.prefix}/alive/{ident}"
-
-    def kind_of(self, key: str) -> tuple[str, str | None]:
-        """The message kind a key carries and the id in it, e.g. ("state", "scout1").
-
-        Raises:
-            ValueError: the key is not one of this mission's key expressions.
-        """
-        rest = key[len(self.prefix) + 1 :].split("/") if key.startswith(self.prefix + "/") else []
-        match rest:
-            case ["robot", ident, kind] if kind in ROBOT_KINDS:
-                return kind, ident
-            case ["robot", ident, "progress", _task]:
-                return "progress", ident
-            case ["clock"]:
-                return "clock", None
-            case ["control", cmd]:
-                return "control", cmd
-            case ["alive", ident]:
-                return "alive", ident
-        raise ValueError(f"not a CAMS key of mission {self.prefix!r}: {key!r}")
 
 
 #: How often to retry a connect endpoint: zenoh's default backs off to 4 s, longer than a
@@ -238,6 +159,17 @@ class Shared(Protocol):
     def detach(self, inbox: queue.SimpleQueue[Any]) -> None: ...  # noqa: D102
 
 
+class _Ringing(queue.SimpleQueue):  # type: ignore[type-arg]
+    """A bus's inbound queue that rings a bell at each put: a host waits on one bell."""
+
+    def __init__(self, bell: threading.Event):
+        self.bell = bell
+
+    def put(self, item: Any, block: bool = True, timeout: float | None = None) -> None:
+        super().put(item)
+        self.bell.set()
+
+
 @dataclass(slots=True)
 class Inbound:
     """One received bus sample, decoded: its key, kind, id, message and receive time."""
@@ -248,6 +180,7 @@ class Inbound:
     message: Message | None  # None for liveliness changes
     received: float  # wall clock, seconds since the epoch
     alive: bool | None = None  # liveliness: True = token appeared, False = it went away
+    sound: bool = False  # its sense checked once for a host's robots (Sense.vouch)
 
 
 @dataclass
@@ -267,7 +200,8 @@ class Bus:
     With ``senders``, every decoded message must pass :class:`SenderCheck`;
     what fails is dropped and counted as unauthorized. With ``fanout`` (a robot
     of a ``cams host``), the keys the fan-out serves are heard through it, decoded
-    once for the whole host, and only the others on this session.
+    once for the whole host, and only the others on this session. With ``bell``,
+    whatever comes sets it (a host's loop waits on it for all its robots' buses).
     """
 
     def __init__(
@@ -276,14 +210,17 @@ class Bus:
         config: BusConfig,
         senders: SenderCheck | None = None,
         fanout: Shared | None = None,
+        bell: threading.Event | None = None,
     ):
         self.keys = keys
         self.config = config
         self.senders = senders
         self.counters = Counters()
-        self._queue: queue.SimpleQueue[Raw | list[Inbound]] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[Raw | list[Inbound]] = (
+            queue.SimpleQueue() if bell is None else _Ringing(bell)
+        )
         self._fanout = fanout
-        self._batch: collections.deque[Inbound] = collections.deque()  # the fan-out's, taken
+        self._batch: collections.deque[Raw | Inbound] = collections.deque()  # taken, not polled
         if config.connect:  # the one place a process may wait on the network: say where
             limit = config.connect_timeout
             log.info(
@@ -375,6 +312,18 @@ class Bus:
             self._batch.extend(item)
             return self._batch.popleft()
         return item
+
+    def pending(self) -> bool:
+        """Whether anything is queued that has not been polled yet."""
+        return bool(self._batch) or not self._queue.empty()
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Block until something is queued or ``timeout`` passes; what came stays queued."""
+        if not self._batch:
+            try:
+                self._batch.appendleft(self._next(timeout))
+            except queue.Empty:
+                pass
 
     def decode(self, item: Raw | Inbound) -> Inbound | None:
         """Decode a queued sample; a malformed or foreign one is counted and dropped (None).

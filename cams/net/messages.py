@@ -2,7 +2,7 @@
 
 Every payload is a msgpack map with ``"schema"`` (the schema version) plus the fields
 of one message type below; the key expression says which type (see
-:meth:`cams.net.bus.Keys.kind_of`). Decoding checks the version, that every field is
+:meth:`cams.net.keys.Keys.kind_of`). Decoding checks the version, that every field is
 present with the right type, that numbers are finite and that there are no
 unknown fields, so a plain zenoh client in any language can rely on the shapes
 documented in the README. Anything else raises :class:`MalformedMessage`.

@@ -1,16 +1,22 @@
 """``cams host``: several robot nodes in one process, each with its own session and token.
 
-Like a ROS 2 component container: the robots of a host share one process (its
-imports, the planner's compiled kernels) and one receiving subscription for what
-every robot hears (:class:`cams.net.fanout.Fanout`), but each node keeps its own
-zenoh session, liveliness token and thread, and fails on its own: a node that
-raises ends alone, its token going with its session.
+Like a ROS 2 component container with a single-threaded executor: the robots of
+a host share one process (its imports, the planner's compiled kernels), one
+receiving subscription for what every robot hears (:class:`cams.net.fanout.Fanout`)
+and one loop that steps them in turn (:meth:`Host.run`), but each node keeps its
+own zenoh session and liveliness token, and fails on its own: a node that raises
+ends alone, its token going with its session. The loop resumes each node's
+coroutine (:meth:`cams.runtime.robot_process.RobotProcess.serve`) until it waits
+for the bus, and sleeps until any of the host's buses hears something (a bell
+they share): a robot steps its tick and acknowledges it without handing the
+interpreter's lock to another robot's thread half-way. The price is a single
+executor's: a behaviour that blocks (rather than raises) stalls its host's robots.
 
 A signal would strike every robot of the process, so a hosted robot's faults come
 by the bus instead: ``cams run`` tells them on ``control/fault`` (as it tells the
 wheel faults), again when a DURATION is over, and the host hands the kind to that
-robot's :class:`cams.runtime.robot_faults.ThreadSwitch`. ``kill`` closes the
-node's session at once and ends its thread; ``hang`` blocks it as ``freeze`` does
+robot's :class:`cams.runtime.robot_faults.HostSwitch`. ``kill`` closes the
+node's session at once and ends its coroutine; ``hang`` holds it as ``freeze`` does
 (the process, and zenoh, go on for the others); ``freeze``, ``mute`` and
 ``partition`` are what they are in a process of its own.
 """
@@ -21,6 +27,7 @@ import copy
 import functools
 import logging
 import threading
+import time
 from collections.abc import Mapping, Sequence
 
 from cams.config.mission import Mission
@@ -28,8 +35,15 @@ from cams.net.bus import Bus, BusConfig, Inbound, Keys
 from cams.net.fanout import Fanout
 from cams.net.senders import SenderCheck
 from cams.runtime.faults import WHEEL_KINDS, parse_fault
-from cams.runtime.robot_faults import Killed, ThreadSwitch
-from cams.runtime.robot_process import CONTROL_TIMEOUT, JOIN_TIMEOUT, RobotProcess, team_keys
+from cams.runtime.robot_faults import HostSwitch, Killed
+from cams.runtime.robot_process import (
+    CONTROL_TIMEOUT,
+    JOIN_TIMEOUT,
+    RobotProcess,
+    Waits,
+    team_keys,
+)
+from cams.runtime.sanity import Sense
 from cams.team.learning import Performance
 
 log = logging.getLogger("cams.host")
@@ -49,21 +63,26 @@ class Host:
         """``configs``: each hosted robot's bus; the first robot's also carries the fan-out."""
         keys = Keys(mission.id)
         senders = SenderCheck(r.id for r in mission.robots)
-        self.switches = {rid: ThreadSwitch() for rid in configs}
+        self.bell = threading.Event()  # rung by whatever any of the host's buses hears
+        self.switches = {rid: HostSwitch(self.bell) for rid in configs}
         first = next(iter(configs.values()))
-        self.fanout = Fanout(keys, first, senders, team_keys(keys), self._strike)
+        self.sense: Sense | None = None  # the mission's, once the first node has made it
+        self.fanout = Fanout(keys, first, senders, team_keys(keys), self._observe)
         self.nodes: dict[str, RobotProcess] = {}
         self.reasons: dict[str, str] = {}
         for rid, config in configs.items():
-            open_bus = functools.partial(Bus, keys, config, senders, self.fanout)
+            open_bus = functools.partial(Bus, keys, config, senders, self.fanout, self.bell)
             node = RobotProcess(mission, rid, open_bus(), copy.deepcopy(performance))
             node.switch, node.reopen = self.switches[rid], open_bus
             node.join_timeout = config.connect_timeout or JOIN_TIMEOUT
             node.control_timeout, node.speed = control_timeout, speed
             self.nodes[rid] = node
+            self.sense = self.sense or node.sense
 
-    def _strike(self, inbound: Inbound) -> None:
-        """On the fan-out thread: hand a told fault's kind to its robot's switch."""
+    def _observe(self, inbound: Inbound) -> None:
+        """On the fan-out thread: check a message's sense once for all; strike faults."""
+        if self.sense is not None:
+            self.sense.vouch(inbound)
         if inbound.kind != "control" or inbound.ident != "fault":
             return
         try:
@@ -73,30 +92,52 @@ class Host:
         if fault.robot in self.switches and fault.kind not in WHEEL_KINDS:  # those it reads itself
             self.switches[fault.robot].put(fault.kind)
 
-    def _serve(self, rid: str) -> None:
-        node = self.nodes[rid]
+    def run(self) -> dict[str, str]:
+        """Step every node in one loop until all have ended; why each ended.
+
+        The thread takes each robot's name while it steps it (log lines say whose).
+        """
+        serving = {rid: node.serve() for rid, node in self.nodes.items()}
+        due = dict.fromkeys(serving, 0.0)
+        me = threading.current_thread()
         try:
-            self.reasons[rid] = node.run()
+            while serving:
+                self.bell.clear()  # before stepping: what comes meanwhile rings it again
+                now = time.monotonic()
+                for rid in list(serving):
+                    if due[rid] > now and not self._ready(rid):
+                        continue
+                    me.name = rid
+                    if (at := self._resume(rid, serving[rid])) is None:
+                        del serving[rid], due[rid]
+                    else:
+                        due[rid] = at
+                me.name = "host"
+                if serving:  # not a bare wait: the main thread still takes signals
+                    self.bell.wait(min(max(min(due.values()) - time.monotonic(), 0.0), 0.5))
+        finally:
+            for node in self.nodes.values():
+                node.bus.close()
+            self.fanout.close()
+        return self.reasons
+
+    def _ready(self, rid: str) -> bool:
+        """Whether a node has input to take: a message or a fault."""
+        return self.nodes[rid].bus.pending() or self.switches[rid].pending()
+
+    def _resume(self, rid: str, serving: Waits[str]) -> float | None:
+        """Run one node until it waits: when to resume it, or None once it has ended."""
+        try:
+            return next(serving)
+        except StopIteration as end:
+            self.reasons[rid] = end.value
         except Killed:
             self.reasons[rid] = "killed (a kill fault)"
         except Exception as exc:  # one robot's failure is not its host's
             log.exception("robot %s failed", rid)
             self.reasons[rid] = f"failed: {type(exc).__name__}: {exc}"
-        finally:
-            node.bus.close()
-
-    def run(self) -> dict[str, str]:
-        """Serve every node on a thread of its own until all have ended; why each ended."""
-        threads = [
-            threading.Thread(target=self._serve, args=(rid,), name=rid) for rid in self.nodes
-        ]
-        for thread in threads:
-            thread.start()
-        for thread in threads:
-            while thread.is_alive():
-                thread.join(0.5)  # not a bare join: the main thread still takes signals
-        self.fanout.close()
-        return self.reasons
+        self.nodes[rid].bus.close()
+        return None
 
 
 def main(

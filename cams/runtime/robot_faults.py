@@ -15,7 +15,8 @@ with ``sigtimedwait``.
 
 A robot of a shared host (``cams host``) cannot take a signal of its own: its
 faults come by the bus to the host, which hands each kind to that robot's
-:class:`ThreadSwitch`; ``kill`` then ends its node at once (:class:`Killed`).
+:class:`HostSwitch`; ``kill`` then ends its node at once (:class:`Killed`), and
+a held node yields to the host's loop, which steps the others meanwhile.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import collections
 import contextlib
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -50,29 +52,38 @@ class Switch:
         """The next fault kind signalled, or None."""
         return self._queue.popleft() if self._queue else None
 
-    def hold(self, kind: str) -> None:
-        """Block the node until ``kind`` comes again (the fault's end)."""
+    def pending(self) -> bool:
+        """Whether a fault kind has come that the node has not taken yet."""
+        return bool(self._queue)
+
+    def hold(self, kind: str) -> Iterator[float]:
+        """Until ``kind`` comes again (the fault's end); yields the time to look again by.
+
+        A node on a thread of its own blocks in it instead of yielding.
+        """
         raise NotImplementedError
 
 
-class ThreadSwitch(Switch):
-    """The faults of one robot of a shared host, put by the host's fan-out thread."""
+class HostSwitch(Switch):
+    """The faults of one robot of a shared host, put by the host's fan-out thread.
 
-    def __init__(self) -> None:
+    ``bell`` wakes the host's loop when a kind comes.
+    """
+
+    def __init__(self, bell: threading.Event) -> None:
         super().__init__()
-        self._came = threading.Condition()
+        self._bell = bell
 
     def put(self, kind: str) -> None:
         """Queue ``kind`` (a strike, or the end of one held)."""
-        with self._came:
-            self._queue.append(kind)
-            self._came.notify_all()
+        self._queue.append(kind)
+        self._bell.set()
 
-    def hold(self, kind: str) -> None:
-        """Block the node's thread until ``kind`` comes again."""
-        with self._came:
-            self._came.wait_for(lambda: kind in self._queue)
-            self._queue.remove(kind)
+    def hold(self, kind: str) -> Iterator[float]:
+        """Yield to the host's loop until ``kind`` comes again."""
+        while kind not in self._queue:
+            yield time.monotonic() + 0.5
+        self._queue.remove(kind)
 
 
 class FaultSwitch(Switch):
@@ -96,7 +107,7 @@ class FaultSwitch(Switch):
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, set(SIGNALS.values()))
 
-    def hold(self, kind: str) -> None:
+    def hold(self, kind: str) -> Iterator[float]:
         """Block this thread until ``kind``'s signal comes again (the fault's end)."""
         sig = SIGNALS[kind]
         signal.pthread_sigmask(signal.SIG_BLOCK, {sig})
@@ -110,3 +121,4 @@ class FaultSwitch(Switch):
                 self._queue.remove(kind)
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {sig})
+        yield from ()  # the process is this robot's alone: nothing else to step meanwhile

@@ -1,9 +1,12 @@
 """A robot node served as a process: its loop on mission control's clock, rejoins, faults.
 
-The loop takes one bus message at a time. A clock tick of the lockstep is
-stepped (:meth:`RobotProcess.tick`) once every teammate message it promises has
-come; a tick that leaves this robot out, or its first tick back, goes through
-:mod:`cams.runtime.rejoin`. Fault signals from the launcher
+The loop takes one bus message at a time. It is written as a coroutine
+(:meth:`RobotProcess.serve`) that yields whenever it would wait for the bus, so
+one thread can serve many nodes (``cams host`` steps its robots in one loop); a
+robot of its own waits on its bus between steps (:meth:`RobotProcess.run`). A
+clock tick of the lockstep is stepped (:meth:`RobotProcess.tick`) once every
+teammate message it promises has come; a tick that leaves this robot out, or
+its first tick back, goes through :mod:`cams.runtime.rejoin`. Fault signals from the launcher
 (:mod:`cams.runtime.robot_faults`) are obeyed between messages. If mission
 control's liveliness token goes away the robot keeps its state and waits
 ``control_timeout`` (``--control-timeout``) for it to come back (a link outage, or
@@ -19,10 +22,11 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
+from typing import TypeVar
 
 from cams.config.mission import Mission
-from cams.net.bus import Bus, BusConfig, Keys
+from cams.net.bus import Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Clock
 from cams.net.senders import SenderCheck
 from cams.planning import warm_up
@@ -37,6 +41,11 @@ log = logging.getLogger("cams.robot")
 JOIN_TIMEOUT = 120.0  # wall seconds to wait for mission control to appear (--join-timeout)
 HEAR_TIMEOUT = 5.0  # wall seconds to wait for a teammate's messages promised by a tick
 CONTROL_TIMEOUT = 60.0  # wall seconds mission control may be unreachable before the robot ends
+
+T = TypeVar("T")
+#: A node's coroutine: it yields the monotonic time by which to resume it (input may
+#: resume it sooner) and returns its result.
+Waits = Generator[float, None, T]
 
 
 def team_keys(k: Keys) -> tuple[str, ...]:
@@ -63,16 +72,25 @@ class RobotProcess(RobotNode):
         b.token(k.alive(self._id))
 
     def run(self) -> str:
-        """Serve ticks until mission control ends the mission; the reason it ended."""
+        """Serve ticks on this thread until mission control ends the mission; why it ended."""
+        serving = self.serve()
+        try:
+            while True:
+                self.bus.wait(max(next(serving) - time.monotonic(), 0.0))
+        except StopIteration as end:
+            return end.value
+
+    def serve(self) -> Waits[str]:
+        """The node's loop as a coroutine (see :data:`Waits`); returns why it ended."""
         warm_up()  # before joining: covered by the join timeout, not a tick's
         self._declare()
         joined = time.monotonic()
         log.info("on the bus; waiting up to %g s for mission control", self.join_timeout)
         if self.wall:
-            return self._run_wall(joined)
+            return (yield from self._serve_wall(joined))
         while self.ended is None:
-            self._obey_faults()
-            got = self.bus.poll(1.0)
+            yield from self._obey_faults()
+            got = yield from self._receive(1.0)
             if (gone := self._gone()) is not None:
                 return gone
             if got is None:
@@ -82,8 +100,17 @@ class RobotProcess(RobotNode):
             if not isinstance(got.message, Clock):
                 self.handle(got)
             elif self.sensible(got):
-                self._on_clock(got.message)
+                yield from self._on_clock(got.message)
         return self.ended
+
+    def _receive(self, timeout: float) -> Waits[Inbound | None]:
+        """The next valid bus message, or None when none came within ``timeout`` wall s."""
+        deadline = time.monotonic() + timeout
+        while (got := self.bus.poll(0.0)) is None:
+            if time.monotonic() >= deadline:
+                return None
+            yield deadline
+        return got
 
     def _gone(self) -> str | None:
         """Why to end: mission control unreachable for longer than ``control_timeout``."""
@@ -93,12 +120,12 @@ class RobotProcess(RobotNode):
             return f"mission control is gone (unreachable for {self.control_timeout:g} s)"
         return None
 
-    def _run_wall(self, joined: float) -> str:
+    def _serve_wall(self, joined: float) -> Waits[str]:
         """The field clock: from control/start, step a quantum every tick/speed wall seconds."""
         info = self._mission.file.mission
         field: FieldClock | None = None
         while self.ended is None:
-            self._obey_faults()
+            yield from self._obey_faults()
             if (gone := self._gone()) is not None:
                 return gone
             if field is None and self.started:
@@ -111,7 +138,8 @@ class RobotProcess(RobotNode):
                 self.tick(clock)
                 self.lockstep.last_tick = clock.tick
                 continue
-            got = self.bus.poll(1.0 if field is None else min(max(field.wait(), 0.0), 1.0))
+            wait = 1.0 if field is None else min(max(field.wait(), 0.0), 1.0)
+            got = yield from self._receive(wait)
             if got is None:
                 if field is None and time.monotonic() - joined > self.join_timeout:
                     return f"no mission control start within {self.join_timeout:g} s"
@@ -119,7 +147,7 @@ class RobotProcess(RobotNode):
                 self.handle(got)
         return self.ended
 
-    def _on_clock(self, clock: Clock) -> None:
+    def _on_clock(self, clock: Clock) -> Waits[None]:
         """Step a tick of the lockstep; outside it, ask to be taken back."""
         if not self.lockstep.member(clock):
             self.say_rejoining()
@@ -129,18 +157,18 @@ class RobotProcess(RobotNode):
             self.alliance.lost(robot, clock.t - clock.dt)
         self.inbox.welcome(clock, back)
         if self.lockstep.returning(clock):
-            if not self._rejoin(clock):
+            if not (yield from self._rejoin(clock)):
                 return
         else:
-            self._hear_all(clock)
+            yield from self._hear_all(clock)
         self.tick(clock)
         self.lockstep.last_tick = clock.tick
 
-    def _rejoin(self, clock: Clock) -> bool:
+    def _rejoin(self, clock: Clock) -> Waits[bool]:
         """Wait for this tick's admission and resume from it; False if none came."""
         deadline = time.monotonic() + HEAR_TIMEOUT
         while (admit := self.lockstep.admission(clock)) is None and self.ended is None:
-            got = self.bus.poll(max(deadline - time.monotonic(), 0.0))
+            got = yield from self._receive(deadline - time.monotonic())
             if got is None:
                 log.warning("tick %d: no admission from mission control", clock.tick)
                 self.say_rejoining(force=True)
@@ -164,7 +192,7 @@ class RobotProcess(RobotNode):
             self._take_in(inbound)
         return True
 
-    def _obey_faults(self) -> None:
+    def _obey_faults(self) -> Waits[None]:
         """Carry out faults: mute toggles, freeze and partition block until they end.
 
         Only a robot of a shared host is told ``kill`` (it raises :class:`Killed`) or
@@ -177,14 +205,14 @@ class RobotProcess(RobotNode):
             if kind == "mute":
                 self.muted = not self.muted
             elif kind in ("freeze", "hang"):
-                self.switch.hold(kind)
+                yield from self.switch.hold(kind)
             elif kind == "partition" and self.reopen is not None:
                 self.bus.close()
-                self.switch.hold(kind)
+                yield from self.switch.hold(kind)
                 self.bus = self.reopen()
                 self._declare()
 
-    def _hear_all(self, clock: Clock) -> None:
+    def _hear_all(self, clock: Clock) -> Waits[None]:
         """Take in every teammate message sent before this tick, all that the tick promises.
 
         Wait (up to HEAR_TIMEOUT) until the inbox holds every message ``clock.sent``
@@ -192,8 +220,7 @@ class RobotProcess(RobotNode):
         """
         deadline = time.monotonic() + HEAR_TIMEOUT
         while (late := self.inbox.missing(clock)) and self.ended is None:
-            left = deadline - time.monotonic()
-            got = self.bus.poll(left) if left > 0 else None
+            got = yield from self._receive(deadline - time.monotonic())
             if got is None:
                 log.warning(
                     "tick %d: messages from %s still missing after %g s; going on",

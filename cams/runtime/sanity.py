@@ -33,13 +33,29 @@ class Sense:
         """Why ``inbound`` makes no sense, or None when it does.
 
         Args:
-            inbound: a decoded message (liveliness changes always make sense).
+            inbound: a decoded message (liveliness changes always make sense); one
+                :meth:`vouch` passed is not checked again, but for its tick.
             after: the last clock tick the receiver took (0 before the first); a clock
                 must be the next one. None: any tick whose time and length agree.
         """
         msg = inbound.message
         if msg is None:
             return None
+        why = None if inbound.sound else self._content(msg)
+        if why is None and isinstance(msg, Clock) and after is not None and msg.tick != after + 1:
+            why = f"clock tick {msg.tick} after tick {after}: expected tick {after + 1}"
+        return why
+
+    def vouch(self, inbound: Inbound) -> None:
+        """Check what does not depend on the receiver once, for every robot of a host.
+
+        One that fails is left to each robot's own check, to drop and count.
+        """
+        msg = inbound.message
+        inbound.sound = msg is not None and self._content(msg) is None
+
+    def _content(self, msg: Message) -> str | None:
+        """Why a message makes no sense in this mission, whoever receives it."""
         why = self._ids(msg)
         if why is None and isinstance(msg, Obstacles) and self.grid is not None:
             rows, cols = self.grid
@@ -47,7 +63,7 @@ class Sense:
             if off is not None:
                 why = f"cell {list(off)} is off the {rows} x {cols} grid"
         if why is None and isinstance(msg, Clock):
-            why = self._clock(msg, after)
+            why = self._clock(msg)
         return why
 
     def _ids(self, msg: Message) -> str | None:
@@ -66,9 +82,7 @@ class Sense:
             return f"sent count of robot {stray!r}, which is not in the mission"
         return None
 
-    def _clock(self, clock: Clock, after: int | None) -> str | None:
-        if after is not None and clock.tick != after + 1:
-            return f"clock tick {clock.tick} after tick {after}: expected tick {after + 1}"
+    def _clock(self, clock: Clock) -> str | None:
         if not math.isclose(clock.dt, self.tick, rel_tol=1e-9):
             return f"clock dt {clock.dt:g}: expected the mission's tick {self.tick:g}"
         if not math.isclose(clock.t, clock.tick * self.tick, rel_tol=1e-9, abs_tol=1e-9):
