@@ -3,9 +3,10 @@
 For each size prints simulated/wall for the clock loop (control/start to
 control/end, from the recording) and for the whole run, start-up (launch to
 control/start), peak RSS per robot (VmHWM) and in total, the largest
-proportional share (Pss) per robot and their sum, and bus messages sent and
-received per tick. A process of several robots (``--robots-per-process``) counts
-its memory shared evenly among them. Targets (issue 16, 2 cores): 32 robots >= 10x
+proportional share (Pss) per robot and their sum, bus messages sent and
+received per tick, and the CPU time of all the run's processes per tick. A
+process of several robots (``--robots-per-process``) counts its memory shared
+evenly among them. Targets (issue 16, 2 cores): 32 robots >= 10x
 real time for the whole run, 64 robots finish at >= 4x, <= 100 MB per robot,
 start-up of 32 robots <= 10 s, messages per tick linear in the robots.
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -32,11 +34,8 @@ from cams.tools.fleet import fleet_mission
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def robot_pids(mission: Path) -> dict[int, int]:
-    """Robot and host processes of this run (their command line names the mission file).
-
-    Each pid with the number of robots it runs.
-    """
+def mission_pids(mission: Path) -> dict[int, list[bytes]]:
+    """This run's processes (their command line names the mission file): pid, its words."""
     out = {}
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
@@ -45,12 +44,19 @@ def robot_pids(mission: Path) -> dict[int, int]:
             cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").split()  # a title or argv
         except OSError:
             continue
-        if str(mission).encode() not in cmd:
-            continue
+        if str(mission).encode() in cmd:
+            out[int(proc.name)] = cmd
+    return out
+
+
+def robot_pids(mission: Path) -> dict[int, int]:
+    """Robot and host processes of this run, each pid with the number of robots it runs."""
+    out = {}
+    for pid, cmd in mission_pids(mission).items():
         if b"robot" in cmd:
-            out[int(proc.name)] = 1
+            out[pid] = 1
         elif b"host" in cmd and b"--ids" in cmd:
-            out[int(proc.name)] = len(cmd[cmd.index(b"--ids") + 1].split(b","))
+            out[pid] = len(cmd[cmd.index(b"--ids") + 1].split(b","))
     return out
 
 
@@ -76,6 +82,18 @@ def _field(path: Path, name: str) -> float | None:
         if line.startswith(name):
             return int(line.split()[1]) / 1024.0
     return None
+
+
+def cpu_s(pid: int) -> float | None:
+    """CPU seconds (user and system) a live process has used so far (None once it is gone).
+
+    Steadier than wall time on a machine whose speed drifts with its neighbours'.
+    """
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def run(robots: int, per_process: int) -> dict[str, float | int | str]:
@@ -106,7 +124,10 @@ def run(robots: int, per_process: int) -> dict[str, float | int | str]:
         peaks: dict[int, float] = {}  # per robot: its process's peak over its robots
         shares: dict[int, float] = {}  # the largest Pss seen per robot, likewise
         hosted: dict[int, int] = {}
+        cpu: dict[int, float] = {}  # per process naming the mission: CPU seconds last seen
         while proc.poll() is None:
+            for pid in mission_pids(path):
+                cpu[pid] = cpu_s(pid) or cpu.get(pid, 0.0)
             for pid, n in robot_pids(path).items():
                 got = memory_mb(pid)
                 if got is not None:
@@ -135,6 +156,7 @@ def run(robots: int, per_process: int) -> dict[str, float | int | str]:
         "rss_total_mb": sum(peaks[pid] * hosted[pid] for pid in peaks),
         "pss_robot_mb": max(shares.values()) if shares else float("nan"),
         "pss_total_mb": sum(shares[pid] * hosted[pid] for pid in shares),
+        "cpu_ms_per_tick": 1e3 * sum(cpu.values()) / ticks if ticks else float("nan"),
         "msgs_per_tick": summary["messages"]["sent"] / ticks if ticks else float("nan"),
         "received_per_tick": summary["messages"]["received"] / ticks if ticks else float("nan"),
     }
@@ -163,7 +185,9 @@ def main() -> None:
                 print(
                     f"{n} robots, {way} per process vs {ways[0]}: whole run x"
                     f"{float(rows[-1]['whole_x']) / float(peer['whole_x']):.2f}, clock loop x"
-                    f"{float(rows[-1]['loop_x']) / float(peer['loop_x']):.2f}, Pss per robot x"
+                    f"{float(rows[-1]['loop_x']) / float(peer['loop_x']):.2f}, CPU per tick x"
+                    f"{float(rows[-1]['cpu_ms_per_tick']) / float(peer['cpu_ms_per_tick']):.2f}, "
+                    "Pss per robot x"
                     f"{float(rows[-1]['pss_robot_mb']) / float(peer['pss_robot_mb']):.2f}",
                     flush=True,
                 )

@@ -6,6 +6,7 @@ what every robot hears comes through one subscription per host, decoded once.
 
 import os
 import subprocess
+import threading
 import time
 
 import msgpack
@@ -47,8 +48,30 @@ def crashy_env(tmp_path_factory, plugin_path):
 
 @pytest.fixture
 def observed():
-    """What the fan-out's observer (a host's fault switch) was shown."""
+    """What the fan-out's observer (a host's sense check and fault switch) was shown."""
     return []
+
+
+class Pumped:
+    """A fan-out driven as a host's loop drives it: pumped whenever its bell rings."""
+
+    def __init__(self, client: BusConfig, observed: list):
+        self.bell = threading.Event()
+        exprs = [KEYS.clock(), KEYS.progress(), KEYS.control()]
+        senders = SenderCheck(["r1", "r2"])
+        self.fanout = Fanout(KEYS, client, senders, exprs, observed.append, self.bell)
+
+    def heard(self, bus: Bus, timeout: float):
+        """What ``bus`` hears within ``timeout`` wall seconds (None if nothing)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self.bell.clear()
+            self.fanout.pump()
+            got = bus.poll(0.0)
+            left = deadline - time.monotonic()
+            if got is not None or left <= 0:
+                return got
+            self.bell.wait(left)
 
 
 @pytest.fixture
@@ -58,29 +81,28 @@ def hosted(observed):
     client = BusConfig(mode="client", connect=(ep,))
     made = [Bus(KEYS, BusConfig(mode="router", listen=(ep,)))]
     try:
-        exprs = [KEYS.clock(), KEYS.progress(), KEYS.control()]
-        fanout = Fanout(KEYS, client, SenderCheck(["r1", "r2"]), exprs, observed.append)
+        pumped = Pumped(client, observed)
         try:
-            made += [Bus(KEYS, client, fanout=fanout) for _ in range(2)]
-            yield fanout, *made
+            made += [Bus(KEYS, client, fanout=pumped.fanout) for _ in range(2)]
+            yield pumped, *made
         finally:
-            fanout.close()
+            pumped.fanout.close()
     finally:
         for bus in reversed(made):
             bus.close()
 
 
 def test_a_host_decodes_each_message_once_for_all_its_nodes(hosted, observed):
-    fanout, hub, a, b = hosted
+    pumped, hub, a, b = hosted
     for bus in (a, b):
         for expr in (KEYS.clock(), KEYS.progress(), KEYS.control()):
             bus.subscribe(expr)  # all served by the one fan-out subscription
     deadline, got = time.monotonic() + 10, None
     while got is None and time.monotonic() < deadline:  # until the routes settle
         hub.put(KEYS.clock(), Clock(tick=1, t=0.1, dt=0.1, sent={}))
-        got = a.poll(0.2)
+        got = pumped.heard(a, 0.2)
     assert got is not None and got.kind == "clock"
-    while b.poll(1.0).message.tick != 1:
+    while pumped.heard(b, 1.0).message.tick != 1:
         pass
     for bus in (a, b):
         list(bus.drain())
@@ -90,9 +112,9 @@ def test_a_host_decodes_each_message_once_for_all_its_nodes(hosted, observed):
     hub.put(KEYS.progress("r1", "dig"), forged)  # r1's key, r2's name: refused
     real = Progress(task="dig", t=0.3, robot="r1", progress=0.5, done=False)
     hub.put(KEYS.progress("r1", "dig"), real)
-    heard_a, heard_b = a.poll(10.0), b.poll(10.0)
+    heard_a, heard_b = pumped.heard(a, 10.0), pumped.heard(b, 10.0)
     assert heard_a.message == real and heard_a is heard_b  # one decoded message for both
-    assert a.poll(0.3) is None and b.poll(0.0) is None  # the garbage and the forgery: neither
+    assert pumped.heard(a, 0.3) is None and b.poll(0.0) is None  # garbage, forgery: neither
     assert (a.counters.received, b.counters.received) == (before[0] + 1, before[1] + 1)
     progress = [i.message for i in observed if i.kind == "progress"]
     assert progress == [real]  # the observer saw only what the nodes were given
@@ -101,12 +123,12 @@ def test_a_host_decodes_each_message_once_for_all_its_nodes(hosted, observed):
     told = Control(sender="operator", t=0.3, reason="r2@0:stall")
     hub.put(KEYS.control("fault"), fake)
     hub.put(KEYS.control("fault"), told)
-    assert a.poll(10.0).message == told and b.poll(10.0).message == told
+    assert pumped.heard(a, 10.0).message == told and pumped.heard(b, 10.0).message == told
     assert fake not in [i.message for i in observed] and observed[-1].message == told
     b.close()  # detached: hears nothing more, while a goes on
     hub.put(KEYS.clock(), Clock(tick=2, t=0.2, dt=0.1, sent={}))
-    assert a.poll(10.0).message.tick == 2
-    assert b.poll(0.3) is None
+    assert pumped.heard(a, 10.0).message.tick == 2
+    assert pumped.heard(b, 0.3) is None
 
 
 def test_a_shared_hosts_robots_have_their_own_tokens_and_fail_independently(

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, cast
+from typing import Any, Protocol
 
 import zenoh
 
@@ -155,8 +155,8 @@ class Shared(Protocol):
     """What a bus hears some keys through instead of its own session (:mod:`cams.net.fanout`)."""
 
     def serves(self, key_expr: str) -> bool: ...  # noqa: D102 (see Fanout)
-    def attach(self, inbox: queue.SimpleQueue[Any]) -> None: ...  # noqa: D102
-    def detach(self, inbox: queue.SimpleQueue[Any]) -> None: ...  # noqa: D102
+    def attach(self, inbox: collections.deque[Any]) -> None: ...  # noqa: D102
+    def detach(self, inbox: collections.deque[Any]) -> None: ...  # noqa: D102
 
 
 class _Ringing(queue.SimpleQueue):  # type: ignore[type-arg]
@@ -216,11 +216,12 @@ class Bus:
         self.config = config
         self.senders = senders
         self.counters = Counters()
-        self._queue: queue.SimpleQueue[Raw | list[Inbound]] = (
+        self._queue: queue.SimpleQueue[Raw] = (
             queue.SimpleQueue() if bell is None else _Ringing(bell)
         )
         self._fanout = fanout
-        self._batch: collections.deque[Raw | Inbound] = collections.deque()  # taken, not polled
+        # what the fan-out decoded for this bus (Inbound), and a sample wait() took (Raw)
+        self._batch: collections.deque[Raw | Inbound] = collections.deque()
         if config.connect:  # the one place a process may wait on the network: say where
             limit = config.connect_timeout
             log.info(
@@ -269,7 +270,7 @@ class Bus:
     def subscribe(self, key_expr: str) -> None:
         """Queue every sample whose key matches ``key_expr``."""
         if self._fanout is not None and self._fanout.serves(key_expr):
-            self._fanout.attach(self._queue)
+            self._fanout.attach(self._batch)
             return
         put, now = self._queue.put, time.time
 
@@ -303,15 +304,10 @@ class Bus:
         if self._batch:
             return self._batch.popleft()
         if self._relink is not None:
-            item = cast(Raw | list[Inbound], self._relink.take(self._queue, timeout))
-        elif timeout is not None and timeout <= 0:
-            item = self._queue.get_nowait()
-        else:
-            item = self._queue.get(timeout=timeout)
-        if isinstance(item, list):  # a fan-out's batch, decoded: one wake-up for all of it
-            self._batch.extend(item)
-            return self._batch.popleft()
-        return item
+            return self._relink.take(self._queue, timeout)
+        if timeout is not None and timeout <= 0:
+            return self._queue.get_nowait()
+        return self._queue.get(timeout=timeout)
 
     def pending(self) -> bool:
         """Whether anything is queued that has not been polled yet."""
@@ -416,7 +412,7 @@ class Bus:
     def close(self) -> None:
         """Undeclare everything and close the session (liveliness tokens go away)."""
         if self._fanout is not None:
-            self._fanout.detach(self._queue)
+            self._fanout.detach(self._batch)
         for entity in reversed(self._declared + list(self._publishers.values())):
             try:
                 entity.undeclare()

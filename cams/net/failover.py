@@ -75,12 +75,8 @@ class Relink:
         self.grace = grace
         self._held: dict[str, tuple[Item, float]] = {}  # key -> (the loss, when it counts)
 
-    def take(self, inbox: queue.SimpleQueue[Any], timeout: float | None) -> Any:
-        """The next item of ``inbox``, or a held loss whose grace is over; Empty on timeout.
-
-        An item that is not an :data:`Item` (decoded already, by a host's fan-out) is
-        no liveliness change: it passes as it is.
-        """
+    def take(self, inbox: queue.SimpleQueue[Item], timeout: float | None) -> Item:
+        """The next item of ``inbox``, or a held loss whose grace is over; Empty on timeout."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             now = time.monotonic()
@@ -99,8 +95,6 @@ class Relink:
                 if deadline is not None and time.monotonic() >= deadline:
                     raise
                 continue
-            if not isinstance(item, tuple):
-                return item
             key, _, _, alive = item
             if alive is False:
                 self._held[key] = (item, time.monotonic() + self.grace)

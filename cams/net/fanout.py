@@ -4,17 +4,18 @@ A host process (``cams host``) runs several robot nodes, each with its own zenoh
 session and liveliness token. Were each node to subscribe to the team's keys,
 every message would reach the host once per node over loopback and be decoded
 once per node: the cost that grows with the square of the fleet. The host's
-:class:`Fanout` subscribes once, on a session of its own, decodes (and checks the
-sender of) each sample on its own thread and puts the decoded message on the queue
-of every node bus attached to it, as one batch of all that came meanwhile (a node
-wakes once per batch, not once per message). A node's own keys (its admission) and its
-liveliness watch stay on its own session; a node whose bus closes (a partition)
-is detached and hears nothing until it attaches again.
+:class:`Fanout` subscribes once, on a session of its own. Its zenoh callbacks
+only enqueue; the host's loop calls :meth:`Fanout.pump` before it steps its
+nodes, which decodes (and checks the sender of) each sample on that thread and
+appends the decoded batch to the inbox of every node bus attached to it. A
+node's own keys (its admission) and its liveliness watch stay on its own
+session; a node whose bus closes (a partition) is detached and hears nothing
+until it attaches again.
 """
 
 from __future__ import annotations
 
-import queue
+import collections
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -24,7 +25,7 @@ from cams.net.senders import SenderCheck
 
 
 class Fanout:
-    """The host's receiving session for ``exprs``, and the node queues it feeds."""
+    """The host's receiving session for ``exprs``, and the node inboxes it feeds."""
 
     def __init__(
         self,
@@ -33,50 +34,43 @@ class Fanout:
         senders: SenderCheck,
         exprs: Sequence[str],
         observe: Callable[[Inbound], None] | None = None,
+        bell: threading.Event | None = None,
     ):
-        """``observe`` sees each message first, on the fan-out thread (the host's fault switch)."""
+        """``observe`` sees each message first (the host's sense check and fault switch).
+
+        ``bell`` is set whenever a sample comes (the host's loop waits on it).
+        """
         self._exprs = frozenset(exprs)
         self._observe = observe
-        self._queues: list[queue.SimpleQueue[Any]] = []
-        self._lock = threading.Lock()
-        self._closed = threading.Event()
-        self._bus = Bus(keys, config, senders)
+        self._inboxes: list[collections.deque[Any]] = []
+        self._bus = Bus(keys, config, senders, bell=bell)
         for expr in exprs:
             self._bus.subscribe(expr)
-        self._thread = threading.Thread(target=self._serve, name="fanout", daemon=True)
-        self._thread.start()
 
     def serves(self, key_expr: str) -> bool:
         """Whether a node hears ``key_expr`` through the fan-out."""
         return key_expr in self._exprs
 
-    def attach(self, inbox: queue.SimpleQueue[Any]) -> None:
-        """Put every message heard from now on on ``inbox`` too (once, however often asked)."""
-        with self._lock:
-            if all(q is not inbox for q in self._queues):
-                self._queues.append(inbox)
+    def attach(self, inbox: collections.deque[Any]) -> None:
+        """Append every message heard from now on to ``inbox`` too (once, however often asked)."""
+        if all(q is not inbox for q in self._inboxes):
+            self._inboxes.append(inbox)
 
-    def detach(self, inbox: queue.SimpleQueue[Any]) -> None:
+    def detach(self, inbox: collections.deque[Any]) -> None:
         """Stop feeding ``inbox``."""
-        with self._lock:
-            self._queues = [q for q in self._queues if q is not inbox]
+        self._inboxes = [q for q in self._inboxes if q is not inbox]
 
-    def _serve(self) -> None:
-        while not self._closed.is_set():
-            first = self._bus.poll(0.2)
-            if first is None:
-                continue
-            batch = [first, *self._bus.drain()]  # all that came meanwhile: one wake-up per node
+    def pump(self) -> int:
+        """Decode what has come and hand it to every attached inbox; how many messages."""
+        batch = list(self._bus.drain())
+        if batch:
             if self._observe is not None:
                 for inbound in batch:
                     self._observe(inbound)
-            with self._lock:
-                inboxes = tuple(self._queues)
-            for inbox in inboxes:
-                inbox.put(batch)
+            for inbox in self._inboxes:
+                inbox.extend(batch)
+        return len(batch)
 
     def close(self) -> None:
-        """Stop the fan-out thread and close its session."""
-        self._closed.set()
-        self._thread.join()
+        """Close the fan-out's session."""
         self._bus.close()

@@ -67,7 +67,7 @@ class Host:
         self.switches = {rid: HostSwitch(self.bell) for rid in configs}
         first = next(iter(configs.values()))
         self.sense: Sense | None = None  # the mission's, once the first node has made it
-        self.fanout = Fanout(keys, first, senders, team_keys(keys), self._observe)
+        self.fanout = Fanout(keys, first, senders, team_keys(keys), self._observe, self.bell)
         self.nodes: dict[str, RobotProcess] = {}
         self.reasons: dict[str, str] = {}
         for rid, config in configs.items():
@@ -80,7 +80,7 @@ class Host:
             self.sense = self.sense or node.sense
 
     def _observe(self, inbound: Inbound) -> None:
-        """On the fan-out thread: check a message's sense once for all; strike faults."""
+        """Check a message's sense once for all the host's robots; strike a told fault."""
         if self.sense is not None:
             self.sense.vouch(inbound)
         if inbound.kind != "control" or inbound.ident != "fault":
@@ -103,6 +103,7 @@ class Host:
         try:
             while serving:
                 self.bell.clear()  # before stepping: what comes meanwhile rings it again
+                self.fanout.pump()
                 now = time.monotonic()
                 for rid in list(serving):
                     if due[rid] > now and not self._ready(rid):
