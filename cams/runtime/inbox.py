@@ -52,9 +52,12 @@ class TeamInbox:
             return True
         n = self._arrived[inbound.key] = self._arrived.get(inbound.key, 0) + 1
         self._pending.append((msg.t, msg.robot, inbound.key, n, inbound))
-        if msg.n > self._floor.get(msg.robot, 0):  # a late one is taken in, awaited by nobody
+        floor = self._floor.get(msg.robot, 0)
+        if msg.n == floor + 1 and not self._above.get(msg.robot):  # the next in a row
+            self._floor[msg.robot] = msg.n
+        elif msg.n > floor:  # a late one (at or under the floor) is taken in, awaited by nobody
             self._above.setdefault(msg.robot, set()).add(msg.n)
-            self._rise(msg.robot, self._floor.get(msg.robot, 0))
+            self._rise(msg.robot, floor)
         return True
 
     def _rise(self, robot: str, floor: int) -> None:

@@ -8,7 +8,7 @@ trusts teammates' progress by the same rules (:class:`Holders`).
 from __future__ import annotations
 
 import math
-from collections.abc import Container
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -69,13 +69,14 @@ class Holders:
             return f"{a.robot!r} reports finishing task {task!r}, which {others[0]!r} holds"
         return None
 
-    def own_finishes(self, a: Activity, known: Container[str] = ()) -> list[str]:
+    def own_finishes(self, a: Activity, known: Iterable[str] = ()) -> list[str]:
         """The tasks ``a.done`` reports as the sender's own finishes that count.
 
         Tasks in ``known`` (already done for the receiver) are neither checked nor
-        listed: every activity repeats all of its sender's finishes.
+        listed: every activity repeats all of its sender's finishes, so the common
+        case, nothing new, is one set difference.
         """
-        new = sorted(t for t, (robot, _) in a.done.items() if robot == a.robot and t not in known)
+        new = sorted(t for t in a.done.keys() - known if a.done[t][0] == a.robot)
         return [task for task in new if self.finish_refusal(a, task) is None]
 
 

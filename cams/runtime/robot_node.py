@@ -217,7 +217,7 @@ class RobotNode(RobotIdentity):
                     msg.t,
                     msg.task,
                     min(max(msg.progress, 0.0), 1.0),
-                    dict(msg.motivation),
+                    msg.motivation,  # read only: a host hands its robots one message
                     finished,
                 )
             )
