@@ -32,14 +32,24 @@ def installed_behaviors() -> dict[str, metadata.EntryPoint]:
     return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
 
 
+_loaded: dict[str, type[Any]] = {}  # name -> class, once loaded: its module is imported for good
+
+
 def load_behavior(name: str) -> type[Any]:
-    """Import and return the behaviour class registered as ``name``."""
+    """Import and return the behaviour class registered as ``name``.
+
+    A class once loaded is kept: reading every installed package's entry points
+    costs milliseconds, and a host's robots ask for each of their tasks.
+    """
+    if (cls := _loaded.get(name)) is not None:
+        return cls
     installed = installed_behaviors()
     if name not in installed:
         raise UnknownBehavior(name, sorted(installed))
     cls = installed[name].load()
     if not (isinstance(cls, type) and all(callable(getattr(cls, m, None)) for m in LIFECYCLE)):
         raise TypeError(f"entry point {name!r} does not name a cams.behavior.Behavior subclass")
+    _loaded[name] = cls
     return cls
 
 
