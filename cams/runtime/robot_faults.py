@@ -65,7 +65,7 @@ class Switch:
 
 
 class HostSwitch(Switch):
-    """The faults of one robot of a shared host, put by the host's fan-out thread.
+    """The faults of one robot of a shared host, put as the host's fan-out hears them.
 
     ``bell`` wakes the host's loop when a kind comes.
     """
