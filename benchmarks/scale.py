@@ -49,10 +49,10 @@ def mission_pids(mission: Path) -> dict[int, list[bytes]]:
     return out
 
 
-def robot_pids(mission: Path) -> dict[int, int]:
-    """Robot and host processes of this run, each pid with the number of robots it runs."""
+def robot_pids(procs: dict[int, list[bytes]]) -> dict[int, int]:
+    """The robot and host processes of ``procs`` (mission_pids), each with its robot count."""
     out = {}
-    for pid, cmd in mission_pids(mission).items():
+    for pid, cmd in procs.items():
         if b"robot" in cmd:
             out[pid] = 1
         elif b"host" in cmd and b"--ids" in cmd:
@@ -126,9 +126,10 @@ def run(robots: int, per_process: int) -> dict[str, float | int | str]:
         hosted: dict[int, int] = {}
         cpu: dict[int, float] = {}  # per process naming the mission: CPU seconds last seen
         while proc.poll() is None:
-            for pid in mission_pids(path):
+            procs = mission_pids(path)
+            for pid in procs:
                 cpu[pid] = cpu_s(pid) or cpu.get(pid, 0.0)
-            for pid, n in robot_pids(path).items():
+            for pid, n in robot_pids(procs).items():
                 got = memory_mb(pid)
                 if got is not None:
                     hosted[pid] = n

@@ -66,7 +66,6 @@ class Host:
         self.bell = threading.Event()  # rung by whatever any of the host's buses hears
         self.switches = {rid: HostSwitch(self.bell) for rid in configs}
         first = next(iter(configs.values()))
-        self.sense: Sense | None = None  # the mission's, once the first node has made it
         self.fanout = Fanout(keys, first, senders, team_keys(keys), self._observe, self.bell)
         self.nodes: dict[str, RobotProcess] = {}
         self.reasons: dict[str, str] = {}
@@ -77,12 +76,11 @@ class Host:
             node.join_timeout = config.connect_timeout or JOIN_TIMEOUT
             node.control_timeout, node.speed = control_timeout, speed
             self.nodes[rid] = node
-            self.sense = self.sense or node.sense
+        self.sense: Sense = next(iter(self.nodes.values())).sense  # heard only once run() pumps
 
     def _observe(self, inbound: Inbound) -> None:
         """Check a message's sense once for all the host's robots; strike a told fault."""
-        if self.sense is not None:
-            self.sense.vouch(inbound)
+        self.sense.vouch(inbound)
         if inbound.kind != "control" or inbound.ident != "fault":
             return
         try:

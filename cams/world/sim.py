@@ -4,9 +4,8 @@ The controller believes the robot file's r_w and d_w; the body moves with its
 own, off by the ``[body]`` errors, adds Gaussian wheel-rate noise, loses a
 fraction of its motion to slip on rough ground, and reports a noisy pose. All
 randomness comes from one seeded generator, so a run is repeatable. Its normal
-draws are taken a block at a time (:class:`Normals`): each draw of numpy's lets go
-of Python's interpreter lock, which in a host of many robots hands it to another
-robot's thread at every control sub-step.
+draws are taken a block at a time (:class:`Normals`): one call into numpy per
+1024 draws, not one per control sub-step.
 """
 
 from __future__ import annotations
