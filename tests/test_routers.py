@@ -8,14 +8,16 @@ import os
 import signal
 import subprocess
 import time
+from dataclasses import astuple
 
+import msgpack
 import pytest
 from conftest import CAMS, ROOT, command_pids, dwell_mission, our_processes, summary
 
 from cams.cli import EXIT_INVALID, main
 from cams.net import messages
 from cams.net.bus import Keys, free_endpoint
-from cams.net.record import read_recording
+from cams.net.record import LOG, read_recording
 
 
 @pytest.mark.parametrize(
@@ -277,6 +279,44 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
     over = control("--resume", str(out))
     assert over.returncode == 2
     assert over.stderr.startswith(f"cams control: --resume: {out}: the mission already ended")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("apart", [True, False], ids=["routers-apart", "control-routes"])
+def test_control_resumed_on_a_recording_short_of_the_last_tick_finishes_it(
+    tmp_path, processes, apart
+):
+    """Control killed after the robots acknowledged a tick, before it wrote that tick
+    down: the resumed control sends the tick again, and each robot answers it with the
+    acknowledgement it sent before instead of stepping it twice or ignoring it (which
+    left control waiting for acknowledgements that never came). The loss is made
+    sure of by cutting the recording at its last tick."""
+    eps = [free_endpoint(), free_endpoint()]
+    mission = fleet(
+        tmp_path,
+        work=(8.0, 4.0),
+        speed=2.0,
+        time_limit=300.0,
+        extra=routers_table(eps) if apart else "",
+    )
+    out = tmp_path / "run"
+    routes, robots = processes.team(mission, out, eps, apart)
+    processes.kill_under_way("control")
+    killed_at = max(clock_ticks(out))
+    records = list(read_recording(out))
+    last = max(i for i, r in enumerate(records) if Keys("fleet").kind_of(r.key)[0] == "clock")
+    packer = msgpack.Packer(use_bin_type=True)
+    (out / LOG).write_bytes(b"".join(packer.pack(astuple(r)) for r in records[:last]))
+    again = processes.start(
+        "resumed", "control", "--mission", str(mission), "--resume", str(out), *routes
+    )
+    assert again.wait(300) == 0, processes.log("resumed")
+    for r, proc in robots.items():
+        assert proc.wait(120) == 0, processes.log(r)
+        assert f"tick {killed_at}, already stepped, from a restarted control" in processes.log(r)
+    assert_resumed(out, killed_at - 1)
+    said = processes.log("resumed")  # it waited for no acknowledgement, nor for lost messages
+    assert "no acknowledgement" not in said and "not every team message" not in said, said
 
 
 @pytest.mark.slow

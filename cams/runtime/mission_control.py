@@ -88,6 +88,9 @@ class MissionControl:
         self.sense = Sense(mission)
         self.robots = {r.id: RobotEntry(r.id) for r in mission.robots}
         self.heard = dict.fromkeys(self.robots, 0)  # team messages received per robot
+        # per robot, the team messages it had sent when it last asked back: those not heard
+        # by then were sent while control could not hear (it was restarted) and never come
+        self.asked_back = dict.fromkeys(self.robots, 0)
         self.recorder = Recorder(
             self.run_dir, {"mission": mission.id, "mission_file": str(mission.path)}
         )
@@ -156,7 +159,7 @@ class MissionControl:
             if self.wall:
                 self.t = max(self.t, msg.t)
         elif inbound.kind in TEAM:
-            if msg.robot in self.heard:
+            if msg.robot in self.heard and not 0 < msg.n <= self.asked_back[msg.robot]:
                 self.heard[msg.robot] += 1
             if inbound.kind in ("activity", "progress"):
                 why = self.ledger.take(msg)
@@ -165,8 +168,12 @@ class MissionControl:
         elif inbound.kind == "event":
             robot = self.robots.get(msg.robot)
             if msg.event == REJOINING and robot is not None and robot.alive and self.tick > 0:
-                if robot.member and (msg.detail or {}).get("tick") == 0 and robot.acked > 0:
+                detail = msg.detail or {}
+                if robot.member and detail.get("tick") == 0 and robot.acked > 0:
                     self._leave(robot)  # a new process that stepped no tick: wait for no ack
+                if isinstance(sent := detail.get("team_sent"), int) and sent > 0:
+                    self.asked_back[robot.id] = max(self.asked_back[robot.id], sent)
+                    self.heard[robot.id] = max(self.heard[robot.id], sent)
                 self._admit.add(robot.id)
             log.info(
                 "t=%.2f %s: %s %s %s", msg.t, msg.robot, msg.event, msg.task or "", msg.detail or ""

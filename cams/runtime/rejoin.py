@@ -10,7 +10,10 @@ that tick the robot takes the ledger's task progress and, if it is a fresh
 process (a restart after a crash), its last known state: pose, odometry,
 energy and counters, so it resumes where it was, with no teleport and no
 distance lost. A process that lived through the outage keeps its own state,
-which is at least as new as control's.
+which is at least as new as control's. A control killed before it recorded the
+robots' acknowledgements of a tick carries on, restarted, from an earlier tick:
+until its clock comes to a tick the robot has not stepped, the robot answers
+each tick it already stepped with its last acknowledgement, and steps none twice.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ class Lockstep:
         self.last_tick = 0  # 0: a fresh process that has not stepped yet
         self.members: set[str] = set()  # teammates in the lockstep at the last tick
         self.admit: Admit | None = None
+        self.control_restarted = False  # control said it carries on from its recording
         self._said = -math.inf
 
     def take(self, admit: Admit) -> None:
@@ -42,6 +46,14 @@ class Lockstep:
     def member(self, clock: Clock) -> bool:
         """Whether this robot is to step ``clock``."""
         return self.robot_id in clock.sent
+
+    def stepped(self, clock: Clock) -> None:
+        """This robot stepped ``clock``: a tick up to it is not to be stepped again."""
+        self.last_tick, self.control_restarted = clock.tick, False
+
+    def repeats(self, clock: Clock) -> bool:
+        """Whether a restarted control sent ``clock``, a tick this robot already stepped."""
+        return self.control_restarted and 0 < clock.tick <= self.last_tick
 
     def returning(self, clock: Clock) -> bool:
         """Whether ``clock`` is this robot's first tick back (an admission must come)."""

@@ -133,6 +133,7 @@ class RobotNode(RobotIdentity):
         self._finished: list[tuple[str, float]] = []  # ended tasks: progress after the activity
         self.sense = Sense(mission, terrain.shape)
         self.lockstep = Lockstep(robot_id)
+        self._ack: State | None = None  # the state that acknowledged the last tick stepped
         self.muted = False  # the mute fault: publish nothing
         self.control_lost: float | None = None  # wall time control's token went away
 
@@ -183,6 +184,23 @@ class RobotNode(RobotIdentity):
         """Take in one bus message; a teammate's team message waits for its tick (the inbox)."""
         if self.sensible(inbound) and not self.inbox.hold(inbound, self.bus.refuse):
             self._take_in(inbound)
+
+    def answer_again(self, clock: Clock) -> None:
+        """Answer a tick already stepped, sent by a restarted control, with the last ack.
+
+        Control killed before it recorded this robot's acknowledgement carries on from
+        an earlier tick (:mod:`cams.runtime.rejoin`): the robot steps nothing twice,
+        and says again where it is.
+        """
+        if not self.lockstep.member(clock):
+            self.say_rejoining()
+        elif self._ack is not None:
+            log.warning(
+                "tick %d, already stepped, from a restarted control: acknowledged with tick %d",
+                clock.tick,
+                self._ack.tick,
+            )
+            self._put(self.keys.state(self._id), self._ack)
 
     def sensible(self, inbound: Inbound) -> bool:
         """Whether a decoded message makes sense here; nonsense is dropped and counted."""
@@ -236,6 +254,8 @@ class RobotNode(RobotIdentity):
             self.lockstep.take(msg)
         elif inbound.kind == "control" and inbound.ident == "start":
             self.started = self.started or msg.sender == CONTROL_ID
+        elif inbound.kind == "control" and inbound.ident == "resume":
+            self.lockstep.control_restarted |= msg.sender == CONTROL_ID  # else: a pause ended
         elif inbound.kind == "control" and inbound.ident in ("end", "abort"):
             self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
         elif inbound.kind == "control" and inbound.ident == "fault":  # cams run --fault
@@ -424,7 +444,7 @@ class RobotNode(RobotIdentity):
     def say_rejoining(self, force: bool = False) -> None:
         """Ask mission control to take this robot back into the lockstep."""
         if not self.wall and self.lockstep.say_rejoining(force):
-            detail = {"tick": self.lockstep.last_tick}
+            detail = {"tick": self.lockstep.last_tick, "team_sent": self.team_sent}
             ev = Event(robot=self._id, t=self._time, event="rejoining", task=None, detail=detail)
             self._put(self.keys.event(self._id), ev)
 
@@ -473,26 +493,24 @@ class RobotNode(RobotIdentity):
         self._finished.clear()
         x, y, th = self.body.pose
         wl, wr = self._wheels
-        self._put(
-            k.state(self._id),
-            State(  # last of the tick: acknowledges it
-                robot=self._id,
-                tick=clock.tick,
-                t=clock.t,
-                pose=[float(x), float(y), float(th)],
-                v=float(self.body.v),
-                omega=float(self.body.omega),
-                wheels=[wl, wr],
-                distance=float(self.body.odometer),
-                energy=float(self.body.energy),
-                clearance=self.clearance(x, y),
-                task=self.active,
-                replans=self.replans,
-                takeovers=self.takeovers,
-                team_sent=self.team_sent,
-                sent=c.sent + 1,
-                received=c.received,
-                dropped=c.dropped_malformed,
-                refused=c.dropped_unauthorized,
-            ),
+        self._ack = State(  # last of the tick: acknowledges it
+            robot=self._id,
+            tick=clock.tick,
+            t=clock.t,
+            pose=[float(x), float(y), float(th)],
+            v=float(self.body.v),
+            omega=float(self.body.omega),
+            wheels=[wl, wr],
+            distance=float(self.body.odometer),
+            energy=float(self.body.energy),
+            clearance=self.clearance(x, y),
+            task=self.active,
+            replans=self.replans,
+            takeovers=self.takeovers,
+            team_sent=self.team_sent,
+            sent=c.sent + 1,
+            received=c.received,
+            dropped=c.dropped_malformed,
+            refused=c.dropped_unauthorized,
         )
+        self._put(k.state(self._id), self._ack)

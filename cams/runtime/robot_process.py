@@ -99,6 +99,8 @@ class RobotProcess(RobotNode):
                 continue
             if not isinstance(got.message, Clock):
                 self.handle(got)
+            elif self.lockstep.repeats(got.message) and self.sense.nonsense(got) is None:
+                self.answer_again(got.message)
             elif self.sensible(got):
                 yield from self._on_clock(got.message)
         return self.ended
@@ -136,7 +138,7 @@ class RobotProcess(RobotNode):
                 for inbound in self.inbox.due(clock):
                     self._take_in(inbound)
                 self.tick(clock)
-                self.lockstep.last_tick = clock.tick
+                self.lockstep.stepped(clock)
                 continue
             wait = 1.0 if field is None else min(max(field.wait(), 0.0), 1.0)
             got = yield from self._receive(wait)
@@ -162,7 +164,7 @@ class RobotProcess(RobotNode):
         else:
             yield from self._hear_all(clock)
         self.tick(clock)
-        self.lockstep.last_tick = clock.tick
+        self.lockstep.stepped(clock)
 
     def _rejoin(self, clock: Clock) -> Waits[bool]:
         """Wait for this tick's admission and resume from it; False if none came."""
