@@ -135,6 +135,33 @@ def test_activity_suppression_keeps_other_sets_at_zero():
     assert trace[-1][2]["b"] == 0.0
 
 
+class Read(dict):
+    """Sensory feedback that notes which sets ALLIANCE read it for."""
+
+    def __init__(self, **feedback):
+        super().__init__(feedback)
+        self.read = []
+
+    def __getitem__(self, task):
+        self.read.append(task)
+        return super().__getitem__(task)
+
+
+def test_suppressed_sets_are_not_asked_their_feedback_until_the_active_set_lets_go():
+    e = Alliance("r", {"b": params(), "a": params(), "c": params()})
+    run(e, 0.0, 6.0, feedback={"a": True, "b": False, "c": False})
+    assert e.active == "a"
+    held = Read(a=True, b=True, c=True)
+    assert e.update(6.1, held) == "a"
+    assert held.read == ["a"] and e.motivation["b"] == e.motivation["c"] == 0.0
+    # a lets go: b (before it in order) and c rise from 0 by one tick of delta_fast,
+    # as if worked out in turn; neither reaches theta, so nothing is active
+    released = Read(a=False, b=True, c=True)
+    assert e.update(6.2, released) is None
+    assert sorted(released.read) == ["a", "b", "c"]
+    assert e.motivation == pytest.approx({"a": 0.0, "b": 2.0 * TICK, "c": 2.0 * TICK})
+
+
 def test_sensory_feedback_zeroes_motivation_and_releases_the_active_set():
     e = Alliance("r", {"t": params()})
     trace = run(e, 0.0, 3.0, feedback={"t": False})

@@ -61,7 +61,7 @@ from cams.runtime.ledger import Holders
 from cams.runtime.rejoin import Lockstep
 from cams.runtime.sanity import Sense
 from cams.team.alliance import Alliance, TeammateActivity
-from cams.team.behavior import Behavior, Pose, RobotIdentity, Status, StepResult
+from cams.team.behavior import Behavior, Pose, RobotIdentity, SensoryFeedback, Status, StepResult
 from cams.team.learning import Performance
 from cams.world.sensing import RangeSensor
 from cams.world.sim import Body
@@ -185,23 +185,6 @@ class RobotNode(RobotIdentity):
         if self.sensible(inbound) and not self.inbox.hold(inbound, self.bus.refuse):
             self._take_in(inbound)
 
-    def answer_again(self, clock: Clock) -> None:
-        """Answer a tick already stepped, sent by a restarted control, with the last ack.
-
-        Control killed before it recorded this robot's acknowledgement carries on from
-        an earlier tick (:mod:`cams.runtime.rejoin`): the robot steps nothing twice,
-        and says again where it is.
-        """
-        if not self.lockstep.member(clock):
-            self.say_rejoining()
-        elif self._ack is not None:
-            log.warning(
-                "tick %d, already stepped, from a restarted control: acknowledged with tick %d",
-                clock.tick,
-                self._ack.tick,
-            )
-            self._put(self.keys.state(self._id), self._ack)
-
     def sensible(self, inbound: Inbound) -> bool:
         """Whether a decoded message makes sense here; nonsense is dropped and counted."""
         last = self.lockstep.last_tick  # a tick may jump ahead only to re-admit (the lockstep)
@@ -301,13 +284,14 @@ class RobotNode(RobotIdentity):
             )
 
     def _select(self, now: float) -> None:
-        feedback = {
-            tid: tid not in self.done
-            and tid not in self.failed
-            and self.behaviors[tid].applicable(self.tasks[tid])
-            for tid in self.tasks
-        }
-        active = self.alliance.update(now, feedback)
+        def applicable(j: str) -> bool:
+            return (
+                j not in self.done
+                and j not in self.failed
+                and self.behaviors[j].applicable(self.tasks[j])
+            )
+
+        active = self.alliance.update(now, SensoryFeedback(applicable, self.tasks))
         for ev in self.alliance.pop_events():
             if ev.kind == "takeover":
                 self.takeovers += 1

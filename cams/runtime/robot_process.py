@@ -105,6 +105,23 @@ class RobotProcess(RobotNode):
                 yield from self._on_clock(got.message)
         return self.ended
 
+    def answer_again(self, clock: Clock) -> None:
+        """Answer a tick already stepped, sent by a restarted control, with the last ack.
+
+        Control killed before it recorded this robot's acknowledgement carries on from
+        an earlier tick (:mod:`cams.runtime.rejoin`): the robot steps nothing twice,
+        and says again where it is.
+        """
+        if not self.lockstep.member(clock):
+            self.say_rejoining()
+        elif self._ack is not None:
+            log.warning(
+                "tick %d, already stepped, from a restarted control: acknowledged with tick %d",
+                clock.tick,
+                self._ack.tick,
+            )
+            self._put(self.keys.state(self._id), self._ack)
+
     def _receive(self, timeout: float) -> Waits[Inbound | None]:
         """The next valid bus message, or None when none came within ``timeout`` wall s."""
         deadline = time.monotonic() + timeout

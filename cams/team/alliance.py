@@ -72,15 +72,9 @@ if TYPE_CHECKING:
     from cams.config.mission import AllianceParams, Mission
 
 #: Event kinds of :class:`AllianceEvent`, for the robot node's ``robot/<id>/event``.
-ACTIVATE, TAKEOVER, RELEASED, YIELD, GIVE_UP, RESET, ESTIMATE = (
-    "activate",
-    "takeover",
-    "released",
-    "yield",
-    "give_up",
-    "reset",
-    "estimate",  # L-ALLIANCE: a claim's estimate and the phi (or own lambda) it earns
-)
+ACTIVATE, TAKEOVER, RELEASED, YIELD = "activate", "takeover", "released", "yield"
+GIVE_UP, RESET = "give_up", "reset"
+ESTIMATE = "estimate"  # L-ALLIANCE: a claim's estimate and the phi (or own lambda) it earns
 _SAME_TIME = 1e-9  # s; claims this close count as simultaneous
 
 
@@ -287,20 +281,29 @@ class Alliance:
         dt = 0.0 if self._now is None else now - self._now
         self._now = now
         resets, self._pending_reset = self._pending_reset, {}
-        for j in self.sets:
+
+        def rise(j: str) -> tuple[float, str]:  # m_j after this tick, and why it fell to 0
             m = self._m[j] + self.impatience(j, now) * dt
-            reason = ""
             if not feedback[j]:
-                m, reason = 0.0, RELEASED
-            elif j in resets and (j != self.active or any(self._precedes(k, j) for k in resets[j])):
-                m, reason = 0.0, RESET
-            elif j == self.active:
-                reason = self._acquiescence(j, now)
-                if reason:
-                    m = 0.0
-            self._m[j] = m
+                return 0.0, RELEASED
+            if j in resets and (j != self.active or any(self._precedes(k, j) for k in resets[j])):
+                return 0.0, RESET
+            if j == self.active and (reason := self._acquiescence(j, now)):
+                return 0.0, reason
+            return m, ""
+
+        # While a set is active the others end at 0 (suppression): each is worked out only
+        # if the active set lets go this tick, and asks nothing of its feedback otherwise.
+        suppressed: list[str] = []
+        for j in self.sets:
+            if self.active is not None and j != self.active and self._settled(j):
+                suppressed.append(j)
+                continue
+            self._m[j], reason = rise(j)
             if j == self.active and reason:
                 self._deactivate(now, reason)
+                for k in suppressed:  # no longer suppressed: as if worked out in turn
+                    self._m[k] = rise(k)[0]
         if self.active is None:
             self._select(now)
         if self.active is not None:  # activity suppression of every other set
@@ -308,6 +311,13 @@ class Alliance:
                 if j != self.active:
                     self._m[j] = 0.0
         return self.active
+
+    def _settled(self, j: str) -> bool:
+        """Whether set ``j``'s impatience would ask no new estimate (so it may come later)."""
+        if self.estimator is None or not self.sets[j].adaptive:
+            return True
+        known = self._estimates
+        return all((k, j, self._teammates[k].since) in known for k in self._claimants.get(j, ()))
 
     def impatience(self, task_id: str, now: float) -> float:
         """Impatience rate of one set: delta_slow while a teammate is fairly on it."""
@@ -392,25 +402,15 @@ class Alliance:
         """
         if self._last_broadcast is None or self.active != self._broadcast_task:
             return True
-        rho = (
-            self.sets[self.active].rho
-            if self.active is not None
-            else max(p.rho for p in self.sets.values())
-        )
+        active = self.sets.get(self.active or "")
+        rho = active.rho if active is not None else max(p.rho for p in self.sets.values())
         return now - self._last_broadcast >= 1.0 / rho - 1e-9
 
     def activity(self, now: float) -> TeammateActivity:
         """This robot's activity message at ``now`` (does not count as broadcast)."""
-        task = self.active
-        done = tuple(sorted(j for j, p in self._progress.items() if p >= 1.0))
-        return TeammateActivity(
-            self.robot_id,
-            now,
-            task,
-            self.progress(task) if task is not None else 0.0,
-            self.motivation,
-            done,
-        )
+        task, done = self.active, tuple(sorted(j for j, p in self._progress.items() if p >= 1.0))
+        progress = self.progress(task) if task is not None else 0.0
+        return TeammateActivity(self.robot_id, now, task, progress, self.motivation, done)
 
     def broadcast(self, now: float) -> TeammateActivity:
         """The activity message to send now; resets the rho timer."""

@@ -10,9 +10,10 @@ active at a time. Its lifecycle, in the order a robot node calls it:
     Once, when the robot node starts: keep the :class:`RobotHandle`, load what
     you need. No motion yet.
 ``applicable(task)``
-    Every ALLIANCE tick, for the engine's sensory feedback: True while the task
+    At ALLIANCE ticks, for the engine's sensory feedback: True while the task
     still needs doing and its preconditions hold (dependencies done, material
-    available). Must be cheap and must not move the robot.
+    available). Asked every tick unless another set is active (a suppressed
+    set's feedback is not read). Must be cheap and must not move the robot.
 ``start(task, progress)``
     When ALLIANCE activates the set. ``progress`` (0..1) is what the team has
     already done (heard with the activity broadcasts), so a takeover resumes
@@ -52,7 +53,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
@@ -188,6 +189,29 @@ class RobotHandle(Protocol):
 
     def emit(self, kind: str, **fields: Any) -> None:
         """Publish an event on ``robot/<id>/event``: a kind and msgpack-able fields."""
+
+
+class SensoryFeedback(Mapping[str, bool]):
+    """Each behaviour set's sensory feedback, asked of its behaviour when ALLIANCE reads it.
+
+    A set suppressed by the active one is not read (its motivation is 0 whatever
+    its feedback), so ``applicable`` runs only for the sets that can matter.
+    """
+
+    def __init__(self, applicable: Callable[[str], bool], sets: Iterable[str]):
+        self._applicable, self._sets, self._known = applicable, list(sets), {}
+
+    def __getitem__(self, task_id: str) -> bool:
+        known = self._known.get(task_id)
+        if known is None:
+            known = self._known[task_id] = self._applicable(task_id)
+        return known
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._sets)
+
+    def __len__(self) -> int:
+        return len(self._sets)
 
 
 class Behavior:
