@@ -17,6 +17,10 @@ from cams.motion.segments import wrap_angle
 from cams.net.messages import Activity, Progress, State
 
 HISTORY = 4  # activities kept per robot: enough to judge a progress sent just before a change
+# id of a message -> (the message, the finishes its ``done`` credits to its sender): a host
+# hands all its robots one decoded message, so the list is made once, not once per robot
+_OWN_DONE: dict[int, tuple[Activity, tuple[str, ...]]] = {}
+OWN_DONE_KEPT = 1024  # messages remembered before the memo starts again
 
 
 class Holders:
@@ -74,10 +78,21 @@ class Holders:
 
         Tasks in ``known`` (already done for the receiver) are neither checked nor
         listed: every activity repeats all of its sender's finishes, so the common
-        case, nothing new, is one set difference.
+        case is nothing new among the few the sender did itself.
         """
-        new = sorted(t for t in a.done.keys() - known if a.done[t][0] == a.robot)
+        new = [t for t in _own_done(a) if t not in known]
         return [task for task in new if self.finish_refusal(a, task) is None]
+
+
+def _own_done(a: Activity) -> tuple[str, ...]:
+    """The tasks ``a.done`` says its sender finished, sorted (the sender's own finishes)."""
+    held = _OWN_DONE.get(id(a))
+    if held is None or held[0] is not a:  # not this message: an id is reused once freed
+        if len(_OWN_DONE) >= OWN_DONE_KEPT:
+            _OWN_DONE.clear()
+        own = tuple(sorted(t for t, (robot, _) in a.done.items() if robot == a.robot))
+        held = _OWN_DONE[id(a)] = (a, own)
+    return held[1]
 
 
 @dataclass

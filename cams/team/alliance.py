@@ -161,6 +161,7 @@ class Alliance:
         self.active_since: float | None = None
         self.gave_up: set[str] = set()
         self._m = dict.fromkeys(self.sets, 0.0)
+        self._fastest = max(p.rho for p in self.sets.values())  # broadcast rate while idle
         self._teammates: dict[str, _Claim] = {}
         self._claimants: dict[str, list[str]] = {}  # task -> its claimants, in _teammates order
         self._first_heard: set[tuple[str, str]] = set()
@@ -403,7 +404,7 @@ class Alliance:
         if self._last_broadcast is None or self.active != self._broadcast_task:
             return True
         active = self.sets.get(self.active or "")
-        rho = active.rho if active is not None else max(p.rho for p in self.sets.values())
+        rho = active.rho if active is not None else self._fastest
         return now - self._last_broadcast >= 1.0 / rho - 1e-9
 
     def activity(self, now: float) -> TeammateActivity:
