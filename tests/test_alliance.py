@@ -162,6 +162,15 @@ def test_suppressed_sets_are_not_asked_their_feedback_until_the_active_set_lets_
     assert e.motivation == pytest.approx({"a": 0.0, "b": 2.0 * TICK, "c": 2.0 * TICK})
 
 
+def test_a_finished_set_is_not_asked_its_feedback():
+    e = Alliance("r", {"a": params(), "b": params()})
+    idle = Read(a=False, b=True)
+    for n in range(3):
+        assert e.update(n * TICK, idle, finished={"a"}) is None
+    assert idle.read == ["b"] * 3
+    assert e.motivation == pytest.approx({"a": 0.0, "b": 2 * 2.0 * TICK})
+
+
 def test_sensory_feedback_zeroes_motivation_and_releases_the_active_set():
     e = Alliance("r", {"t": params()})
     trace = run(e, 0.0, 3.0, feedback={"t": False})

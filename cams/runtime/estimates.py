@@ -43,7 +43,10 @@ class TeamEstimator:
             return
         x, y, theta = activity.pose
         pose: Pose = (float(x), float(y), float(theta))
-        self.poses.setdefault(activity.robot, deque(maxlen=POSES_KEPT)).append((activity.t, pose))
+        seen = self.poses.get(activity.robot)
+        if seen is None:
+            seen = self.poses[activity.robot] = deque(maxlen=POSES_KEPT)
+        seen.append((activity.t, pose))
 
     def pose_at(self, robot: str, t: float) -> Pose:
         """``robot``'s pose at ``t``: its latest activity's at or before ``t``, else its start."""

@@ -26,6 +26,8 @@ from collections.abc import Callable
 from cams.net.bus import Inbound
 from cams.net.messages import Activity, Clock, Obstacles, Progress
 
+TEAM = (Activity, Progress, Obstacles)  # the messages held for their tick
+
 
 class TeamInbox:
     """Teammates' team messages not yet taken in, and which of their numbers have come."""
@@ -44,7 +46,7 @@ class TeamInbox:
         (``refuse(key, why)``): it cannot be counted.
         """
         msg = inbound.message
-        if not isinstance(msg, Activity | Progress | Obstacles) or msg.robot == self.robot_id:
+        if not isinstance(msg, TEAM) or msg.robot == self.robot_id:
             return False
         if msg.n == 0 or msg.n in self._above.get(msg.robot, ()):
             why = "without its number" if msg.n == 0 else f"numbered {msg.n} twice"
@@ -76,9 +78,11 @@ class TeamInbox:
 
     def due(self, clock: Clock) -> list[Inbound]:
         """Hand out every held message sent in an earlier tick than this one, in order."""
-        due = sorted((p for p in self._pending if _before(p, clock)), key=lambda p: p[:4])
-        self._pending = [p for p in self._pending if not _before(p, clock)]
-        return [p[4] for p in due]
+        due, held = [], []
+        for p in self._pending:
+            (due if _before(p, clock) else held).append(p)
+        self._pending = held
+        return [p[4] for p in sorted(due, key=lambda p: p[:4])]
 
     def welcome(self, clock: Clock, robots: list[str]) -> None:
         """Teammates (back) in the lockstep at ``clock``: await none of what they sent before.

@@ -8,6 +8,7 @@ trusts teammates' progress by the same rules (:class:`Holders`).
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,14 +37,15 @@ class Holders:
         self.capable = {
             r.id: {t.id for t in mission.tasks if t.behavior in r.behaviors} for r in mission.robots
         }
-        self._heard: dict[str, list[tuple[float, str | None]]] = {r: [] for r in self.capable}
+        self._heard: dict[str, deque[tuple[float, str | None]]] = {
+            r: deque(maxlen=HISTORY) for r in self.capable
+        }
 
     def hear(self, a: Activity) -> None:
         """Note a robot's activity (one of the mission's robots: others are ignored)."""
         heard = self._heard.get(a.robot)
         if heard is not None:
             heard.append((a.t, a.task))
-            del heard[:-HISTORY]
 
     def refusal(self, p: Progress) -> str | None:
         """Why ``p`` must not count, or None when its robot holds the task."""

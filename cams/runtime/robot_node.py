@@ -246,11 +246,14 @@ class RobotNode(RobotIdentity):
 
     def _own_finishes(self, a: Activity) -> tuple[str, ...]:
         """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""
-        own = tuple(t for t in self.holders.own_finishes(a, self.finishes) if t in self.tasks)
+        own = self.holders.own_finishes(a, self.finishes)
+        if not own:  # the common case: nothing new
+            return ()
+        own = [t for t in own if t in self.tasks]
         self.done.update(own)
         for task in own:
             self.finishes.setdefault(task, a.done[task])
-        return own
+        return tuple(own)
 
     # -- one quantum -------------------------------------------------------------------
     def tick(self, clock: Clock) -> None:
@@ -291,7 +294,7 @@ class RobotNode(RobotIdentity):
                 and self.behaviors[j].applicable(self.tasks[j])
             )
 
-        active = self.alliance.update(now, SensoryFeedback(applicable, self.tasks))
+        active = self.alliance.update(now, SensoryFeedback(applicable, self.tasks), self.done)
         for ev in self.alliance.pop_events():
             if ev.kind == "takeover":
                 self.takeovers += 1

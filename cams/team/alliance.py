@@ -62,9 +62,9 @@ with ``adaptive = false`` the factors are Parker's as written above.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Container, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 from cams.team.learning import Performance
 
@@ -117,9 +117,8 @@ class AllianceEvent:
     data: dict[str, float | str] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class _Claim:
-    """What one teammate was last heard doing."""
+class _Claim(NamedTuple):
+    """What one teammate was last heard doing (a tuple: one is made per activity heard)."""
 
     task: str | None
     since: float  # start of its current continuous claim
@@ -261,12 +260,15 @@ class Alliance:
             claimants.append(robot)
             claimants.sort(key=order.index)
 
-    def update(self, now: float, feedback: Mapping[str, bool]) -> str | None:
+    def update(
+        self, now: float, feedback: Mapping[str, bool], finished: Container[str] = ()
+    ) -> str | None:
         """One ALLIANCE tick at time ``now``: apply the formula, return the active task.
 
         Args:
             now: simulated seconds; never less than at the previous update.
             feedback: sensory feedback, exactly one bool per behaviour set.
+            finished: sets whose feedback is False for good (their tasks are done).
         """
         if set(feedback) != set(self.sets):
             missing = sorted(set(self.sets) - set(feedback))
@@ -297,6 +299,9 @@ class Alliance:
         # if the active set lets go this tick, and asks nothing of its feedback otherwise.
         suppressed: list[str] = []
         for j in self.sets:
+            if j != self.active and j in finished and self._settled(j):
+                self._m[j] = 0.0  # released, as ever; its impatience would ask nothing
+                continue
             if self.active is not None and j != self.active and self._settled(j):
                 suppressed.append(j)
                 continue
