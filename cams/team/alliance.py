@@ -299,11 +299,11 @@ class Alliance:
         # if the active set lets go this tick, and asks nothing of its feedback otherwise.
         suppressed: list[str] = []
         for j in self.sets:
-            if j != self.active and j in finished and self._settled(j):
-                self._m[j] = 0.0  # released, as ever; its impatience would ask nothing
-                continue
-            if self.active is not None and j != self.active and self._settled(j):
-                suppressed.append(j)
+            if j != self.active and (j in finished or self.active is not None) and self._settled(j):
+                if j in finished:
+                    self._m[j] = 0.0  # released, as ever: its impatience would ask nothing
+                else:
+                    suppressed.append(j)
                 continue
             self._m[j], reason = rise(j)
             if j == self.active and reason:
@@ -320,10 +320,11 @@ class Alliance:
 
     def _settled(self, j: str) -> bool:
         """Whether set ``j``'s impatience would ask no new estimate (so it may come later)."""
-        if self.estimator is None or not self.sets[j].adaptive:
+        claimants = self._claimants.get(j)
+        if not claimants or self.estimator is None or not self.sets[j].adaptive:
             return True
-        known = self._estimates
-        return all((k, j, self._teammates[k].since) in known for k in self._claimants.get(j, ()))
+        known, claims = self._estimates, self._teammates
+        return all((k, j, claims[k].since) in known for k in claimants)
 
     def impatience(self, task_id: str, now: float) -> float:
         """Impatience rate of one set: delta_slow while a teammate is fairly on it."""
