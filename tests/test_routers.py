@@ -320,15 +320,18 @@ def test_control_resumed_on_a_recording_short_of_the_last_tick_finishes_it(
 
 
 @pytest.mark.slow
-def test_cams_run_resume_carries_on_a_run_whose_control_died(tmp_path, launch, child_env):
+@pytest.mark.parametrize("hosted", [[], ["--robots-per-process", "2"]], ids=["alone", "hosted"])
+def test_cams_run_resume_carries_on_a_run_whose_control_died(tmp_path, launch, child_env, hosted):
     """`cams run --resume RUN_DIR`: control SIGKILLed mid-mission ends the first run (exit 1,
     its robots stopped by the launcher). Resuming it from the run directory alone (the
     mission file named in its meta.json) starts control on the recording and fresh robot
-    processes, which take up their last recorded states: one mission, as after `cams
-    control --resume`, and the first run's logs are still there."""
+    processes (each its own, or both in one ``cams host``), which take up their last
+    recorded states: one mission, as after `cams control --resume`, and the first run's
+    logs are still there."""
     mission = fleet(tmp_path, work=(8.0, 4.0), speed=2.0, time_limit=300.0)
     out = tmp_path / "run"
-    first = launch(mission, out, "--quiet", env=child_env)
+    robots = "host.1" if hosted else "r1"  # the log the robots write in
+    first = launch(mission, out, "--quiet", *hosted, env=child_env)
     log = out / "logs" / "control.log"
     while ": activate" not in (log.read_text() if log.exists() else ""):
         assert first.proc.poll() is None, first.output
@@ -337,14 +340,16 @@ def test_cams_run_resume_carries_on_a_run_whose_control_died(tmp_path, launch, c
     os.kill(control, signal.SIGKILL)
     assert first.wait(120) == 1
     killed_at = max(clock_ticks(out))
-    kept = {name: (out / "logs" / f"{name}.log").read_text() for name in ("control", "r1")}
-    again = launch(mission, None, "--resume", str(out), "--quiet", "--speed", "max", env=child_env)
+    kept = {name: (out / "logs" / f"{name}.log").read_text() for name in ("control", robots)}
+    again = launch(
+        mission, None, "--resume", str(out), "--quiet", "--speed", "max", *hosted, env=child_env
+    )
     assert again.wait(300) == 0, again.output
     assert_resumed(out, killed_at)
     for name, text in kept.items():
         assert (out / "logs" / f"{name}.log").read_text().startswith(text)
     assert (
-        "resumed" in (out / "logs" / "r1.log").read_text()
+        "resumed" in (out / "logs" / f"{robots}.log").read_text()
         or "re-admitted" in (out / "logs" / "control.log").read_text()
     )
 
