@@ -229,15 +229,9 @@ def test_robots_outlive_a_killed_control_on_routers_apart_then_give_up(tmp_path,
     assert all(processes.procs[f"router{i}"].poll() is None for i in range(2))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("apart", [True, False], ids=["routers-apart", "control-routes"])
-def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes, apart):
-    """Part 2 of the issue: SIGKILL control mid-mission (the robots keep their state and
-    wait: on the routers apart, or reconnecting to control's endpoint), then `cams control
-    --resume RUN_DIR`: the mission goes on from its last tick and succeeds, every task
-    done exactly once, each robot's energy continuous, one recording with one start, one
-    resume and no tick twice. The finished run then refuses a new recording and a second
-    resume (exit 2)."""
+def control_killed_under_way(tmp_path, processes, apart):
+    """Two robots and control on two routers (apart) or control as the router, control
+    SIGKILLed once a robot has taken a task: (mission, run dir, routes, robots)."""
     eps = [free_endpoint(), free_endpoint()]
     mission = fleet(
         tmp_path,
@@ -249,6 +243,19 @@ def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes
     out = tmp_path / "run"
     routes, robots = processes.team(mission, out, eps, apart)
     processes.kill_under_way("control")
+    return mission, out, routes, robots
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("apart", [True, False], ids=["routers-apart", "control-routes"])
+def test_control_killed_mid_mission_then_resumed_finishes_it(tmp_path, processes, apart):
+    """Part 2 of the issue: SIGKILL control mid-mission (the robots keep their state and
+    wait: on the routers apart, or reconnecting to control's endpoint), then `cams control
+    --resume RUN_DIR`: the mission goes on from its last tick and succeeds, every task
+    done exactly once, each robot's energy continuous, one recording with one start, one
+    resume and no tick twice. The finished run then refuses a new recording and a second
+    resume (exit 2)."""
+    mission, out, routes, robots = control_killed_under_way(tmp_path, processes, apart)
     killed_at = max(clock_ticks(out))
     again = processes.start(
         "resumed", "control", "--mission", str(mission), "--resume", str(out), *routes
@@ -291,17 +298,7 @@ def test_control_resumed_on_a_recording_short_of_the_last_tick_finishes_it(
     acknowledgement it sent before instead of stepping it twice or ignoring it (which
     left control waiting for acknowledgements that never came). The loss is made
     sure of by cutting the recording at its last tick."""
-    eps = [free_endpoint(), free_endpoint()]
-    mission = fleet(
-        tmp_path,
-        work=(8.0, 4.0),
-        speed=2.0,
-        time_limit=300.0,
-        extra=routers_table(eps) if apart else "",
-    )
-    out = tmp_path / "run"
-    routes, robots = processes.team(mission, out, eps, apart)
-    processes.kill_under_way("control")
+    mission, out, routes, robots = control_killed_under_way(tmp_path, processes, apart)
     killed_at = max(clock_ticks(out))
     records = list(read_recording(out))
     last = max(i for i, r in enumerate(records) if Keys("fleet").kind_of(r.key)[0] == "clock")

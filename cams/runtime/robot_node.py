@@ -246,14 +246,11 @@ class RobotNode(RobotIdentity):
 
     def _own_finishes(self, a: Activity) -> tuple[str, ...]:
         """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""
-        own = self.holders.own_finishes(a, self.finishes)
-        if not own:  # the common case: nothing new
-            return ()
-        own = [t for t in own if t in self.tasks]
+        own = tuple(t for t in self.holders.own_finishes(a, self.finishes) if t in self.tasks)
         self.done.update(own)
         for task in own:
             self.finishes.setdefault(task, a.done[task])
-        return tuple(own)
+        return own
 
     # -- one quantum -------------------------------------------------------------------
     def tick(self, clock: Clock) -> None:
