@@ -29,13 +29,48 @@ from cams.net.messages import Activity, Clock, Obstacles, Progress
 TEAM = (Activity, Progress, Obstacles)  # the messages held for their tick
 
 
+class Numbering:
+    """Which of each robot's numbered team messages have come: all up to a floor, some above.
+
+    Shared by a robot's inbox and by mission control, which both wait for what a
+    clock tick's ``sent`` promises, and count by number rather than by arrival.
+    """
+
+    def __init__(self) -> None:
+        self._floor: dict[str, int] = {}  # per robot: numbers up to it are no longer awaited
+        self._above: dict[str, set[int]] = {}  # per robot: numbers come above the floor
+
+    def floor(self, robot: str) -> int:
+        """Every message of ``robot`` numbered up to this has come (or is no longer awaited)."""
+        return self._floor.get(robot, 0)
+
+    def come(self, robot: str, n: int) -> str | None:
+        """Note message ``n`` of ``robot``; why it cannot count (no number, or twice), or None."""
+        if n == 0 or n in self._above.get(robot, ()):
+            return "without its number" if n == 0 else f"numbered {n} twice"
+        floor = self._floor.get(robot, 0)
+        if n == floor + 1 and not self._above.get(robot):  # the next in a row
+            self._floor[robot] = n
+        elif n > floor:  # a late one (at or under the floor) is awaited by nobody
+            self._above.setdefault(robot, set()).add(n)
+            self.rise(robot, floor)
+        return None
+
+    def rise(self, robot: str, floor: int) -> None:
+        """Set a robot's floor, then raise it over every number come in a row above it."""
+        above = {k for k in self._above.get(robot, ()) if k > floor}
+        while floor + 1 in above:
+            floor += 1
+            above.remove(floor)
+        self._floor[robot], self._above[robot] = floor, above
+
+
 class TeamInbox:
     """Teammates' team messages not yet taken in, and which of their numbers have come."""
 
     def __init__(self, robot_id: str):
         self.robot_id = robot_id
-        self._floor: dict[str, int] = {}  # per teammate: numbers up to it are no longer awaited
-        self._above: dict[str, set[int]] = {}  # per teammate: numbers come above the floor
+        self.numbers = Numbering()
         self._pending: list[tuple[float, str, str, int, Inbound]] = []  # held, not handed out
         self._arrived: dict[str, int] = {}  # per key: messages arrived (zenoh orders a key)
 
@@ -48,32 +83,17 @@ class TeamInbox:
         msg = inbound.message
         if not isinstance(msg, TEAM) or msg.robot == self.robot_id:
             return False
-        if msg.n == 0 or msg.n in self._above.get(msg.robot, ()):
-            why = "without its number" if msg.n == 0 else f"numbered {msg.n} twice"
+        if why := self.numbers.come(msg.robot, msg.n):
             refuse(inbound.key, f"a team message from {msg.robot!r} {why}")
             return True
         n = self._arrived[inbound.key] = self._arrived.get(inbound.key, 0) + 1
         self._pending.append((msg.t, msg.robot, inbound.key, n, inbound))
-        floor = self._floor.get(msg.robot, 0)
-        if msg.n == floor + 1 and not self._above.get(msg.robot):  # the next in a row
-            self._floor[msg.robot] = msg.n
-        elif msg.n > floor:  # a late one (at or under the floor) is taken in, awaited by nobody
-            self._above.setdefault(msg.robot, set()).add(msg.n)
-            self._rise(msg.robot, floor)
         return True
-
-    def _rise(self, robot: str, floor: int) -> None:
-        """Set a teammate's floor, then raise it over every number come in a row above it."""
-        above = {k for k in self._above.get(robot, ()) if k > floor}
-        while floor + 1 in above:
-            floor += 1
-            above.remove(floor)
-        self._floor[robot], self._above[robot] = floor, above
 
     def missing(self, clock: Clock) -> list[str]:
         """Teammates whose messages promised by ``clock.sent`` have not all arrived."""
         return [
-            m for m, n in clock.sent.items() if m != self.robot_id and self._floor.get(m, 0) < n
+            m for m, n in clock.sent.items() if m != self.robot_id and self.numbers.floor(m) < n
         ]
 
     def due(self, clock: Clock) -> list[Inbound]:
@@ -94,7 +114,7 @@ class TeamInbox:
         for m in robots:
             if m == self.robot_id:
                 continue
-            self._rise(m, max(self._floor.get(m, 0), clock.sent.get(m, 0)))
+            self.numbers.rise(m, max(self.numbers.floor(m), clock.sent.get(m, 0)))
 
 
 def _before(held: tuple[float, str, str, int, Inbound], clock: Clock) -> bool:

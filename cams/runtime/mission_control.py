@@ -43,6 +43,7 @@ from cams.net.bus import CONTROL_ID, Bus, BusConfig, Keys
 from cams.net.messages import Admit, Clock, Control, Event
 from cams.net.record import Recorder, write_summary
 from cams.net.senders import SenderCheck
+from cams.runtime.inbox import Numbering
 from cams.runtime.ledger import RobotEntry, TaskLedger
 from cams.runtime.resume import rebuild
 from cams.runtime.sanity import Sense
@@ -87,10 +88,7 @@ class MissionControl:
         self.ledger = TaskLedger(mission)
         self.sense = Sense(mission)
         self.robots = {r.id: RobotEntry(r.id) for r in mission.robots}
-        self.heard = dict.fromkeys(self.robots, 0)  # team messages received per robot
-        # per robot, the team messages it had sent when it last asked back: those not heard
-        # by then were sent while control could not hear (it was restarted) and never come
-        self.asked_back = dict.fromkeys(self.robots, 0)
+        self.heard = Numbering()  # which of each robot's team messages have come
         self.recorder = Recorder(
             self.run_dir, {"mission": mission.id, "mission_file": str(mission.path)}
         )
@@ -159,8 +157,8 @@ class MissionControl:
             if self.wall:
                 self.t = max(self.t, msg.t)
         elif inbound.kind in TEAM:
-            if msg.robot in self.heard and not 0 < msg.n <= self.asked_back[msg.robot]:
-                self.heard[msg.robot] += 1
+            if msg.robot in self.robots:
+                self.heard.come(msg.robot, msg.n)
             if inbound.kind in ("activity", "progress"):
                 why = self.ledger.take(msg)
                 if why:
@@ -171,9 +169,9 @@ class MissionControl:
                 detail = msg.detail or {}
                 if robot.member and detail.get("tick") == 0 and robot.acked > 0:
                     self._leave(robot)  # a new process that stepped no tick: wait for no ack
-                if isinstance(sent := detail.get("team_sent"), int) and sent > 0:
-                    self.asked_back[robot.id] = max(self.asked_back[robot.id], sent)
-                    self.heard[robot.id] = max(self.heard[robot.id], sent)
+                if isinstance(sent := detail.get("team_sent"), int):  # what it sent by now:
+                    # what has not come was sent while control could not hear (restarted)
+                    self.heard.rise(robot.id, max(self.heard.floor(robot.id), sent))
                 self._admit.add(robot.id)
             log.info(
                 "t=%.2f %s: %s %s %s", msg.t, msg.robot, msg.event, msg.task or "", msg.detail or ""
@@ -227,7 +225,7 @@ class MissionControl:
         return [
             r.id
             for r in self._live()
-            if r.acked < self.tick or r.last is None or self.heard[r.id] < r.last.team_sent
+            if r.acked < self.tick or r.last is None or self.heard.floor(r.id) < r.last.team_sent
         ]
 
     # -- the run -----------------------------------------------------------------------
