@@ -6,8 +6,8 @@ import pytest
 from conftest import dwell_mission
 
 from cams.config.mission import load_mission
-from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
-from cams.net.messages import Activity, Clock, Control, Progress, State
+from cams.net.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
+from cams.net.messages import Activity, Clock, Control, Event, Progress, State
 from cams.net.record import read_recording
 from cams.runtime.mission_control import MissionControl
 
@@ -243,3 +243,38 @@ def test_pause_resume_and_abort_from_any_client(tmp_path, control_run):
     thread.join(30)
     result, reason = outcome["r"]
     assert result == "failed" and reason == "enough"
+
+
+def test_control_counts_a_robots_team_messages_by_number(tmp_path, plugin_path):
+    """A repeat or an unnumbered message stands in for none still to come; one that comes
+    early waits for those before it; a rejoining robot's team_sent ends the wait for what
+    it sent while control could not hear (restarted)."""
+    mission = load_mission(dwell_mission(tmp_path))
+    keys = Keys(mission.id)
+    bus = Bus(keys, BusConfig(mode="router", listen=(free_endpoint(),)))
+    try:
+        control = MissionControl(mission, bus, tmp_path / "run")
+
+        def take(message, kind="activity"):
+            control.handle(Inbound(keys.activity("r1"), kind, "r1", message, 0.0))
+
+        def activity(n):
+            return Activity(
+                robot="r1", t=0.0, task=None, behavior=None, progress=0.0, motivation={},
+                pose=[0.0, 0.0, 0.0], done={}, n=n,
+            )  # fmt: skip
+
+        for n in (1, 1, 0, 3):
+            take(activity(n))
+        assert control.heard.floor("r1") == 1
+        take(activity(2))
+        assert control.heard.floor("r1") == 3
+        control.tick, control.robots["r1"].alive = 5, True
+        detail = {"tick": 5, "team_sent": 7}
+        take(Event(robot="r1", t=0.5, event="rejoining", task=None, detail=detail), "event")
+        assert control.heard.floor("r1") == 7
+        take(activity(6))  # late: sent before it asked back, awaited by nobody
+        take(activity(8))
+        assert control.heard.floor("r1") == 8
+    finally:
+        bus.close()
