@@ -270,7 +270,7 @@ class Alliance:
             feedback: sensory feedback, exactly one bool per behaviour set.
             finished: sets whose feedback is False for good (their tasks are done).
         """
-        if set(feedback) != set(self.sets):
+        if feedback.keys() != self.sets.keys():  # set-like, no copy: asked every tick
             missing = sorted(set(self.sets) - set(feedback))
             extra = sorted(set(feedback) - set(self.sets))
             raise ValueError(

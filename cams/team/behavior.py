@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
@@ -198,8 +198,8 @@ class SensoryFeedback(Mapping[str, bool]):
     its feedback), so ``applicable`` runs only for the sets that can matter.
     """
 
-    def __init__(self, applicable: Callable[[str], bool], sets: Iterable[str]):
-        self._applicable, self._sets, self._known = applicable, list(sets), {}
+    def __init__(self, applicable: Callable[[str], bool], sets: Collection[str]):
+        self._applicable, self._sets, self._known = applicable, sets, {}  # sets: not copied
 
     def __getitem__(self, task_id: str) -> bool:
         known = self._known.get(task_id)
