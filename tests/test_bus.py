@@ -139,6 +139,7 @@ def test_readme_documents_every_key_and_payload_field():
         k.progress("<id>", "<task-id>"),
         k.obstacles("<id>"),
         k.clock(),
+        k.view(),
         k.control("<cmd>"),
         k.alive("<id>"),
     ):

@@ -232,6 +232,11 @@ VALID = {
     "obstacles": dict(robot="scout1", t=1.0, cells=[[1, 2]]),
     "control": dict(sender="me", t=1.0, reason=""),
     "admit": dict(robot="scout1", tick=3, t=0.3, state=None, progress={"dig-pit": 0.5}),
+    "view": dict(
+        t=0.3,
+        robots={"scout1": dict(task="dig-pit", v=0.5, t=0.3)},
+        tasks={"dig-pit": dict(progress=0.5, holder="scout1", done=False)},
+    ),
 }
 
 
@@ -295,6 +300,10 @@ ID_PLACES = [  # (kind, where an id sits: a field, a map's keys, a map's values'
     ("admit", "robot", None),
     ("admit", "progress", "key"),
     ("admit", "state", "robot"),
+    ("view", "robots", "key"),
+    ("view", "robots", "task"),
+    ("view", "tasks", "key"),
+    ("view", "tasks", "holder"),
 ]
 
 
@@ -311,8 +320,11 @@ def test_every_id_of_every_message_type_is_checked(kind, field, part, bad):
         fields[field] = {bad: value}
     elif part == "value":
         fields[field] = {"dig-pit": [bad, 0.5]}
-    else:  # a field of the state inside an admission
+    elif part == "robot":  # a field of the state inside an admission
         fields[field] = {"schema": messages.SCHEMA_VERSION, **state(good), part: bad}
+    else:  # a field of the entries of a view's map
+        ((key, entry),) = VALID[kind][field].items()
+        fields[field] = {key: {**entry, part: bad}}
     with pytest.raises(MalformedMessage):
         messages.decode(kind, msgpack.packb(fields, use_bin_type=True))
     fields[field] = {  # and the same place with a good id decodes
@@ -320,7 +332,7 @@ def test_every_id_of_every_message_type_is_checked(kind, field, part, bad):
         "key": {good: value},
         "value": {"dig-pit": [good, 0.5]},
         "robot": {"schema": messages.SCHEMA_VERSION, **state(good)},
-    }[part]
+    }.get(part, VALID[kind][field])
     messages.decode(kind, msgpack.packb(fields, use_bin_type=True))
 
 

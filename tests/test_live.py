@@ -1,6 +1,7 @@
-"""The live progress view: log lines of a real run, terminal redraws, newest-sample rings."""
+"""The live progress view: log lines of a real run, terminal redraws, control's views."""
 
 import io
+import json
 import os
 import time
 
@@ -9,30 +10,19 @@ from conftest import dwell_mission
 
 from cams.config.mission import load_mission
 from cams.net.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
-from cams.net.messages import Control, Progress, State
+from cams.net.messages import Control, RobotView, TaskView, View
+from cams.net.record import read_recording
 from cams.runtime.live import LiveView
 
 
-def state(robot, t, v=0.5, task="job0"):
-    return State(
-        robot=robot,
-        tick=round(t * 10),
+def known(t, robots, tasks=None):
+    """A view of control at ``t``: robot → (speed, task) at ``t``, task → (progress, holder)."""
+    return View(
         t=t,
-        pose=[1.0, 1.0, 0.0],
-        v=v,
-        omega=0.0,
-        wheels=[4.0, 4.0],
-        distance=t * v,
-        energy=10.0 * t,
-        clearance=1.0,
-        task=task,
-        replans=0,
-        takeovers=0,
-        team_sent=0,
-        refused=0,
-        sent=0,
-        received=0,
-        dropped=0,
+        robots={r: RobotView(task=task, v=v, t=t) for r, (v, task) in robots.items()},
+        tasks={
+            k: TaskView(progress=p, holder=h, done=p == 1.0) for k, (p, h) in (tasks or {}).items()
+        },
     )
 
 
@@ -69,6 +59,14 @@ def test_log_lines_of_a_real_run_name_every_robot_and_task(recorded_run):
             assert any(line.split()[:2] == ["task", task] for line in lines), task
     final = blocks[-1].splitlines()
     assert "ended:" in final[0] and "x real time" in final[0]
+    run_dir, _ = recorded_run
+    summary = json.loads((run_dir / "summary.json").read_text())
+    for task in summary["tasks"]:  # the final view is control's ledger at the end
+        line = next(line for line in final if line.split()[:2] == ["task", task["id"]])
+        assert ("done" in line.split()) == task["done"], line
+    assert any(t["done"] for t in summary["tasks"])
+    # control's views go to other sessions only: its recording holds none
+    assert not any(r.key.endswith("/view") for r in read_recording(run_dir))
     r2 = next(line for line in final if line.split()[:2] == ["robot", "r2"])
     assert "DEAD" in r2  # killed at 12 s, while r1 worked to the end
     r1 = next(line for line in final if line.split()[:2] == ["robot", "r1"])
@@ -81,10 +79,7 @@ def test_terminal_view_redraws_in_place_and_is_throttled(tmp_path, plugin_path):
     view = LiveView(mission, out, tty=True, clock=clock)
     assert view.period == 0.25
     view.feed(inbound("alive", ident="r1", alive=True))
-    view.feed(inbound("state", state("r1", 2.0, v=0.42)))
-    view.feed(
-        inbound("progress", Progress(task="job0", t=2.0, robot="r1", progress=0.4, done=False))
-    )
+    view.feed(inbound("view", known(2.0, {"r1": (0.42, "job0")}, {"job0": (0.4, "r1")})))
     assert view.refresh()
     first = out.getvalue()
     height = 1 + len(mission.robots) + len(mission.tasks)
@@ -93,7 +88,7 @@ def test_terminal_view_redraws_in_place_and_is_throttled(tmp_path, plugin_path):
     assert "0.42 m/s" in first and "40%" in first and "held by r1" in first
     assert "joining" in first  # r2 has not appeared yet
     clock.now += 0.1
-    view.feed(inbound("state", state("r1", 7.0)))
+    view.feed(inbound("view", known(7.0, {"r1": (0.5, "job0")})))
     assert not view.refresh()  # within the period: nothing drawn
     clock.now += 0.2
     assert view.refresh()
@@ -101,7 +96,7 @@ def test_terminal_view_redraws_in_place_and_is_throttled(tmp_path, plugin_path):
     assert second.startswith(f"\x1b[{height}F")  # back to the top of the block
     assert "t =      7.0 s" in second and "measuring speed" in second  # 0.3 s is too short
     clock.now += 1.0
-    view.feed(inbound("state", state("r1", 57.0)))
+    view.feed(inbound("view", known(57.0, {"r1": (0.5, "job0")})))
     assert view.refresh()
     third = out.getvalue()[len(first) + len(second) :]
     assert f"{55.0 / 1.3:.1f}x real time" in third  # 55 s simulated over 1.3 s of wall time
@@ -119,9 +114,11 @@ def test_death_and_the_end_of_the_mission(tmp_path, plugin_path):
     assert view.period == 5.0
     for r in ("r1", "r2"):
         view.feed(inbound("alive", ident=r, alive=True))
-    view.feed(inbound("state", state("r2", 3.0)))
+    view.feed(inbound("view", known(3.0, {"r1": (0.5, "job0"), "r2": (0.5, "job1")})))
     view.feed(inbound("alive", ident="r2", alive=False))  # killed mid-mission
-    view.feed(inbound("state", state("r1", 9.0)))
+    board = known(9.0, {"r1": (0.5, "job0")})
+    board.robots["r2"] = RobotView(task="job1", v=0.5, t=3.0)  # its newest state is old
+    view.feed(inbound("view", board))
     view.feed(
         inbound("control", Control(sender="control", t=9.0, reason="succeeded: done"), ident="end")
     )
@@ -133,31 +130,50 @@ def test_death_and_the_end_of_the_mission(tmp_path, plugin_path):
     assert "ended" in next(line for line in lines if "robot r1" in line)
 
 
-def test_ring_subscribers_keep_only_the_newest_sample(tmp_path, plugin_path):
+def test_the_view_takes_controls_newest_view_through_a_ring(tmp_path, plugin_path):
     mission = load_mission(dwell_mission(tmp_path))
     keys = Keys("dwell")
     ep = free_endpoint()
     hub = Bus(keys, BusConfig(mode="router", listen=(ep,)))
     watcher = Bus(keys, BusConfig(mode="client", connect=(ep,)))
     try:
-        view = LiveView(mission, io.StringIO(), tty=False)
-        view.subscribe(watcher)
+        hub.subscribe(keys.all())  # as control's recorder does
+        live = LiveView(mission, io.StringIO(), tty=False)
+        live.subscribe(watcher)
         fed = []
-        original = view.feed
-        view.feed = lambda item: (fed.append(item), original(item))[1]
+        original = live.feed
+        live.feed = lambda item: (fed.append(item), original(item))[1]
         deadline = time.monotonic() + 10
-        while view.robots["r1"].t < 5.0 and time.monotonic() < deadline:
+        while live.robots["r1"].t < 5.0 and time.monotonic() < deadline:
             for i in range(1, 51):
-                hub.put(keys.state("r1"), state("r1", i / 10, v=i / 100))
-            watcher.poll(0.05)  # wait a little for delivery, then look at the rings
-            view.pull()
-        assert view.robots["r1"].t == 5.0 and view.robots["r1"].speed == 0.5
-        states = [f for f in fed if isinstance(f.message, State)]
-        assert len(states) < 50  # not one decode per sample: only the newest of each pull
-        view.close()
+                hub.show(
+                    keys.view(), known(i / 10, {"r1": (i / 100, "job0")}, {"job0": (i / 50, "r1")})
+                )
+            watcher.poll(0.05)  # wait a little for delivery, then look at the ring
+            live.pull()
+        assert live.robots["r1"].t == 5.0 and live.robots["r1"].speed == 0.5
+        assert live.tasks["job0"].progress == 1.0 and live.tasks["job0"].done
+        assert live.sim_time == 5.0
+        assert len(fed) < 50  # not one decode per sample: only the newest of each pull
+        assert hub.poll(0.2) is None  # shown to other sessions only, not to the publisher's own
+        live.close()
     finally:
         watcher.close()
         hub.close()
+
+
+def test_a_view_naming_robots_or_tasks_the_mission_lacks_adds_no_rows(tmp_path, plugin_path):
+    mission = load_mission(dwell_mission(tmp_path))
+    live = LiveView(mission, io.StringIO(), tty=False)
+    live.feed(
+        inbound(
+            "view",
+            known(4.0, {"r1": (0.3, "job0"), "ghost": (9.0, None)}, {"nope": (0.5, "ghost")}),
+        )
+    )
+    assert list(live.robots) == ["r1", "r2"] and list(live.tasks) == [t.id for t in mission.tasks]
+    assert live.robots["r1"].speed == 0.3 and live.sim_time == 4.0
+    assert "ghost" not in "\n".join(live.lines()) and "nope" not in "\n".join(live.lines())
 
 
 def test_a_fleet_that_does_not_fit_folds_to_a_line_per_behaviour(
@@ -172,10 +188,8 @@ def test_a_fleet_that_does_not_fit_folds_to_a_line_per_behaviour(
     view = LiveView(mission, out, tty=True, clock=FakeClock())
     for i, r in enumerate(robots):
         view.feed(inbound("alive", ident=r, alive=i != 7))
-        busy = i < 10
-        view.feed(
-            inbound("state", state(r, 2.0, v=0.5 if busy else 0.0, task="job0" if busy else None))
-        )
+    busy = {r: (0.5, "job0") if i < 10 else (0.0, None) for i, r in enumerate(robots)}
+    view.feed(inbound("view", known(2.0, busy)))
     view.draw()
     lines = out.getvalue().split("\n")[:-1]  # the last is the erase-below code
     assert len(lines) == 1 + 2 + len(mission.tasks) <= 19  # header, dwell + idle, tasks

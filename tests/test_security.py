@@ -143,6 +143,7 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
         "cams/fleet/control/end",
         "cams/fleet/control/start",
         "cams/fleet/robot/*/admit",
+        "cams/fleet/view",
     ]
     assert sorted(writes["publish:operator"]) == [
         f"cams/fleet/control/{c}" for c in ("abort", "fault", "pause", "resume")

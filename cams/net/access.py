@@ -3,7 +3,7 @@
 Mission control is the zenoh router every robot connects to, so it enforces the
 access-control list generated from the mission (:func:`acl`): robot X may
 publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
-control only ``clock``, ``control/start``, ``control/end`` and ``alive/control``,
+control only ``clock``, ``view``, ``control/start``, ``control/end`` and ``alive/control``,
 the ``operator`` only ``control/pause|resume|abort|fault``; everyone may subscribe.
 Everything else is denied. Progress travels under the holder's own key space
 (``robot/<id>/progress/<task>``, schema version 2) so that this list can say it.
@@ -75,8 +75,8 @@ def acl(sec: SecurityDir, robots: list[str]) -> dict[str, Any]:
             own = [f"{prefix}/robot/{ident}/**"]
         else:
             own = [f"{prefix}/control/{c}" for c in COMMANDS[ident]]
-            if ident == CONTROL_ID:  # the clock, and re-admissions of robots (issue 14)
-                own += [f"{prefix}/clock", f"{prefix}/robot/*/admit"]
+            if ident == CONTROL_ID:  # the clock, views, and re-admissions of robots (issue 14)
+                own += [f"{prefix}/clock", f"{prefix}/view", f"{prefix}/robot/*/admit"]
         rules.append(_publish(f"publish:{ident}", own))
         rules.append(
             {

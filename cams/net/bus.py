@@ -262,6 +262,21 @@ class Bus:
         pub.put(payload)
         self.counters.sent += 1
 
+    def show(self, key: str, message: Message) -> None:
+        """Publish to watchers, best effort: to other sessions only (not this one's recorder).
+
+        A congested watcher's link drops the sample rather than stall the publisher.
+        """
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self._publishers[key] = self._session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.DROP,
+                allowed_destination=zenoh.Locality.REMOTE,
+            )
+        pub.put(messages.encode(message))
+        self.counters.sent += 1
+
     def token(self, key: str) -> None:
         """Declare a liveliness token held until the session closes."""
         self._declared.append(self._session.liveliness().declare_token(key))

@@ -60,6 +60,10 @@ class Keys:
         """``control/<cmd>``: start, pause, resume, abort, end."""
         return f"{self.prefix}/control/{cmd}"
 
+    def view(self) -> str:
+        """``view``: what mission control knows, a few times a wall second, for watchers."""
+        return f"{self.prefix}/view"
+
     def alive(self, ident: str = "*") -> str:
         """``alive/<id>``: liveliness tokens of robots and mission control."""
         return f"{self.prefix}/alive/{ident}"
@@ -78,6 +82,8 @@ class Keys:
                 return "progress", ident
             case ["clock"]:
                 return "clock", None
+            case ["view"]:
+                return "view", None
             case ["control", cmd]:
                 return "control", cmd
             case ["alive", ident]:

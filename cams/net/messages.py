@@ -259,9 +259,38 @@ class Admit(Message):
     progress: Annotated[dict[Id, Fraction], _at_most(MAX_TASKS)]
 
 
+class RobotView(msgspec.Struct, forbid_unknown_fields=True):
+    """One robot in a :class:`View`: from its newest state."""
+
+    task: Id | None
+    v: Finite
+    t: NonNegative
+
+
+class TaskView(msgspec.Struct, forbid_unknown_fields=True):
+    """One task in a :class:`View`: from the ledger."""
+
+    progress: Fraction
+    holder: Id | None
+    done: bool
+
+
+class View(Message):
+    """What mission control knows, for watchers (the launcher's live view), a few a second.
+
+    Control already holds every robot's newest state and the ledger, so a watcher
+    takes one message per draw instead of every robot's state at every tick.
+    """
+
+    kind: ClassVar[str] = "view"
+    t: NonNegative  # control's simulated time
+    robots: Annotated[dict[Id, RobotView], _at_most(MAX_ROBOTS)]  # those that sent a state
+    tasks: Annotated[dict[Id, TaskView], _at_most(MAX_TASKS)]
+
+
 TYPES: dict[str, type[Message]] = {
     cls.kind: cls
-    for cls in (Clock, State, Activity, Plan, Event, Progress, Obstacles, Control, Admit)
+    for cls in (Clock, State, Activity, Plan, Event, Progress, Obstacles, Control, Admit, View)
 }
 
 
@@ -320,7 +349,7 @@ def _ids_of(tp: Any) -> IdWalk | None:
     origin, args = typing.get_origin(tp), typing.get_args(tp)
     if origin is Annotated:
         return _ids_of(args[0])
-    if isinstance(tp, type) and issubclass(tp, Message):
+    if isinstance(tp, type) and issubclass(tp, msgspec.Struct):
         every = _all_ids(tp)
         return None if every is None else ("many", every)
     parts = [_ids_of(a) for a in args]
@@ -337,9 +366,11 @@ def _ids_of(tp: Any) -> IdWalk | None:
         return how, get if walk is _same else lambda v: walk(get(v))
     if origin is dict and parts[0] is not None and parts[1] is None:
         return "many", _same  # the keys are ids
-    if origin is dict and parts[0] is not None and parts[1] is not None and parts[1][0] == "one":
-        value = parts[1][1]
-        return "many", lambda v: [*v, *map(value, v.values())]
+    if origin is dict and parts[0] is not None and parts[1] is not None:
+        how, value = parts[1]
+        if how == "one":
+            return "many", lambda v: [*v, *map(value, v.values())]
+        return "many", lambda v: [*v, *(i for x in v.values() for i in value(x))]
     if origin is list and parts[0] is not None and parts[0][0] == "one":
         item = parts[0][1]
         return "many", lambda v: map(item, v)
@@ -350,8 +381,8 @@ def _same(value: Any) -> Any:
     return value
 
 
-def _all_ids(cls: type[Message]) -> Callable[[Message], list[str]] | None:
-    """Every id of a ``cls`` message (None: the type holds none)."""
+def _all_ids(cls: type[msgspec.Struct]) -> Callable[[Any], list[str]] | None:
+    """Every id of a ``cls`` message or part of one (None: the type holds none)."""
     hints = typing.get_type_hints(cls, include_extras=True)
     walks = [(f, *w) for f in cls.__struct_fields__ if (w := _ids_of(hints[f])) is not None]
     if not walks:

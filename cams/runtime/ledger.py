@@ -134,6 +134,7 @@ class TaskLedger:
         self._reports: dict[tuple[str, str], set[float]] = {}  # (task, robot) → report times
         self._on: dict[str, list[Any]] = {}  # robot → [task, first, last state time]
         self._stints: dict[str, list[tuple[float, float, str]]] = {}  # task → closed stints
+        self.reporter: dict[str, str] = {}  # task → the robot whose progress counted last
 
     def take(self, message: Activity | Progress) -> str | None:
         """Apply an activity or a progress message; why it was refused, or None."""
@@ -176,6 +177,7 @@ class TaskLedger:
         first = self._first.setdefault(p.task, {})
         first[p.robot] = min(first.get(p.robot, p.t), p.t)
         self._reports.setdefault((p.task, p.robot), set()).add(p.t)
+        self.reporter[p.task] = p.robot
         entry.progress = max(entry.progress, min(max(p.progress, 0.0), 1.0))
         if p.done and (not entry.done or (p.t, p.robot) < (entry.finished, entry.done_by)):
             entry.done, entry.done_by, entry.finished = True, p.robot, p.t

@@ -1,12 +1,15 @@
-"""Live progress of a running mission, drawn by the launcher from its own bus subscribers.
+"""Live progress of a running mission, drawn by the launcher from mission control's views.
 
 The view must not slow the mission, yet ``state`` comes every tick from every
-robot. So :meth:`LiveView.subscribe` declares one zenoh subscriber per robot
-``state``/``activity`` key and per task ``progress`` key with a ring channel of
-one sample: zenoh keeps only the newest, no Python code runs per sample, and
-:meth:`LiveView.refresh` decodes just that newest sample when it draws. The rare
-samples (liveliness, ``control/end``, and ``clock`` when the launcher injects
-faults) reach :meth:`LiveView.feed` through the launcher's bus queue.
+robot: a subscriber to them all costs the launcher, and control that routes to
+it, about a tenth of a fleet's CPU. Control holds every robot's newest state and
+the ledger anyway, so it publishes a :class:`cams.net.messages.View` of them four
+times a wall second (``view``). :meth:`LiveView.subscribe` declares one zenoh
+subscriber to it with a ring channel of one sample: zenoh keeps only the newest,
+no Python code runs per sample, and :meth:`LiveView.refresh` decodes just that
+newest view when it draws. The rare samples (liveliness, ``control/end``, and
+``clock`` when the launcher injects faults) reach :meth:`LiveView.feed` through
+the launcher's bus queue.
 
 It draws at most every ``period`` wall seconds: on a terminal a compact block
 redrawn in place four times a second, elsewhere (CI, a pipe) a plain block of
@@ -28,7 +31,7 @@ import zenoh
 from cams.config.mission import Mission
 from cams.net import messages
 from cams.net.bus import Bus, Inbound
-from cams.net.messages import Activity, Clock, Control, Progress, State
+from cams.net.messages import Clock, Control, View
 
 TTY_PERIOD = 0.25  # wall seconds between redraws on a terminal
 LOG_PERIOD = 5.0  # wall seconds between plain log blocks
@@ -87,53 +90,41 @@ class LiveView:
         self._wall = 0.0
         self._drawn_at: float | None = None
         self._lines = 0  # height of the last block drawn on a terminal
-        self._newest: list[tuple[str, Any]] = []  # (kind, ring-channel subscriber)
+        self._newest: Any = None  # the ring-channel subscriber of control's views
 
     def subscribe(self, bus: Bus) -> None:
-        """Declare the view's subscribers on ``bus`` (newest-sample rings and the rare keys)."""
+        """Declare the view's subscribers on ``bus`` (the newest-view ring and the rare keys)."""
         k = bus.keys
-        keys = [("state", k.state(r)) for r in self.robots]
-        keys += [("activity", k.activity(r)) for r in self.robots]
-        keys += [("progress", k.progress("*", t)) for t in self.tasks]
-        for kind, key in keys:
-            ring = zenoh.handlers.RingChannel(1)
-            self._newest.append((kind, bus.session.declare_subscriber(key, ring)))
+        self._newest = bus.session.declare_subscriber(k.view(), zenoh.handlers.RingChannel(1))
         bus.subscribe(k.control())
         bus.watch_liveliness(k.alive())
 
     def pull(self) -> None:
-        """Take the newest ``state``, ``activity`` and ``progress`` samples, if any came."""
-        for kind, sub in self._newest:
-            sample = sub.try_recv()
-            if sample is None:
-                continue
-            try:
-                message = messages.decode(kind, sample.payload.to_bytes())
-            except messages.MalformedMessage:
-                continue  # the recorder keeps it and mission control counts it
-            self.feed(Inbound(str(sample.key_expr), kind, None, message, time.time()))
+        """Take control's newest view, if one came."""
+        sample = None if self._newest is None else self._newest.try_recv()
+        if sample is None:
+            return
+        try:
+            message = messages.decode("view", sample.payload.to_bytes())
+        except messages.MalformedMessage:
+            return  # nothing to draw from: the view keeps what it had
+        self.feed(Inbound(str(sample.key_expr), "view", None, message, time.time()))
 
     def feed(self, inbound: Inbound | None) -> None:
         """Take in one polled sample (None, or anything the view does not show, is ignored)."""
         if inbound is None:
             return
         msg = inbound.message
-        if isinstance(msg, State):
-            r = self.robots.get(msg.robot)
-            if r is not None:
-                r.task, r.speed, r.t = msg.task, msg.v, msg.t
+        if isinstance(msg, View):
+            for rid, seen in msg.robots.items():
+                if (r := self.robots.get(rid)) is not None:
+                    r.task, r.speed, r.t = seen.task, seen.v, seen.t
+            for tid, entry in msg.tasks.items():
+                if (t := self.tasks.get(tid)) is not None:
+                    t.progress, t.holder, t.done = entry.progress, entry.holder, entry.done
             self._at(msg.t)
         elif isinstance(msg, Clock):
             self._at(msg.t)
-        elif isinstance(msg, Progress):
-            t = self.tasks.get(msg.task)
-            if t is not None:
-                t.progress = max(t.progress, min(max(msg.progress, 0.0), 1.0))
-                t.holder, t.done = msg.robot, t.done or msg.done
-        elif isinstance(msg, Activity):
-            r = self.robots.get(msg.robot)
-            if r is not None:
-                r.task = msg.task
         elif isinstance(msg, Control) and inbound.ident in ("end", "abort"):
             self.ended = self.ended or msg.reason or inbound.ident
         elif inbound.kind == "alive" and inbound.ident in self.robots:
@@ -240,6 +231,6 @@ class LiveView:
         """Draw the final state once more and undeclare the view's subscribers."""
         self.pull()
         self.draw()
-        for _, sub in self._newest:
-            sub.undeclare()
-        self._newest.clear()
+        if self._newest is not None:
+            self._newest.undeclare()
+            self._newest = None

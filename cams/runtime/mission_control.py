@@ -40,7 +40,7 @@ from typing import Any
 
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Keys
-from cams.net.messages import Admit, Clock, Control, Event
+from cams.net.messages import Admit, Clock, Control, Event, RobotView, TaskView, View
 from cams.net.record import Recorder, write_summary
 from cams.net.senders import SenderCheck
 from cams.runtime.inbox import Numbering
@@ -54,6 +54,7 @@ log = logging.getLogger("cams.control")
 SUCCEEDED, FAILED, TIMEOUT = "succeeded", "failed", "timeout"
 TEAM = ("activity", "progress", "obstacles")  # the messages State.team_sent counts
 REJOIN_GRACE = 30.0  # wall seconds to wait for a robot to come back when none is left
+VIEW_PERIOD = 0.25  # wall seconds between views for watchers (a terminal redraws at 4 Hz)
 REJOINING = "rejoining"  # the event a robot outside the lockstep sends to be re-admitted
 INTERRUPTED = "interrupted (Ctrl-C)"  # the reason of a run ended by SIGINT
 
@@ -98,11 +99,15 @@ class MissionControl:
         self.aborted: str | None = None
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
+        self._view_due = 0.0  # wall time (monotonic) the next view is due
         self.wall = mission.file.mission.clock == "wall"  # the field clock: robots keep time
 
     # -- inbound -----------------------------------------------------------------------
     def _take(self, timeout: float) -> bool:
         """Record and handle the next sample, waiting up to ``timeout``; False if none came."""
+        if (now := time.monotonic()) >= self._view_due:
+            self._view_due = now + VIEW_PERIOD
+            self.bus.show(self.keys.view(), self.view())
         try:
             item = self.bus.raw(timeout)
         except queue.Empty:
@@ -184,6 +189,22 @@ class MissionControl:
             elif inbound.ident == "abort":
                 self.aborted = msg.reason or f"aborted by {msg.sender}"
 
+    def view(self) -> View:
+        """What control knows now, for watchers: each robot's newest state, each task's entry."""
+        reporter = self.ledger.reporter
+        return View(
+            t=self.t,
+            robots={
+                r.id: RobotView(task=r.last.task, v=r.last.v, t=r.last.t)
+                for r in self.robots.values()
+                if r.last is not None
+            },
+            tasks={
+                t.id: TaskView(progress=t.progress, holder=reporter.get(t.id), done=t.done)
+                for t in self.ledger.tasks.values()
+            },
+        )
+
     def _live(self) -> list[RobotEntry]:
         """The robots in the lockstep."""
         return [r for r in self.robots.values() if r.member]
@@ -243,6 +264,7 @@ class MissionControl:
             result, reason = FAILED, INTERRUPTED
         for r in self.robots.values():  # as the mission ended, before the robots leave
             r.alive_at_end = r.alive and r.member
+        self.bus.show(self.keys.view(), self.view())  # the final one, before control/end
         self._say("end", f"{result}: {reason}")
         self._pump(0.05)
         self.recorder.close()
