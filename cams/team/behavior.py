@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, KeysView, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
@@ -198,8 +198,12 @@ class SensoryFeedback(Mapping[str, bool]):
     its feedback), so ``applicable`` runs only for the sets that can matter.
     """
 
-    def __init__(self, applicable: Callable[[str], bool], sets: Collection[str]):
+    def __init__(self, applicable: Callable[[str], bool], sets: Mapping[str, object]):
         self._applicable, self._sets, self._known = applicable, sets, {}  # sets: not copied
+
+    def keys(self) -> KeysView[str]:
+        """The sets' own key view: compared with another in C, not by the ABC's loop."""
+        return self._sets.keys()
 
     def __getitem__(self, task_id: str) -> bool:
         known = self._known.get(task_id)
