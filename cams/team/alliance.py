@@ -52,11 +52,10 @@ mission's constant ``phi`` is the larger, a stalled claimant is taken over at
 its estimate's tolerance instead of at ``phi``. While a claim is within its
 phi the slow rate is ``min(delta_slow, theta / phi_j)`` (Parker's L-ALLIANCE
 rule), so that motivation cannot reach theta before phi_j runs out however
-long the task. The robot's own
-``lambda = max(lambda, tolerance * own estimate)``. When several sets are ready
-at once the one with the shortest own estimate wins. Every completed claim
-(:meth:`Alliance.completed`) adds a learning sample. Without an estimator or
-with ``adaptive = false`` the factors are Parker's as written above.
+long the task. The robot's own ``lambda = max(lambda, tolerance * own estimate)``.
+When several sets are ready at once the one with the shortest own estimate wins.
+Every completed claim (:meth:`Alliance.completed`) adds a learning sample. Without
+an estimator or with ``adaptive = false`` the factors are Parker's as written above.
 """
 
 from __future__ import annotations
@@ -286,9 +285,11 @@ class Alliance:
         resets, self._pending_reset = self._pending_reset, {}
 
         def rise(j: str) -> tuple[float, str]:  # m_j after this tick, and why it fell to 0
-            m = self._m[j] + self.impatience(j, now) * dt
             if not feedback[j]:
+                if not self._settled(j):
+                    self.impatience(j, now)  # for the estimates it asks: made at this tick
                 return 0.0, RELEASED
+            m = self._m[j] + self.impatience(j, now) * dt
             if j in resets and (j != self.active or any(self._precedes(k, j) for k in resets[j])):
                 return 0.0, RESET
             if j == self.active and (reason := self._acquiescence(j, now)):
@@ -476,8 +477,7 @@ class Alliance:
         if reason == GIVE_UP:
             self.gave_up.add(self.active)
         self._events.append(AllianceEvent(now, reason, self.active))
-        self.active = None
-        self.active_since = None
+        self.active, self.active_since = None, None
 
     def _select(self, now: float) -> None:
         """Activate the set furthest over its threshold, if any (first set wins ties).
