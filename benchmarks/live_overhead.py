@@ -1,6 +1,6 @@
 """Cost of the live progress view: ``cams run`` with the view against ``--quiet``.
 
-Run: ``python benchmarks/live_overhead.py [--mission FILE] [--repeats N] [--modes M,...]``.
+Run: ``python -m benchmarks.live_overhead [--mission FILE] [--repeats N] [--modes M,...]``.
 
 Each round runs the same seeded mission at ``--speed max`` three ways, in
 rotating order so that drift of the machine falls on every mode alike:
@@ -12,9 +12,9 @@ counted) subscribed to every channel the server advertises. Two ratios against
 
 - speed: simulated seconds per wall second, best of the rounds (the best run is
   the one least disturbed by other work on the machine);
-- CPU: quiet CPU seconds / view CPU seconds of the whole process tree (launcher,
-  control, robots), median of the rounds; on a loaded machine this is the
-  steadier measure, as the mission is CPU-bound.
+- CPU: quiet CPU seconds / view CPU seconds of all the run's processes (launcher,
+  control, robots or hosts, from ``/proc``), median of the rounds; on a loaded
+  machine this is the steadier measure, as the mission is CPU-bound.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ import asyncio
 import json
 import os
 import pty
-import resource
 import statistics
 import subprocess
 import sys
@@ -32,6 +31,9 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
+
+from benchmarks.scale import cpu_s, mission_pids
 
 ROOT = Path(__file__).resolve().parent.parent
 MODES = ("quiet", "log", "tty", "foxglove")
@@ -66,14 +68,23 @@ async def _view(url: str) -> None:
             return
 
 
-def _cpu() -> float:
-    use = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return use.ru_utime + use.ru_stime
+def _watch(proc: subprocess.Popen[Any], mission: Path) -> float:
+    """CPU seconds of every process of the run (its command line names ``mission``).
+
+    Sampled from ``/proc`` until ``proc`` ends: robots forked from the warm server
+    are no children of the launcher, so ``RUSAGE_CHILDREN`` would miss them.
+    """
+    cpu: dict[int, float] = {}  # per process: CPU seconds last seen
+    while proc.poll() is None:
+        for pid in mission_pids(mission).keys() - {os.getpid()}:  # not this process's viewer
+            cpu[pid] = cpu_s(pid) or cpu.get(pid, 0.0)
+        time.sleep(0.2)
+    return sum(cpu.values())
 
 
 def run_once(mission: Path, mode: str) -> tuple[float, float, float]:
     """(wall seconds, CPU seconds, simulated seconds) of one ``cams run`` in ``mode``."""
-    cpu0 = _cpu()
+    mission = mission.resolve()
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable,
@@ -87,31 +98,34 @@ def run_once(mission: Path, mode: str) -> tuple[float, float, float]:
             tmp,
         ] + (["--quiet"] if mode in ("quiet", "foxglove") else [])
         t0 = time.monotonic()
+        readers = []
         if mode == "foxglove":
             proc = subprocess.Popen(
                 [*cmd, "--foxglove", "0"], cwd=ROOT, stdout=subprocess.PIPE, text=True
             )
+            assert proc.stdout is not None
             url = proc.stdout.readline().rsplit(" ", 1)[-1].strip()
-            viewer = threading.Thread(target=asyncio.run, args=(_view(url),), daemon=True)
-            viewer.start()
-            proc.communicate()
-            viewer.join(30)
+            readers.append(threading.Thread(target=asyncio.run, args=(_view(url),), daemon=True))
+            readers.append(threading.Thread(target=proc.stdout.read, daemon=True))
         elif mode == "tty":
             master, slave = pty.openpty()
-            reader = threading.Thread(target=_drain, args=(master,), daemon=True)
-            reader.start()
+            readers.append(threading.Thread(target=_drain, args=(master,), daemon=True))
             proc = subprocess.Popen(cmd, cwd=ROOT, stdout=slave, stderr=slave)
             os.close(slave)
-            proc.wait()
-            reader.join(10)
-            os.close(master)
-        else:
-            proc = subprocess.run(
-                cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, check=False
+        else:  # stdout not a terminal: the log view (or none, quiet)
+            proc = subprocess.Popen(
+                cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT
             )
+        for reader in readers:
+            reader.start()
+        used = _watch(proc, mission)
         wall = time.monotonic() - t0
+        for reader in readers:
+            reader.join(30)
+        if mode == "tty":
+            os.close(master)
         summary = json.loads((Path(tmp) / "summary.json").read_text())
-    return wall, _cpu() - cpu0, float(summary["sim_time"])
+    return wall, used, float(summary["sim_time"])
 
 
 def main() -> None:
