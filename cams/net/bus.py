@@ -266,6 +266,8 @@ class Bus:
         """Publish to watchers, best effort: to other sessions only (not this one's recorder).
 
         A congested watcher's link drops the sample rather than stall the publisher.
+        Not counted as sent: how many go depends on wall time, and a seeded run's
+        message counts do not.
         """
         pub = self._publishers.get(key)
         if pub is None:
@@ -275,7 +277,6 @@ class Bus:
                 allowed_destination=zenoh.Locality.REMOTE,
             )
         pub.put(messages.encode(message))
-        self.counters.sent += 1
 
     def token(self, key: str) -> None:
         """Declare a liveliness token held until the session closes."""
