@@ -1,6 +1,7 @@
 """Cost of the live progress view: ``cams run`` with the view against ``--quiet``.
 
-Run: ``python -m benchmarks.live_overhead [--mission FILE] [--repeats N] [--modes M,...]``.
+Run: ``python -m benchmarks.live_overhead [--mission FILE] [--repeats N] [--modes M,...]
+[--robots-per-process N]``.
 
 Each round runs the same seeded mission at ``--speed max`` three ways, in
 rotating order so that drift of the machine falls on every mode alike:
@@ -82,7 +83,7 @@ def _watch(proc: subprocess.Popen[Any], mission: Path) -> float:
     return sum(cpu.values())
 
 
-def run_once(mission: Path, mode: str) -> tuple[float, float, float]:
+def run_once(mission: Path, mode: str, per_process: int = 1) -> tuple[float, float, float]:
     """(wall seconds, CPU seconds, simulated seconds) of one ``cams run`` in ``mode``."""
     mission = mission.resolve()
     with tempfile.TemporaryDirectory() as tmp:
@@ -96,6 +97,8 @@ def run_once(mission: Path, mode: str) -> tuple[float, float, float]:
             "max",
             "--out",
             tmp,
+            "--robots-per-process",
+            str(per_process),
         ] + (["--quiet"] if mode in ("quiet", "foxglove") else [])
         t0 = time.monotonic()
         readers = []
@@ -133,6 +136,9 @@ def main() -> None:
     ap.add_argument("--mission", type=Path, default=ROOT / "missions" / "quickstart.toml")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--modes", default=",".join(MODES), help="comma-separated, quiet first")
+    ap.add_argument(
+        "--robots-per-process", type=int, default=1, help="as cams run's (a fleet: 16 or 32)"
+    )
     args = ap.parse_args()
     modes = tuple(args.modes.split(","))
     speed: dict[str, list[float]] = {m: [] for m in modes}
@@ -141,7 +147,7 @@ def main() -> None:
         k = i % len(modes)
         order = modes[k:] + modes[:k]
         for mode in order:
-            wall, used, sim = run_once(args.mission, mode)
+            wall, used, sim = run_once(args.mission, mode, args.robots_per_process)
             speed[mode].append(sim / wall)
             cpu[mode].append(used)
             print(
