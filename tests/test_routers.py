@@ -108,6 +108,44 @@ def test_two_routers_one_killed_mid_mission_same_summary(tmp_path, launch, child
     assert "router.1 killed as asked" in printed
 
 
+@pytest.mark.slow
+def test_a_hung_router_mid_mission_everyone_on_it_moves_to_the_other(tmp_path, launch, child_env):
+    """SIGSTOP (not kill) a router mid-mission, for longer than zenoh's lease.
+
+    A stopped router keeps its connections open, so its loss shows only when the
+    lease runs out: control declares a robot that cannot acknowledge failed, the
+    robots see control's token go, and once the sessions have moved to the other
+    router control takes them back with their last state. The run is still one
+    mission: it succeeds, no tick twice, every task finished once, energies
+    continuous.
+    """
+    mission = fleet(tmp_path)
+    out = tmp_path / "hung"
+    run = launch(
+        mission, out, "--quiet", "--routers", "2", "--fault", "router.1@1.5:hang:60", env=child_env
+    )
+    assert run.wait() == 0, run.output
+    assert our_processes(str(mission)) == []
+    assert "fault injected: SIGSTOP to router.1" in run.output, run.output
+    assert "re-admitted" in (out / "logs" / "control.log").read_text()  # it outlasted the lease
+    s = summary(out)
+    assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"]), s
+    ticks = clock_ticks(out)
+    assert ticks == list(range(1, len(ticks) + 1)), "a tick twice, or the clock restarted"
+    keys, records = Keys("fleet"), read_recording(out)
+    kinds = [(r, *keys.kind_of(r.key)) for r in records]
+    events = [messages.decode("event", r.payload) for r, kind, _ in kinds if kind == "event"]
+    for task in s["tasks"]:
+        assert len([e for e in events if e.event == "finished" and e.task == task["id"]]) == 1
+    for robot in s["robots"]:
+        energies = [
+            messages.decode("state", r.payload).energy
+            for r, kind, ident in kinds
+            if kind == "state" and ident == robot["id"]
+        ]
+        assert energies == sorted(energies) and energies[-1] == robot["energy"]
+
+
 def routers_table(endpoints):
     """The ``[bus]`` table naming these routers (TOML)."""
     return "\n[bus]\nrouters = [" + ", ".join(f'"{ep}"' for ep in endpoints) + "]\n"
