@@ -128,22 +128,7 @@ def test_a_hung_router_mid_mission_everyone_on_it_moves_to_the_other(tmp_path, l
     assert our_processes(str(mission)) == []
     assert "fault injected: SIGSTOP to router.1" in run.output, run.output
     assert "re-admitted" in (out / "logs" / "control.log").read_text()  # it outlasted the lease
-    s = summary(out)
-    assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"]), s
-    ticks = clock_ticks(out)
-    assert ticks == list(range(1, len(ticks) + 1)), "a tick twice, or the clock restarted"
-    keys, records = Keys("fleet"), read_recording(out)
-    kinds = [(r, *keys.kind_of(r.key)) for r in records]
-    events = [messages.decode("event", r.payload) for r, kind, _ in kinds if kind == "event"]
-    for task in s["tasks"]:
-        assert len([e for e in events if e.event == "finished" and e.task == task["id"]]) == 1
-    for robot in s["robots"]:
-        energies = [
-            messages.decode("state", r.payload).energy
-            for r, kind, ident in kinds
-            if kind == "state" and ident == robot["id"]
-        ]
-        assert energies == sorted(energies) and energies[-1] == robot["energy"]
+    assert_one_mission(out)
 
 
 def routers_table(endpoints):
@@ -412,20 +397,28 @@ def test_cams_run_resume_refuses_what_it_cannot_resume(tmp_path, capsys, plugin_
 def assert_resumed(out, killed_at):
     """A run resumed after control died at tick ``killed_at`` ended as one mission.
 
-    It succeeded past the kill, with every task done exactly once, each robot's
-    energy continuous, and one recording with one start, one resume and no tick
-    twice.
+    It succeeded past the kill (:func:`assert_one_mission`), with one start and
+    one resume.
+    """
+    kinds = assert_one_mission(out)
+    assert summary(out)["sim_time"] > killed_at * 0.1
+    commands = [ident for _, kind, ident in kinds if kind == "control"]
+    assert commands.count("start") == 1 and commands.count("resume") == 1, commands
+    assert len(clock_ticks(out)) > killed_at  # it went on past the kill
+
+
+def assert_one_mission(out):
+    """A disturbed run still ended as one mission; its records, with kind and id.
+
+    It succeeded with every task done exactly once, each robot's energy
+    continuous, and no tick twice in its one recording.
     """
     s = summary(out)
     assert s["result"] == "succeeded" and all(t["done"] for t in s["tasks"]), s
-    assert s["sim_time"] > killed_at * 0.1
     keys, records = Keys("fleet"), read_recording(out)
     kinds = [(r, *keys.kind_of(r.key)) for r in records]
-    commands = [ident for _, kind, ident in kinds if kind == "control"]
-    assert commands.count("start") == 1 and commands.count("resume") == 1, commands
     ticks = clock_ticks(out)
     assert ticks == list(range(1, len(ticks) + 1)), "a tick twice, or the clock restarted"
-    assert len(ticks) > killed_at  # it went on past the kill
     events = [messages.decode("event", r.payload) for r, kind, _ in kinds if kind == "event"]
     for task in s["tasks"]:
         done = [e for e in events if e.event == "finished" and e.task == task["id"]]
@@ -437,6 +430,7 @@ def assert_resumed(out, killed_at):
             if kind == "state" and ident == robot["id"]
         ]
         assert energies == sorted(energies) and energies[-1] == robot["energy"]
+    return kinds
 
 
 def clock_ticks(out):
