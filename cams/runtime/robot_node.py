@@ -246,7 +246,9 @@ class RobotNode(RobotIdentity):
 
     def _own_finishes(self, a: Activity) -> tuple[str, ...]:
         """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""
-        own = tuple(t for t in self.holders.own_finishes(a, self.finishes) if t in self.tasks)
+        if not (new := self.holders.own_finishes(a, self.finishes)):
+            return ()  # the common case, on every activity heard: nothing new
+        own = tuple(t for t in new if t in self.tasks)
         self.done.update(own)
         for task in own:
             self.finishes.setdefault(task, a.done[task])
@@ -285,11 +287,8 @@ class RobotNode(RobotIdentity):
 
     def _select(self, now: float) -> None:
         def applicable(j: str) -> bool:
-            return (
-                j not in self.done
-                and j not in self.failed
-                and self.behaviors[j].applicable(self.tasks[j])
-            )
+            done = j in self.done or j in self.failed
+            return not done and self.behaviors[j].applicable(self.tasks[j])
 
         active = self.alliance.update(now, SensoryFeedback(applicable, self.tasks), self.done)
         for ev in self.alliance.pop_events():
