@@ -38,6 +38,7 @@ def test_keys_round_trip():
     assert KEYS.kind_of(KEYS.progress("r1", "dig")) == ("progress", "r1")
     assert KEYS.kind_of(KEYS.clock()) == ("clock", None)
     assert KEYS.kind_of(KEYS.control("abort")) == ("control", "abort")
+    assert KEYS.kind_of(KEYS.control("contact")) == ("control", "contact")
     assert KEYS.kind_of(KEYS.alive("control")) == ("alive", "control")
     for bad in ("cams/other/clock", "cams/t1/robot/r1/bogus", "cams/t1"):
         with pytest.raises(ValueError, match="not a CAMS key"):
@@ -141,6 +142,7 @@ def test_readme_documents_every_key_and_payload_field():
         k.clock(),
         k.view(),
         k.control("<cmd>"),
+        k.control("contact"),
         k.alive("<id>"),
     ):
         assert f"| `{key.removeprefix('cams/M/')}` |" in text

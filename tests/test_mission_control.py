@@ -11,7 +11,7 @@ from cams.net.messages import Activity, Clock, Control, Event, Progress, State
 from cams.net.record import read_recording
 from cams.runtime.mission_control import MissionControl
 
-SUMMARY_KEYS = {"mission", "result", "sim_time", "tasks", "robots", "messages"}
+SUMMARY_KEYS = {"mission", "result", "sim_time", "tasks", "robots", "collisions", "messages"}
 TASK_KEYS = {
     "id",
     "behavior",
@@ -32,6 +32,8 @@ ROBOT_KEYS = {
     "takeovers",
     "final_pose",
     "min_clearance",
+    "min_separation",
+    "collisions",
 }
 
 
@@ -148,6 +150,9 @@ def test_lockstep_ledger_and_summary(tmp_path, control_run):
         assert set(r) == ROBOT_KEYS
         assert r["alive"] and r["distance"] == pytest.approx(1.0)
         assert r["min_clearance"] == pytest.approx(4.0)  # 5 - t at the last tick
+        assert r["min_separation"] == pytest.approx(-0.8)  # both scripted on one spot
+        assert r["collisions"] == 1  # from the first tick on, one contact
+    assert s["collisions"] == 1
     assert s["messages"]["dropped_malformed"] == 0
     assert s["messages"]["sent"] >= 10 + 2  # control's ticks + the robots' reported counts
     keys_seen = {rec.key for rec in read_recording(tmp_path / "run")}
@@ -156,6 +161,9 @@ def test_lockstep_ledger_and_summary(tmp_path, control_run):
         keys.state("r1"),
         keys.progress("r1", "job0"),
         keys.alive("r1"),
+        keys.event("r1"),  # the collision, for each robot
+        keys.event("r2"),
+        keys.control("contact"),  # both told to stop
     } <= keys_seen
 
 

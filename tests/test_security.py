@@ -25,7 +25,7 @@ from cryptography.x509.oid import NameOID
 from cams.config.mission import load_mission
 from cams.net.bus import Bus, BusConfig, BusRefused, Keys, free_endpoint
 from cams.net.credentials import open_dir
-from cams.net.messages import Activity, Admit, Clock, Control, Progress, decode, encode
+from cams.net.messages import Activity, Admit, Clock, Control, Event, Progress, decode, encode
 from cams.net.record import read_recording
 from cams.runtime.ledger import TaskLedger
 
@@ -140,9 +140,11 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
     assert writes["publish:r1"] == ["cams/fleet/robot/r1/**"]
     assert sorted(writes["publish:control"]) == [
         "cams/fleet/clock",
+        "cams/fleet/control/contact",
         "cams/fleet/control/end",
         "cams/fleet/control/start",
         "cams/fleet/robot/*/admit",
+        "cams/fleet/robot/*/event",
         "cams/fleet/view",
     ]
     assert sorted(writes["publish:operator"]) == [
@@ -212,6 +214,7 @@ def test_forgeries_on_a_plain_bus_are_dropped_and_counted(tmp_path, launch, chil
         (keys.progress("r1", "job1"), done("r1", "job1")),  # a task r1 does not hold
         (keys.control("end"), Control(sender="operator", t=0.0, reason="forged end")),
         (keys.control("start"), Control(sender="ghost9", t=0.0, reason="")),
+        (keys.control("contact"), Control(sender="operator", t=0.0, reason="r1 r2")),
         (keys.clock(), Clock(tick=10**6, t=1e5, dt=0.1, sent={})),  # out of sequence
     ]
     with Bus(keys, BusConfig(mode="client", connect=(run.endpoint,))) as bus:
@@ -246,6 +249,8 @@ def test_with_a_robots_credentials_only_its_own_keys_get_through(
         (keys.progress("r2", "job1"), done("r2", "job1")),
         (keys.progress("ghost9", "job0"), done("ghost9", "job0")),
         (keys.control("end"), Control(sender="control", t=0.0, reason="forged end")),
+        (keys.control("contact"), Control(sender="control", t=0.0, reason="r1 r2")),
+        (keys.event("r2"), Event(robot="r2", t=0.0, event="collision", task=None, detail={})),
         (keys.control("abort"), Control(sender="operator", t=0.0, reason="forged abort")),
         (keys.clock(), Clock(tick=2, t=0.2, dt=0.1, sent={})),
         (keys.control("fault"), Control(sender="operator", t=0.0, reason="r2@0:stall")),

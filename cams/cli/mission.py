@@ -28,6 +28,7 @@ from cams.cli.common import (
 )
 from cams.cli.foxglove import foxglove_option, start_live
 from cams.config.mission import Mission
+from cams.config.traffic import traffic_mode
 from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
 from cams.net.record import unwritable
 from cams.runtime.faults import KINDS, parse_fault, parse_kill
@@ -105,6 +106,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
         return EXIT_INVALID
     try:
+        traffic_mode()  # CAMS_TRAFFIC, which every process started reads: refused here first
         faults = [parse_kill(k) for k in args.kill] + [parse_fault(f) for f in args.fault]
         check_faults(mission, faults, args.routers)
         if args.learn:

@@ -26,6 +26,7 @@ from cams.cli.common import (
 )
 from cams.cli.foxglove import foxglove_option, spawn_viewer, stop_viewer
 from cams.config.mission import Mission
+from cams.config.traffic import traffic_mode
 from cams.net.bus import BusConfig, BusRefused
 from cams.net.record import unwritable
 from cams.team.learning import Performance
@@ -43,6 +44,7 @@ def cmd_control(args: argparse.Namespace) -> int:
         print(f"cams control: {why}", file=sys.stderr)
         return EXIT_INVALID
     try:
+        traffic_mode()  # CAMS_TRAFFIC
         config = bus_config(args, mission, "control")
     except ValueError as exc:
         print(f"cams control: {exc}", file=sys.stderr)

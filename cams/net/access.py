@@ -3,7 +3,8 @@
 Mission control is the zenoh router every robot connects to, so it enforces the
 access-control list generated from the mission (:func:`acl`): robot X may
 publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
-control only ``clock``, ``view``, ``control/start``, ``control/end`` and ``alive/control``,
+control only ``clock``, ``view``, ``control/start``, ``control/end``, ``control/contact``,
+every robot's ``admit`` and ``event`` (``robot_failed``, ``collision``) and ``alive/control``,
 the ``operator`` only ``control/pause|resume|abort|fault``; everyone may subscribe.
 Everything else is denied. Progress travels under the holder's own key space
 (``robot/<id>/progress/<task>``, schema version 2) so that this list can say it.
@@ -18,7 +19,10 @@ from typing import Any
 from cams.net.credentials import CONTROL_ID, OPERATOR_ID, SecurityDir
 
 #: The control commands each non-robot identity may publish.
-COMMANDS = {CONTROL_ID: ("start", "end"), OPERATOR_ID: ("pause", "resume", "abort", "fault")}
+COMMANDS = {
+    CONTROL_ID: ("start", "end", "contact"),
+    OPERATOR_ID: ("pause", "resume", "abort", "fault"),
+}
 _READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 
 
@@ -75,8 +79,9 @@ def acl(sec: SecurityDir, robots: list[str]) -> dict[str, Any]:
             own = [f"{prefix}/robot/{ident}/**"]
         else:
             own = [f"{prefix}/control/{c}" for c in COMMANDS[ident]]
-            if ident == CONTROL_ID:  # the clock, views, and re-admissions of robots (issue 14)
+            if ident == CONTROL_ID:  # the clock, views, re-admissions (issue 14), its events
                 own += [f"{prefix}/clock", f"{prefix}/view", f"{prefix}/robot/*/admit"]
+                own += [f"{prefix}/robot/*/event"]  # robot_failed, collision
         rules.append(_publish(f"publish:{ident}", own))
         rules.append(
             {

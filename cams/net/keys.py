@@ -57,7 +57,7 @@ class Keys:
         return f"{self.prefix}/clock"
 
     def control(self, cmd: str = "*") -> str:
-        """``control/<cmd>``: start, pause, resume, abort, end."""
+        """``control/<cmd>``: start, pause, resume, abort, end, fault, contact."""
         return f"{self.prefix}/control/{cmd}"
 
     def view(self) -> str:

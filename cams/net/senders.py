@@ -4,7 +4,8 @@ The wire (:mod:`cams.net.access`) decides who may publish under which key; these
 checks tie a payload to its key, in every mode, as a second line of defence:
 the id in a ``robot/<id>/...`` key must be a robot of the mission and equal the
 payload's ``robot``; a progress key's task must equal the payload's ``task``;
-``control/start`` and ``control/end`` count only from mission control, and
+``control/start``, ``control/end`` and ``control/contact`` (two bodies touched: both
+stop) count only from mission control, and
 ``control/fault`` (which can end a robot of a shared host) only from the operator. What
 fails is dropped and counted (``messages.dropped_unauthorized``).
 """
@@ -17,7 +18,7 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID
 from cams.net.messages import Control, Message
 
 #: Commands only mission control gives (the clock has no sender: the wire decides).
-CONTROL_ONLY = ("start", "end")
+CONTROL_ONLY = ("start", "end", "contact")
 OPERATOR_ONLY = ("fault",)  # what only the operator (``cams run``) tells
 
 

@@ -12,6 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
+
+from cams.net.credentials import CONTROL_ID
+from cams.net.messages import Control
 
 
 @dataclass(frozen=True)
@@ -114,3 +118,27 @@ def wheel_scale(reason: str, robot_id: str, current: float) -> float:
     if fault.robot != robot_id or fault.kind not in WHEEL_KINDS:
         return current
     return float(WHEEL_KINDS[fault.kind](fault.arg))
+
+
+class Wheels(Protocol):
+    """What :func:`wheels_told` reads of a robot node."""
+
+    @property
+    def id(self) -> str: ...  # noqa: D102
+
+    wheel_scale: float
+    collided: bool
+
+
+def wheels_told(command: str, message: Control, node: Wheels) -> tuple[float, bool]:
+    """The node's (wheel-speed factor, collided) after ``control/fault`` or ``control/contact``.
+
+    A contact (``reason`` = the two robot ids, from mission control only) naming the
+    node stops its wheels for good: no later fault gives a collided robot its wheels back.
+    """
+    if node.collided:
+        return 0.0, True
+    if command == "contact":
+        hit = message.sender == CONTROL_ID and node.id in message.reason.split()
+        return (0.0, True) if hit else (node.wheel_scale, False)
+    return wheel_scale(message.reason, node.id, node.wheel_scale), False

@@ -430,12 +430,17 @@ def report(run_dir: Path, wall: float) -> str:
             "(" + ", ".join(f"{v:.1f}" for v in r["final_pose"]) + ")" if r["final_pose"] else "-"
         )
         clearance = f"{r['min_clearance']:.2f} m" if r["min_clearance"] is not None else "-"
+        apart = r.get("min_separation")
+        separation = f"{apart:.2f} m" if apart is not None else "-"
+        hits = f"  collisions {r['collisions']}" if r.get("collisions") else ""
         lines.append(
             f"    {r['id']:<10} {'alive' if r['alive'] else 'DEAD':<5} "
             f"{r['distance']:7.1f} m {r['energy'] / 1000:8.2f} kJ "
             f"replans {r['replans']:<3} takeovers {r['takeovers']:<3} "
-            f"final pose {pose}  min clearance {clearance}"
+            f"final pose {pose}  min clearance {clearance}  min separation {separation}{hits}"
         )
+    if "collisions" in s:
+        lines.append(f"  collisions: {s['collisions']} (contacts between robots' bodies)")
     m = s["messages"]
     lines.append(
         f"  messages: {m['sent']} sent, {m['received']} received, "

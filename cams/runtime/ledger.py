@@ -241,7 +241,8 @@ class RobotEntry:
     """What control knows about one robot, from its state messages and liveliness.
 
     ``member``: it is in the lockstep (control waits for its acknowledgement);
-    ``lost_at``: simulated time it last left the lockstep (None while a member).
+    ``lost_at``: simulated time it last left the lockstep (None while a member);
+    ``min_separation`` and ``collisions``: from control's contacts (:mod:`cams.runtime.contact`).
     """
 
     id: str
@@ -253,6 +254,8 @@ class RobotEntry:
     alive_at_end: bool | None = None
     member: bool = False
     lost_at: float | None = None
+    min_separation: float | None = None  # m, surface to the nearest teammate (None: never one)
+    collisions: int = 0  # contacts it was in
 
     def update(self, s: State) -> None:
         """Keep the newest state, the tick it acknowledges and the closest approach."""
@@ -275,4 +278,6 @@ class RobotEntry:
             "takeovers": s.takeovers if s else 0,
             "final_pose": [*s.pose[:2], wrap_angle(s.pose[2])] if s else None,  # θ in (−π, π]
             "min_clearance": self.min_clearance if math.isfinite(self.min_clearance) else None,
+            "min_separation": self.min_separation,
+            "collisions": self.collisions,
         }

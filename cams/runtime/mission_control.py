@@ -13,6 +13,11 @@ Control also waits for every team message an acknowledgement counts (zenoh keeps
 order per key only: a robot's last progress may come after its state), so the
 tick a mission ends at never depends on arrival order.
 
+Control alone sees every true pose, so it senses contact (:mod:`cams.runtime.contact`)
+after each tick's acknowledgements (field clock: at most once a tick): two bodies that
+came to overlap get a ``collision`` event each and are stopped (``control/contact``,
+``reason`` the two ids), unless ``CAMS_TRAFFIC=ghost`` (:mod:`cams.config.traffic`).
+
 Everything on the bus is recorded (:mod:`cams.net.record`). Progress messages keep
 the task ledger; the mission succeeds when every task is done, times out at the
 time limit, and fails on abort, when tasks are stranded
@@ -39,10 +44,12 @@ from pathlib import Path
 from typing import Any
 
 from cams.config.mission import Mission
+from cams.config.traffic import GHOST, traffic_mode
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Keys
 from cams.net.messages import Admit, Clock, Control, Event, RobotView, TaskView, View
 from cams.net.record import Recorder, write_summary
 from cams.net.senders import SenderCheck
+from cams.runtime.contact import Contacts
 from cams.runtime.inbox import Numbering
 from cams.runtime.ledger import RobotEntry, TaskLedger
 from cams.runtime.resume import rebuild
@@ -101,6 +108,11 @@ class MissionControl:
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
         self._view_due = 0.0  # wall time (monotonic) the next view is due
         self.wall = mission.file.mission.clock == "wall"  # the field clock: robots keep time
+        self.traffic = traffic_mode()  # CAMS_TRAFFIC: a bad value fails here, at start-up
+        self.contacts = Contacts(
+            {r.id: mission.model_of(r.id).geometry.footprint_radius for r in mission.robots}
+        )
+        self._touched = -math.inf  # simulated time contacts were last looked for (field clock)
 
     # -- inbound -----------------------------------------------------------------------
     def _take(self, timeout: float) -> bool:
@@ -224,6 +236,20 @@ class MissionControl:
         )
         self.bus.put(self.keys.event(robot.id), event)
 
+    def touch(self, replay: bool = False) -> None:
+        """Look for contacts among the newest states: a ``collision`` event each, and a stop.
+
+        ``replay`` (a resume): the robots alive, quietly: the recording holds the events.
+        """
+        robots = [r for r in self.robots.values() if r.alive] if replay else self._live()
+        for c in self.contacts.update([r.last for r in robots if r.last], count=not replay):
+            if not replay:
+                log.warning("t=%.2f contact: %s", c.t, c)
+                for event in c.events():
+                    self.bus.put(self.keys.event(event.robot), event)
+                if self.traffic != GHOST:  # ghosts pass through each other
+                    self._say("contact", f"{c.a} {c.b}")
+
     def _readmit(self) -> None:
         """Take back every robot that returned, as of the next tick."""
         tick = self.tick + 1
@@ -325,6 +351,7 @@ class MissionControl:
                 self.keys.clock(), Clock(tick=self.tick, t=self.t, dt=info.tick, sent=sent)
             )
             self._await_acks()
+            self.touch()  # before the next tick: the bodies that touched stop there
 
     def _ended(self) -> tuple[str, str] | None:
         """The mission's end, if it has come: abort, all done, time limit or stranded tasks."""
@@ -341,6 +368,8 @@ class MissionControl:
     def _run_wall(self) -> tuple[str, str]:
         """The field clock: record and keep the ledger until the mission ends."""
         alone: float | None = None  # wall time the last robot left
+        tick = self.mission.file.mission.tick
+        look = min(0.05, max(0.005, tick / self.speed))  # wall s: a look for contacts a tick
         while (end := self._ended()) is None:
             if self._live() or self.paused:
                 alone = None
@@ -348,7 +377,10 @@ class MissionControl:
                 alone = time.monotonic()
             elif time.monotonic() - alone > self.rejoin_grace:
                 return FAILED, f"no robot is alive (none came back within {self.rejoin_grace:g} s)"
-            self._pump(0.05)
+            self._pump(look)
+            if self.t >= self._touched + tick - 1e-9:
+                self._touched = self.t
+                self.touch()
         return end
 
     def _await_acks(self) -> None:
@@ -386,7 +418,7 @@ class MissionControl:
         return True
 
     def summary(self, result: str) -> dict[str, Any]:
-        """summary.json: mission, result, sim_time, tasks, robots, messages."""
+        """summary.json: mission, result, sim_time, tasks, robots, collisions, messages."""
         c = self.bus.counters
         sent, received, dropped, refused = (
             c.sent,
@@ -400,12 +432,15 @@ class MissionControl:
                 received += r.last.received
                 dropped += r.last.dropped
                 refused += r.last.refused
+            r.min_separation = self.contacts.min_separation(r.id)
+            r.collisions = self.contacts.collisions(r.id)
         return {
             "mission": self.mission.id,
             "result": result,
             "sim_time": round(self.t, 9),
             "tasks": self.ledger.summary(),
             "robots": [r.summary() for r in self.robots.values()],
+            "collisions": self.contacts.count,
             "messages": {
                 "sent": sent,
                 "received": received,

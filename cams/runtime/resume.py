@@ -4,7 +4,7 @@ Everything control knew is in ``bus.msgpack``: the ticks it published, every
 robot's states (its pose, distance, energy and the tick it acknowledged), the
 activity and progress that keep the task ledger, and who was alive. Replaying
 the recording through control's own handling rebuilds the ledger, the clock
-(the last tick published) and each robot's last known state; the robots alive
+(the last tick published), each robot's last known state and the contacts; the robots alive
 when the recording stops are waited for again (they kept their state, see
 ``cams robot --control-timeout``), and the clock carries on from the next tick.
 A mission whose recording holds ``control/end`` is over and cannot be resumed.
@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from cams.net.bus import CONTROL_ID, Bus
-from cams.net.messages import Clock
+from cams.net.messages import Clock, Event
 from cams.net.record import LOG, read_recording
+from cams.runtime.contact import Contacts
 from cams.runtime.ledger import RobotEntry
 
 
@@ -37,8 +38,10 @@ class Resumable(Protocol):
     t: float
     replayed: set[int]
     wall: bool
+    contacts: Contacts
 
     def handle(self, inbound: Any) -> None: ...  # noqa: D102 (control's own handling)
+    def touch(self, replay: bool = False) -> None: ...  # noqa: D102 (contacts, quietly)
 
 
 class CannotResume(ValueError):
@@ -72,6 +75,7 @@ def rebuild(control: Resumable, run_dir: Path) -> int:
         if inbound.kind == "alive":
             alive[inbound.ident or ""] = bool(inbound.alive)
         elif isinstance(msg, Clock):
+            control.touch(replay=True)  # the gaps of the tick before: no contact twice
             control.tick, control.t = msg.tick, msg.t
         elif inbound.kind == "control" and getattr(msg, "sender", None) == CONTROL_ID:
             started = started or inbound.ident == "start"
@@ -79,8 +83,11 @@ def rebuild(control: Resumable, run_dir: Path) -> int:
                 raise CannotResume(
                     f"{run_dir}: the mission already ended ({getattr(msg, 'reason', '')})"
                 )
-        elif inbound.kind != "event":  # events were logged once; nothing to redo
+        elif isinstance(msg, Event):  # logged once; nothing to redo but count contacts
+            control.contacts.recorded(msg)
+        else:
             control.handle(inbound)
+    control.touch(replay=True)  # the pairs overlapping now are contacts already counted
     if control.tick == 0 and not (control.wall and started):
         what = "control/start" if control.wall else "clock tick"
         raise CannotResume(f"{run_dir}: no {what} was recorded; start the mission afresh")

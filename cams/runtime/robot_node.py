@@ -55,7 +55,7 @@ from cams.net.messages import (
     plain,
 )
 from cams.runtime.estimates import TeamEstimator
-from cams.runtime.faults import wheel_scale
+from cams.runtime.faults import wheels_told
 from cams.runtime.inbox import TeamInbox
 from cams.runtime.ledger import Holders
 from cams.runtime.rejoin import Lockstep
@@ -118,7 +118,7 @@ class RobotNode(RobotIdentity):
         self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
         self._decided_pose: Pose = self.body.pose  # the pose its activity reports
         self._wheels = (0.0, 0.0)
-        self.wheel_scale = 1.0  # a stall (0) or slow:FACTOR fault on the wheels
+        self.wheel_scale, self.collided = 1.0, False  # wheels: a fault's factor; a contact: 0
         self._events: list[Event] = []
         self._blocked: str | None = None  # task whose goal a replan found unreachable
         self._published_progress: float | None = None
@@ -241,8 +241,8 @@ class RobotNode(RobotIdentity):
             self.lockstep.control_restarted |= msg.sender == CONTROL_ID  # else: a pause ended
         elif inbound.kind == "control" and inbound.ident in ("end", "abort"):
             self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
-        elif inbound.kind == "control" and inbound.ident == "fault":  # cams run --fault
-            self.wheel_scale = wheel_scale(msg.reason, self._id, self.wheel_scale)
+        elif inbound.kind == "control" and inbound.ident in ("fault", "contact"):  # --fault
+            self.wheel_scale, self.collided = wheels_told(inbound.ident, msg, self)
 
     def _own_finishes(self, a: Activity) -> tuple[str, ...]:
         """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""

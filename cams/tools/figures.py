@@ -2,7 +2,7 @@
 
 - ``terrain.png``: hillshaded terrain, prohibited zones with their ε margin and δ
   slow zone, hidden obstacles (found ones marked), planned paths, driven tracks,
-  and the stop and replan points;
+  the stop and replan points, and contacts between robots (a red × with the pair's ids);
 - ``motivation.png``: ALLIANCE motivation per robot and behaviour set with θ
   (:func:`cams.tools.motivation.plot_motivation`);
 - ``timeline.png``: task holders over time, a Gantt chart;
@@ -27,6 +27,7 @@ from cams.config.mission import Mission  # noqa: E402
 from cams.motion.control import error_posture  # noqa: E402
 from cams.motion.trajectory import Trajectory  # noqa: E402
 from cams.net.messages import State  # noqa: E402
+from cams.runtime.contact import contacts_of  # noqa: E402
 from cams.team.alliance import Alliance, TeammateActivity  # noqa: E402
 from cams.tools.motivation import plot_motivation  # noqa: E402
 from cams.tools.run import Run, plan_trajectories  # noqa: E402
@@ -189,6 +190,26 @@ def plot_terrain(run: Run, path: Path) -> Path:
                 zorder=5,
                 label=f"{r.id} stop/replan",
             )
+    for k, c in enumerate(contacts_of(run.events)):
+        ax.scatter(
+            [c.at[0]],
+            [c.at[1]],
+            marker="x",
+            s=140,
+            linewidths=3,
+            color="red",
+            zorder=6,
+            label="contact" if k == 0 else None,
+        )
+        ax.annotate(
+            f"{c.a}/{c.b}",
+            c.at,
+            xytext=(6, 6),
+            textcoords="offset points",
+            color="red",
+            fontsize="x-small",
+            zorder=6,
+        )
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")

@@ -24,6 +24,7 @@ matplotlib.use("Agg")  # files only, never a window
 from cams.motion.segments import wrap_angle  # noqa: E402
 from cams.motion.trajectory import Trajectory, TrajectoryError  # noqa: E402
 from cams.net.messages import Plan  # noqa: E402
+from cams.runtime.contact import contacts_of  # noqa: E402
 from cams.tools.figures import plot_motivations, plot_terrain, plot_timeline, plot_tracking
 from cams.tools.run import Run, load_run, plan_trajectory
 
@@ -79,7 +80,7 @@ def _num(value: Any, fmt: str) -> str:
 
 
 def summary_tables(run: Run) -> list[tuple[str, list[str], list[list[str]]]]:
-    """Mission, task and robot tables from the summary: (caption, header, rows) each."""
+    """Mission, task, robot and contact tables: (caption, header, rows) each."""
     s = run.summary
     mission = [
         ["result", str(s.get("result"))],
@@ -87,6 +88,7 @@ def summary_tables(run: Run) -> list[tuple[str, list[str], list[list[str]]]]:
         ["reason", str(run.meta.get("reason", "the run did not finish"))],
         ["recorded messages", str(run.records)],
         ["malformed", str(run.malformed)],
+        ["collisions (contacts between robots)", str(s.get("collisions", "-"))],
     ]
     if s.get("messages"):
         m = s["messages"]
@@ -118,8 +120,15 @@ def summary_tables(run: Run) -> list[tuple[str, list[str], list[list[str]]]]:
             str(r["replans"]),
             str(r["takeovers"]),
             _num(r["min_clearance"], ".2f"),
+            _num(r.get("min_separation"), ".2f"),
+            str(r.get("collisions", "-")),
         ]
         for r in s.get("robots", [])
+    ]
+    contacts = [
+        [f"{c.t:.2f}", f"{c.a} – {c.b}", f"({c.at[0]:.2f}, {c.at[1]:.2f})"]
+        + [f"{c.relative_speed:.2f}", f"{c.gap:.3f}"]
+        for c in contacts_of(run.events)
     ]
     note = "" if run.complete else " (rebuilt from the recording: the run did not finish)"
     return [
@@ -148,8 +157,16 @@ def summary_tables(run: Run) -> list[tuple[str, list[str], list[list[str]]]]:
                 "replans",
                 "takeovers",
                 "min clearance (m)",
+                "min separation (m)",
+                "collisions",
             ],
             robots,
+        ),
+        (
+            "Contacts: bodies that touched (from the recorded collision events)"
+            + ("" if contacts else ": none"),
+            ["t (s)", "robots", "at (x, y)", "relative speed (m/s)", "gap (m)"],
+            contacts,
         ),
     ]
 
@@ -194,7 +211,7 @@ def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
     figures = [
         (
             "The terrain: zones, hidden obstacles, planned paths, driven tracks, "
-            "stop and replan points",
+            "stop and replan points, contacts (red ×)",
             plot_terrain(run, out / "terrain.png"),
         ),
         (

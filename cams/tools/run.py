@@ -23,6 +23,7 @@ from cams.net.bus import Inbound, Keys
 from cams.net.messages import Activity, Event, MalformedMessage, Obstacles, Plan, Progress, State
 from cams.net.record import SUMMARY, read_meta, read_recording
 from cams.net.senders import SenderCheck
+from cams.runtime.contact import Contacts
 from cams.runtime.ledger import RobotEntry, TaskLedger
 from cams.runtime.sanity import Sense
 
@@ -146,11 +147,13 @@ def rebuilt_summary(run: Run) -> dict[str, Any]:
         ledger.take(message)
     times = [s[-1].t for s in run.states.values() if s]
     end = max(times, default=0.0)
+    contacts = rebuilt_contacts(run)
     robots = []
     for r in run.mission.robots:
         states = run.states.get(r.id, [])
         alive = run.alive.get(r.id, False) or (bool(states) and states[-1].t >= end)
-        entry = RobotEntry(r.id, alive=alive)
+        entry = RobotEntry(r.id, alive=alive, collisions=contacts.collisions(r.id))
+        entry.min_separation = contacts.min_separation(r.id)
         for s in states:
             entry.update(s)
             ledger.held(s)
@@ -161,8 +164,24 @@ def rebuilt_summary(run: Run) -> dict[str, Any]:
         "sim_time": end,
         "tasks": ledger.summary(),
         "robots": robots,
+        "collisions": contacts.count,
         "messages": None,
     }
+
+
+def rebuilt_contacts(run: Run) -> Contacts:
+    """Closest approaches from the recorded states tick by tick; contacts from the events."""
+    m = run.mission
+    contacts = Contacts({r.id: m.model_of(r.id).geometry.footprint_radius for r in m.robots})
+    ticks: dict[int, dict[str, State]] = defaultdict(dict)
+    for states in run.states.values():
+        for s in states:
+            ticks[s.tick][s.robot] = s
+    for tick in sorted(ticks):
+        contacts.update(ticks[tick].values(), count=False)
+    for e in run.events:
+        contacts.recorded(e)
+    return contacts
 
 
 # ---------------------------------------------------------------- trajectories

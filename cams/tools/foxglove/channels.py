@@ -67,7 +67,7 @@ PLAN_SAMPLES = 200  # points of a drawn planned trajectory
 GREEN = Color(r=0.1, g=0.8, b=0.2, a=1.0)
 STOP_RED = Color(r=0.9, g=0.1, b=0.1, a=1.0)
 PALETTE = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16)]
-WARNINGS = ("fault", "unreachable", "give_up", "yield", "takeover", "obstacle_seen")
+WARNINGS = ("fault", "unreachable", "give_up", "yield", "takeover", "obstacle_seen", "collision")
 
 
 def _schema(name: str, properties: dict[str, Any]) -> foxglove.Schema:
