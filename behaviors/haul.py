@@ -76,12 +76,24 @@ class Haul(PathPlanner):
         """Start empty, heading for the dig site."""
         super().start(task, progress)
         self._load = 0.0
+        mission = self.robot.mission
+        source = next(t for t in mission.tasks if t.id == task.params.source)
+        diggers = [
+            mission.model_of(r.id)
+            for r in mission.robots
+            if source.behavior in r.behaviors and r.id != self.robot.id
+        ]
+        self._digger = max(
+            ((m.geometry.footprint_radius, m.safety.separation) for m in diggers), default=None
+        )
 
     def target(self) -> tuple[float, ...]:
-        """The dump when loaded, else the dig site."""
-        point = self.params.dump if self._load > 0 else self.task.site
-        assert point is not None  # guaranteed by ``requires`` on validation
-        return point
+        """The dump when loaded, else beside the dig site: at a standoff from its digger."""
+        if self._load > 0:
+            return self.params.dump
+        site = self.task.site
+        assert site is not None  # guaranteed by ``requires`` on validation
+        return site if self._digger is None else self.robot.standoff(site, *self._digger)
 
     def step(self, dt: float) -> StepResult:
         """One shuttle step: drive, load at the site, unload at the dump."""
@@ -102,7 +114,7 @@ class Haul(PathPlanner):
                 self._load = min(capacity, max(0.0, self.available(task)))
                 if self._load <= _EPS:  # nothing dug yet: stand and wait at the site
                     self._load = 0.0
-                    self._goal = task.site  # the navigator's goal still; arrived stays true
+                    self._goal = self.robot.navigator.goal  # arrived stays true: it waits here
         if self.progress >= 1.0 - _EPS:
             self.progress = 1.0
             return StepResult(Status.SUCCESS, 1.0)

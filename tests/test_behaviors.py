@@ -14,6 +14,7 @@ from behaviors.survey import Survey, SurveyParams
 from cams.behavior import Navigation, RobotHandle, Status, installed_behaviors, load_behavior
 from cams.config.mission import TaskSpec, load_mission
 from cams.motion.navigation import Navigator
+from cams.motion.traffic import MARGIN
 from cams.world.sim import Body
 from cams.world.site import site_maps
 from cams.world.terrain import terrain_from_mission
@@ -73,6 +74,14 @@ class Robot:
 
     def emit(self, kind, **fields):
         self.events.append((kind, fields))
+
+    def standoff(self, point, other_radius, other_separation=0.0):
+        """On open ground: the point of the standoff circle nearest this robot."""
+        reach = self.model.geometry.footprint_radius + other_radius + MARGIN
+        reach += max(self.model.safety.separation, other_separation) + 0.75  # 1.5 cells of 0.5 m
+        dx, dy = self.pose[0] - point[0], self.pose[1] - point[1]
+        norm = math.hypot(dx, dy) or 1.0
+        return point[0] + reach * dx / norm, point[1] + reach * dy / norm
 
 
 class LineRobot(Robot):

@@ -1,9 +1,10 @@
-"""Every shipped mission runs end to end on defaults and succeeds (the Mesa-style examples test)."""
+"""Every shipped mission runs end to end on defaults and succeeds, its robots never touching."""
 
 import json
 from pathlib import Path
 
 import pytest
+from pairwise import assert_no_contact
 
 from cams.config.mission import load_mission
 from cams.tools.fleet import fleet_mission
@@ -31,3 +32,4 @@ def test_shipped_mission_succeeds(tmp_path, launch, mission):
     assert all(t["done"] and t["done_by"] for t in summary["tasks"])
     assert summary["sim_time"] < load_mission(mission).file.mission.time_limit
     assert (tmp_path / "run" / "report" / "index.html").is_file()
+    assert_no_contact(tmp_path / "run", mission)  # robots are solid: checked pair by pair

@@ -51,6 +51,7 @@ class Safety:
     v_safe: float = spec(**POSITIVE, doc="v_I, m/s")
     omega_safe: float = spec(**POSITIVE, doc="omega_I, rad/s")
     rough_patch: float = spec(0.5, min=0.0, max=1.0, doc="fraction of max_roughness")
+    separation: float = spec(0.5, min=0.0, doc="m kept between its surface and a teammate's")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -403,6 +404,37 @@ class Navigator:
         if self.trajectory is not None:
             self.trajectory = self.trajectory.insert_stop(t, self.model)
         return self.trajectory
+
+    # -- traffic (cams.runtime.traffic): wait for a teammate, step aside, go on -----------
+    def resume(self, pose: Pose, t: float, accept: Callable[[Trajectory], bool]) -> bool:
+        """From rest, plan on to the goal again; keep the new trajectory only if ``accept`` it.
+
+        False (and nothing changed) if no way reaches the goal on the current maps
+        or ``accept`` refuses the trajectory; a stop is never turned into a miss.
+        """
+        return self._try(pose, self.goal, t, accept)
+
+    def detour(self, pose: Pose, via: tuple[float, float], t: float) -> bool:
+        """From rest, drive to ``via`` and rest there, the goal kept (a robot stepping aside)."""
+        return self._try(pose, via, t, lambda _: True)
+
+    def waive(self) -> None:
+        """The last replan found no way past teammates: wait for them, do not miss the goal."""
+        self._unreachable = None
+
+    def _try(self, pose: Pose, to: tuple[float, ...] | None, t: float, accept) -> bool:
+        if to is None:
+            return False
+        kept = self.trajectory, self.path, self.goal, self.arrival, self._attempts
+        try:
+            new = self.go_to(pose, to, t)
+        except ValueError:  # NoPath, or a point off the grid
+            new = None
+        self.goal = kept[2]  # a detour keeps the goal: its rest is no arrival
+        if new is None or not accept(new):
+            self.trajectory, self.path, self.goal, self.arrival, self._attempts = kept
+            return False
+        return True
 
 
 def _chord_test(site: SiteMaps) -> ChordTest:

@@ -88,6 +88,9 @@ Detail = Annotated[
     _at_most(MAX_ITEMS),
 ]
 Pose = Annotated[list[Finite], _exactly(3)]
+XY = Annotated[list[Finite], _exactly(2)]
+MAX_AHEAD = 16  # points of Activity.ahead
+MAX_ROUTE = 64  # points of Activity.route
 Wheels = Annotated[list[Finite], _exactly(2)]
 Cell = Annotated[list[Annotated[int, msgspec.Meta(ge=0, le=MAX_CELL)]], _exactly(2)]
 Cells = Annotated[list[Cell], _at_most(MAX_CELLS)]
@@ -163,9 +166,11 @@ class Activity(Message):
     """The ALLIANCE broadcast: active task, motivations, the sender's pose, tasks known done.
 
     The pose (at ``t``, the decision's instant) is what teammates estimate the
-    sender's claims from, so they need not follow its every state. ``done`` lets a
-    mission control that was away catch up (the field clock); the ledger credits
-    only the sender's own finishes (:class:`cams.runtime.ledger.Holders`).
+    sender's claims from, so they need not follow its every state; with
+    ``ahead`` it is also where they expect its body (:mod:`cams.motion.traffic`),
+    and ``route`` is the way it waits to take while ``waiting_for`` stands in it.
+    ``done`` lets a mission control that was away catch up (the field clock); the
+    ledger credits only the sender's own finishes (:class:`cams.runtime.ledger.Holders`).
     """
 
     kind: ClassVar[str] = "activity"
@@ -177,6 +182,11 @@ class Activity(Message):
     motivation: Motivation
     pose: Pose | None = None
     done: Finishes = msgspec.field(default_factory=dict)
+    #: where its reference is every ``ahead_dt`` s after ``t`` (empty: it stays at ``pose``)
+    ahead: Annotated[list[XY], _at_most(MAX_AHEAD)] = msgspec.field(default_factory=list)
+    ahead_dt: NonNegative = 0.0
+    waiting_for: Id | None = None  # the teammate standing in its way, if it waits for one
+    route: Annotated[list[XY], _at_most(MAX_ROUTE)] = msgspec.field(default_factory=list)
     n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 

@@ -60,6 +60,7 @@ from cams.runtime.inbox import TeamInbox
 from cams.runtime.ledger import Holders
 from cams.runtime.rejoin import Lockstep
 from cams.runtime.sanity import Sense
+from cams.runtime.traffic import Traffic
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, RobotIdentity, SensoryFeedback, Status, StepResult
 from cams.team.learning import Performance
@@ -86,8 +87,7 @@ class RobotNode(RobotIdentity):
         index = [r.id for r in mission.robots].index(robot_id)
         terrain = terrain_from_mission(mission)
         self.prior = site_maps(mission, self._model, include_hidden=False, terrain=terrain)
-        # the true world is the prior map plus the hidden obstacles (cams.world.terrain.SiteMaps)
-        self.truth = dataclasses.replace(
+        self.truth = dataclasses.replace(  # the true world: the prior map and hidden obstacles
             self.prior, include_hidden=True, forbidden=self.prior.forbidden | self.prior.hidden
         )
         self.grid = CellLookup(self.truth.terrain)
@@ -123,6 +123,7 @@ class RobotNode(RobotIdentity):
         self._blocked: str | None = None  # task whose goal a replan found unreachable
         self._published_progress: float | None = None
         self._last_plan: Any = None  # the trajectory last published on robot/<id>/plan
+        self._broadcast_plan: Any = None  # the trajectory its last activity told of
         self.replans = 0
         self.takeovers = 0
         self.ended: str | None = None
@@ -136,6 +137,8 @@ class RobotNode(RobotIdentity):
         self._ack: State | None = None  # the state that acknowledged the last tick stepped
         self.muted = False  # the mute fault: publish nothing
         self.control_lost: float | None = None  # wall time control's token went away
+        self.traffic = Traffic(self)  # teammates' bodies: separation kept (cams.runtime.traffic)
+        self._taken = self.traffic.taken  # where a standoff may not be: teammates' bodies
 
     # -- RobotHandle (id, model, mission, navigator: RobotIdentity) ---------------------
     @property
@@ -208,8 +211,10 @@ class RobotNode(RobotIdentity):
                     self.say_rejoining(force=True)
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
+                self.traffic.lost(inbound.ident or "")
         elif isinstance(msg, Activity) and msg.robot != self._id:
             self.holders.hear(msg)
+            self.traffic.hear(msg)
             self.estimates.saw(msg)  # before ALLIANCE hears of a claim it may estimate
             finished = self._own_finishes(msg)
             self.alliance.hear(
@@ -262,7 +267,8 @@ class RobotNode(RobotIdentity):
         self._decided_pose = self.body.pose
         self._pose = self.body.measured_pose()
         self._select(t0)
-        if self.active is None and self._wheels == (0.0, 0.0):
+        self.traffic.tick(t0)
+        if self.active is None and self._wheels == (0.0, 0.0) and not self.traffic.driving:
             self.body.hold(clock.dt)  # parked with nothing to do: no control sub-steps
         else:
             self._control(t0, clock.dt)
@@ -280,6 +286,8 @@ class RobotNode(RobotIdentity):
                 self._pose = self.body.measured_pose()
             if self.active is not None:
                 self._step_behavior(h)
+            elif self.traffic.driving:  # stepping aside with no task
+                self.drive(*self._navigator.step(self._time, self._pose, h))
             x, y, _ = self.body.pose
             self.body.step(
                 *self._wheels, h, roughness=float(self.truth.roughness[self.grid.cell(x, y)])
@@ -316,12 +324,8 @@ class RobotNode(RobotIdentity):
     def _step_behavior(self, h: float) -> None:
         assert self.active is not None
         task = self.active
-        nav = self._navigator
-        if (
-            task == self._blocked
-            and nav.trajectory is not None
-            and (self._time >= nav.trajectory.t_end)
-        ):  # stopped: the goal cannot be reached
+        traj = self._navigator.trajectory
+        if task == self._blocked and traj is not None and self._time >= traj.t_end:  # unreachable
             self._blocked = None
             result = StepResult(Status.FAILURE, self.task_progress(task))
         else:
@@ -369,13 +373,8 @@ class RobotNode(RobotIdentity):
         appends a startup segment; each step becomes an event.
         """
         cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-        inside = (
-            (cells[:, 0] >= 0)
-            & (cells[:, 0] < self.grid.rows)
-            & (cells[:, 1] >= 0)
-            & (cells[:, 1] < self.grid.cols)
-        )
-        cells = cells[inside]
+        rows, cols = cells[:, 0], cells[:, 1]
+        cells = cells[(rows >= 0) & (rows < self.grid.rows) & (cols >= 0) & (cols < self.grid.cols)]
         new = cells[~self.known[cells[:, 0], cells[:, 1]]]
         self.sensor.forget(new)  # known now: never reported again by this robot
         if not len(new):
@@ -452,8 +451,9 @@ class RobotNode(RobotIdentity):
             self._put(k.event(self._id), ev)
         self._events.clear()
         decided = clock.t - clock.dt  # the activity is as of this tick's ALLIANCE update,
-        if self.alliance.due_broadcast(decided):  # so claims made at one instant tie exactly
-            a = self.alliance.broadcast(decided)
+        moved = plan is not None and plan is not self._broadcast_plan  # its body's news, at once
+        if self.alliance.due_broadcast(decided) or moved:  # claims made at one instant tie
+            a, self._broadcast_plan = self.alliance.broadcast(decided), plan
             self._team_put(
                 k.activity(self._id),
                 Activity(
@@ -465,6 +465,7 @@ class RobotNode(RobotIdentity):
                     motivation=a.motivations,
                     pose=list(self._decided_pose),
                     done=dict(self.finishes),
+                    **self.traffic.activity(decided),
                 ),
             )
             if self.active is not None and self.task_progress(self.active) != (

@@ -57,7 +57,10 @@ from collections.abc import Callable, Iterator, KeysView, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
+import numpy as np
+
 from cams.config.params import NoParams, task_points
+from cams.motion.traffic import MARGIN, ring_points
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission, TaskSpec
@@ -142,6 +145,38 @@ class RobotIdentity:
         """This robot's PP (a ``cams.motion.navigation.Navigator``)."""
         return self._navigator
 
+    def _taken(self, points: np.ndarray) -> np.ndarray:
+        """Which of ``points`` a teammate's body covers (the node knows; alone, none)."""
+        return np.zeros(len(points), dtype=bool)
+
+    def standoff(
+        self, point: Sequence[float], other_radius: float, other_separation: float = 0.0
+    ) -> tuple[float, float]:
+        """Where to work beside a robot of ``other_radius`` working at ``point``.
+
+        The nearest free point, seen from this robot, on the circle round
+        ``point`` that keeps both footprints and the larger ``separation``
+        apart (and the traffic margin and a cell and a half more, so no planner's
+        margin takes it);
+        ``point`` itself if the whole circle is forbidden or covered.
+        """
+        site, g = self.navigator.site, self._model.geometry
+        t = site.terrain
+        sep = max(self._model.safety.separation, other_separation)
+        reach = g.footprint_radius + other_radius + sep + MARGIN
+        ring = ring_points(point, reach + 1.5 * t.resolution)
+        x0, y0 = t.origin
+        cols = np.round((ring[:, 0] - x0) / t.resolution).astype(int)
+        rows = np.round((ring[:, 1] - y0) / t.resolution).astype(int)
+        ok = (rows >= 0) & (rows < t.shape[0]) & (cols >= 0) & (cols < t.shape[1])
+        ok[ok] = ~site.forbidden[rows[ok], cols[ok]]
+        ok &= ~self._taken(ring)
+        if not ok.any():
+            return float(point[0]), float(point[1])
+        here = np.asarray(self.pose[:2])
+        best = ring[ok][np.argmin(np.hypot(*(ring[ok] - here).T))]
+        return float(best[0]), float(best[1])
+
 
 @runtime_checkable
 class RobotHandle(Protocol):
@@ -189,6 +224,11 @@ class RobotHandle(Protocol):
 
     def emit(self, kind: str, **fields: Any) -> None:
         """Publish an event on ``robot/<id>/event``: a kind and msgpack-able fields."""
+
+    def standoff(
+        self, point: Sequence[float], other_radius: float, other_separation: float = 0.0
+    ) -> tuple[float, float]:
+        """Where to work beside another robot working at ``point`` (not on top of it)."""
 
 
 class SensoryFeedback(Mapping[str, bool]):
