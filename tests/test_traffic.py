@@ -5,13 +5,15 @@ Contacts are checked from the recording by the tests' own pairwise distance
 """
 
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import summary
+from conftest import CAMS, summary
 from pairwise import assert_no_contact, events, poses_by_tick
 
+from benchmarks.traffic import crowd
 from cams.config.mission import load_mission
 from cams.config.robot_model import load_robot_model
 from cams.motion.traffic import MARGIN, Mate, ahead_of, band, discs, nearest, refuge, ring_points
@@ -259,3 +261,12 @@ def test_a_robot_killed_crossing_the_way_is_an_obstacle_where_it_may_have_stoppe
     closest = min(math.dist(p[:2], body[:2]) for p in runner)
     assert closest - 0.8 >= 0.5  # surfaces kept apart by the separation, from the body
     assert result["collisions"] == 0
+
+
+@pytest.mark.parametrize("kind", ["dump", "pass", "corridors", "crossing"])
+def test_the_traffic_benchmark_generates_valid_crowds(tmp_path, kind):
+    path = tmp_path / f"{kind}.toml"
+    path.write_text(crowd(kind, 8, 1))
+    done = subprocess.run([*CAMS, "validate", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert len(load_mission(path).robots) == 8
