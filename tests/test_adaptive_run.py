@@ -55,7 +55,9 @@ def batch_env(tmp_path_factory):
     return {"PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
 
 
-def mission(directory, *, robots, tasks, adaptive=True, time_limit=60.0, behavior="batch"):
+def mission(
+    directory, *, robots, tasks, adaptive=True, time_limit=60.0, behavior="batch", spacing=1.0
+):
     lines = [
         textwrap.dedent(f"""
         [mission]
@@ -84,7 +86,7 @@ def mission(directory, *, robots, tasks, adaptive=True, time_limit=60.0, behavio
     for i in range(robots):
         lines.append(
             f'[[robots]]\nid = "r{i}"\nmodel = "atrv-mini"\n'
-            f'start = [{1.0 + i}, 1.0, 1.57]\nbehaviors = ["{behavior}"]\n'
+            f'start = [{1.0 + spacing * i}, 1.0, 1.57]\nbehaviors = ["{behavior}"]\n'
         )
     lines += tasks
     path = directory / "adaptive.toml"
@@ -129,8 +131,14 @@ DRIVE = '[[tasks]]\nid = "drive"\nbehavior = "path_planner"\ngoal = [9.0, 9.0, 0
 
 
 def drive_run(tmp_path, launch, *args, name="run"):
-    """3 robots, one 11 m drive; r0 wins the tie for it (lowest id) and is the holder."""
-    path = mission(tmp_path, robots=3, tasks=[DRIVE], behavior="path_planner", time_limit=150.0)
+    """3 robots, one 11 m drive; r0 wins the tie for it (lowest id) and is the holder.
+
+    The robots stand 3.5 m apart, so a teammate that takes over does not have to
+    go round the faulty holder (robots are solid), which would cost it time.
+    """
+    path = mission(
+        tmp_path, robots=3, tasks=[DRIVE], behavior="path_planner", time_limit=150.0, spacing=3.5
+    )
     out = tmp_path / name
     code = launch(path, out, "--speed", "max", "--quiet", *args).wait(600)
     return code, out

@@ -132,6 +132,13 @@ class Traffic:
         if not self.on or self.node.collided:
             return
         nav = self.node.navigator
+        if self.node.active is None and not self.idle_aside:  # standing with nothing to do
+            if self.held is not None:
+                self._go_on("no task")
+            if now >= self._retry and (asker := self._asked(now)) is not None:
+                self._retry = now + RETRY
+                self._step_aside(now, asker, idle=True)
+            return
         if nav.trajectory is not self._mine and self.held is not None:
             self._go_on("the behaviour moved on")  # a new leg or a dropped task
         moving = nav.trajectory is not None and now < nav.trajectory.t_end
@@ -145,12 +152,8 @@ class Traffic:
                 self._retry = now + RETRY
                 self._try_on(now)
             return
-        asker = self._asked(now)
-        if asker is not None and self._navigating(now):
+        if self._navigating(now) and (asker := self._asked(now)) is not None:
             self._hold(now, "brake", asker)  # at rest, it steps aside
-            return
-        if asker is not None and self.node.active is None:
-            self._step_aside(now, asker, idle=True)
             return
         if self._navigating(now):
             self._check(now)
@@ -232,15 +235,19 @@ class Traffic:
         """The robot's belief with every still teammate's body forbidden.
 
         Each body is ``keep`` in radius, or with ``touching`` only what it takes not
-        to touch (both footprints and the margin): room to squeeze out of a jam.
+        to touch (both footprints and the margin): room to squeeze out of a jam;
+        never so large that it covers the robot's own cell (it may start close).
         """
         base = self.node.navigator.site
         t = base.terrain
         mask = base.forbidden.copy()
+        here = np.array([self.node.pose[:2]])
         for mate in self.mates.values():
             if mate.still(now):
+                body = mate.body(now)
                 r = self.radius + mate.radius + MARGIN if touching else self.keep(mate)
-                mask |= discs(mask.shape, t.resolution, t.origin, mate.body(now), r)
+                r = min(r, float(nearest(here, body)[0]) - t.resolution)  # never over its own cell
+                mask |= discs(mask.shape, t.resolution, t.origin, body, max(r, 0.0))
         return dataclasses.replace(base, forbidden=mask)
 
     def _avoid(self, now: float, mate: Mate) -> None:
@@ -293,7 +300,10 @@ class Traffic:
         for mate in self.mates.values():
             if mate.waiting_for != self.node.id or not mate.still(now) or mate.lost:
                 continue
-            if mate.rank < self.rank or not going or patient:
+            if self.held == "wait" and self.waiting_for == mate.id:  # each waits for the other:
+                if self.rank > mate.rank:  # the one without the right of way makes way
+                    return mate.id
+            elif mate.rank < self.rank or not going or patient:
                 return mate.id
         return None
 
