@@ -152,15 +152,20 @@ def band(
     route: np.ndarray,
     radius: float,
 ) -> np.ndarray:
-    """Cells within ``radius`` of a polyline (its points a quarter-cell apart or closer)."""
+    """Cells within ``radius`` of a polyline."""
+    return discs(shape, resolution, origin, densify(route, 0.25 * resolution), radius)
+
+
+def densify(route: np.ndarray, step: float) -> np.ndarray:
+    """A polyline's points with more between them, so that none is ``step`` from the next."""
     route = np.asarray(route, dtype=float).reshape(-1, 2)
-    if len(route) > 1:
-        pieces = [route[:1]]
-        for a, b in zip(route[:-1], route[1:], strict=True):
-            n = max(1, int(math.ceil(math.dist(a, b) / (0.25 * resolution))))
-            pieces.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
-        route = np.vstack(pieces)
-    return discs(shape, resolution, origin, route, radius)
+    if len(route) < 2:
+        return route
+    pieces = [route[:1]]
+    for a, b in zip(route[:-1], route[1:], strict=True):
+        n = max(1, int(math.ceil(math.dist(a, b) / step)))
+        pieces.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.vstack(pieces)
 
 
 def refuge(

@@ -18,10 +18,9 @@ than the two footprints plus ``separation`` (while getting closer) is a conflict
 
 A robot that a teammate waits for steps aside — unless it is working in place —
 when that teammate has the right of way, or when it has nowhere to go itself or
-has stood :data:`PATIENCE` seconds: to the nearest cell out of the other's route
-(or, for one it yields to, out of where that one drives next), rests there until
-the other no longer waits for it, and goes on; boxed in, it squeezes past the
-others' separation (never their bodies), or tries again. A stopped robot retries
+has stood :data:`PATIENCE` seconds: to the nearest cell out of the other's route,
+rests there until the other no longer waits for it, and goes on; boxed in, it
+squeezes past the others' separation (never their bodies), or tries again. A stopped robot retries
 every :data:`RETRY` seconds; one that has waited :data:`DEADLOCK` seconds says so
 (a ``deadlock`` event) and keeps trying. Everything it decides on comes from the
 lockstep's team messages, so a seeded mission stays repeatable.
@@ -35,7 +34,17 @@ from typing import Any
 import numpy as np
 
 from cams.config.traffic import ON, traffic_mode
-from cams.motion.traffic import MARGIN, Mate, ahead_of, band, discs, gaps, nearest, refuge
+from cams.motion.traffic import (
+    MARGIN,
+    Mate,
+    ahead_of,
+    band,
+    densify,
+    discs,
+    gaps,
+    nearest,
+    refuge,
+)
 from cams.motion.trajectory import Trajectory
 from cams.net.messages import MAX_ROUTE, Activity
 from cams.world.site import SiteMaps
@@ -241,12 +250,13 @@ class Traffic:
         base = self.node.navigator.site
         t = base.terrain
         mask = base.forbidden.copy()
-        here = np.array([self.node.pose[:2]])
+        here = np.array([t.cell_to_world(*t.world_to_cell(*self.node.pose[:2], clip=True))])
         for mate in self.mates.values():
             if mate.still(now):
                 body = mate.body(now)
-                r = self.radius + mate.radius + MARGIN if touching else self.keep(mate)
-                r = min(r, float(nearest(here, body)[0]) - t.resolution)  # never over its own cell
+                touch = self.radius + mate.radius + MARGIN + 0.5 * t.resolution  # the monitor's, +
+                r = touch if touching else self.keep(mate)
+                r = min(r, float(nearest(here, body)[0]) - 1e-3)  # never over its own cell
                 mask |= discs(mask.shape, t.resolution, t.origin, body, max(r, 0.0))
         return dataclasses.replace(base, forbidden=mask)
 
@@ -307,13 +317,14 @@ class Traffic:
                 return mate.id
         return None
 
-    def _in_way(self, now: float) -> bool:
-        """Whether this robot stands where the teammate it yields to is about to drive."""
-        mate = self.mates.get(self.waiting_for or "")
-        if mate is None or mate.still(now):
-            return False
-        way = np.vstack([mate.at(np.array([now])), mate.ahead])
-        return bool(nearest(np.array([self.node.pose[:2]]), way)[0] < self.keep(mate))
+    def _way(self, mate: Mate) -> np.ndarray:
+        """Where ``mate`` waits to go (its route), or else where it drives next (ahead)."""
+        return np.vstack([mate.pose, mate.route if len(mate.route) else mate.ahead])
+
+    def _blocks(self, mate: Mate) -> bool:
+        """Whether this robot stands within ``keep`` of ``mate``'s way."""
+        here, step = np.array([self.node.pose[:2]]), self.node.navigator.site.terrain.resolution
+        return bool(nearest(here, densify(self._way(mate), step))[0] < self.keep(mate))
 
     def _try_on(self, now: float) -> None:
         """A stopped robot: step aside if asked, else go on if the way is clear."""
@@ -324,12 +335,10 @@ class Traffic:
         if nav.trajectory is None or now < nav.trajectory.t_end:
             return  # still coming to rest
         asker = self._asked(now)
-        if asker is None and self.held == "yield" and self._in_way(now):
-            asker = self.waiting_for  # it comes this way: make way before it must ask
         if self.held == "aside" and self.waiting_for in self.mates:
             mate = self.mates[self.waiting_for]
             if mate.waiting_for == node.id and not mate.lost:
-                if self.stuck:
+                if self.stuck or self._blocks(mate):  # boxed in, or its new way comes here
                     self._step_aside(now, mate.id, idle=False)
                 return  # it still waits: stay out of its way
         elif asker is not None and self.held != "aside":
@@ -338,6 +347,8 @@ class Traffic:
         if self.idle_aside:
             self._go_on("made way")
             return
+        if self.held == "wait" and not self.mates[self.waiting_for or ""].still(now):
+            return  # the one it waits for is making way: let it settle first
         base = nav.site
         nav.update_map(self._team_site(now), now)
         ok = nav.resume(node.pose, now, lambda traj: self._conflict(traj, now) is None)
@@ -365,12 +376,13 @@ class Traffic:
         mate = self.mates[asker]
         site = self._team_site(now, touching=True)  # bodies not to be driven through
         t = site.terrain
-        route = np.vstack([mate.pose, mate.route if len(mate.route) else mate.ahead])
-        way = band(site.forbidden.shape, t.resolution, t.origin, route, self.keep(mate))
+        way = band(site.forbidden.shape, t.resolution, t.origin, self._way(mate), self.keep(mate))
         blocked = site.forbidden
         start = t.world_to_cell(*node.pose[:2], clip=True)
         roomy = self._team_site(now).forbidden  # out of everyone's way, if it can be had
         cell = refuge(~blocked, ~(roomy | way), start) or refuge(~blocked, ~(blocked | way), start)
+        if cell == start:
+            return  # out of its way already
         self.stuck = cell is None  # boxed in: it tries again at the next retry
         if cell is None:
             if not idle:
