@@ -267,7 +267,8 @@ class Traffic:
         route = nav.trajectory.samples(np.arange(now, nav.trajectory.t_end, 1.0))[:, :2]
         result = nav.update_map(self._team_site(now), now)
         for kind, fields in result.events():
-            node.emit(kind, teammate=mate.id, **fields)
+            if kind != "unreachable":  # not for good: it waits for the teammate instead
+                node.emit(kind, teammate=mate.id, **fields)
         if result.unreachable is not None:
             nav.waive()
             self.route = route
