@@ -37,10 +37,10 @@ KINDS = ("dump", "pass", "corridors", "crossing")
 
 HEADER = """
 [mission]
-id = "{kind}-{n}"
+id = "{id}"
 seed = {seed}
-time_limit = 1500.0
-stranded_grace = 1500.0
+time_limit = {limit}
+stranded_grace = {limit}
 tick = 0.1
 
 [terrain]
@@ -57,13 +57,20 @@ delta = 0.5
 theta = 1.0
 delta_fast = 5.0
 delta_slow = 0.1
-phi = 2000.0
-psi = 2000.0
-lambda = 3000.0
+phi = {patience}
+psi = {patience}
+lambda = {patience}
 """
 
 
-def _wall(zid: str, x0: float, y0: float, x1: float, y1: float) -> str:
+def header(mission_id: str, rows: int, cols: int, limit: float = 1500.0, seed: int = 1) -> str:
+    """A flat site's mission header; ALLIANCE patient enough that nobody takes over a drive."""
+    return HEADER.format(
+        id=mission_id, seed=seed, limit=limit, rows=rows, cols=cols, patience=2 * limit
+    )
+
+
+def wall(zid: str, x0: float, y0: float, x1: float, y1: float) -> str:
     return (
         f'[[prohibited]]\nid = "{zid}"\nshape = "polygon"\n'
         f"points = [[{x0}, {y0}], [{x1}, {y0}], [{x1}, {y1}], [{x0}, {y1}]]\n"
@@ -109,8 +116,8 @@ def crowd(kind: str, n: int, seed: int) -> str:
         height = 3.0 * ((n + 1) // 2) + 6.0
         mid = height / 2
         zones = [
-            _wall("south", 19.0, 0.0, 21.0, mid - 1.5),
-            _wall("north", 19.0, mid + 1.5, 21.0, height),
+            wall("south", 19.0, 0.0, 21.0, mid - 1.5),
+            wall("north", 19.0, mid + 1.5, 21.0, height),
         ]
         for i in range(n):
             west = i % 2 == 0
@@ -124,10 +131,10 @@ def crowd(kind: str, n: int, seed: int) -> str:
         for k in range(lanes):
             y = 8.0 * k + 4.0
             zones += [
-                _wall(f"s{k}", 6.0, y - 4.0, 38.0, y - 1.0),
-                _wall(f"nw{k}", 6.0, y + 1.0, 20.0, y + 4.0),
-                _wall(f"ne{k}", 24.0, y + 1.0, 38.0, y + 4.0),
-                _wall(f"bay{k}", 20.0, y + 3.5, 24.0, y + 4.0),
+                wall(f"s{k}", 6.0, y - 4.0, 38.0, y - 1.0),
+                wall(f"nw{k}", 6.0, y + 1.0, 20.0, y + 4.0),
+                wall(f"ne{k}", 24.0, y + 1.0, 38.0, y + 4.0),
+                wall(f"bay{k}", 20.0, y + 3.5, 24.0, y + 4.0),
             ]
             starts += [(2.0, y, 0.0), (42.0, y, math.pi)]
             ways += [[(42.0, y)], [(2.0, y)]]
@@ -144,7 +151,7 @@ def crowd(kind: str, n: int, seed: int) -> str:
         rows = cols = int(side / 0.5)
     else:
         raise ValueError(f"unknown crowd {kind!r}; known: {', '.join(KINDS)}")
-    parts = [HEADER.format(kind=kind, n=n, seed=seed, rows=rows, cols=cols), *zones]
+    parts = [header(f"{kind}-{n}", rows, cols, seed=seed), *zones]
     for i, (start, way) in enumerate(zip(starts, ways, strict=True)):
         parts += [_robot(f"r{i}", start), _survey(f"t{i}", [_binding(start), *way])]
     return "\n".join(parts)

@@ -13,12 +13,13 @@ import pytest
 from conftest import CAMS, summary
 from pairwise import assert_no_contact, events, poses_by_tick
 
-from benchmarks.traffic import crowd
+from benchmarks.traffic import crowd, header, wall
 from cams.config.mission import load_mission
 from cams.config.robot_model import load_robot_model
 from cams.motion.traffic import MARGIN, Mate, ahead_of, band, discs, nearest, refuge, ring_points
 from cams.motion.trajectory import trajectory_from_path
 from cams.team.offline import StandingRobot
+from cams.world.terrain import Terrain
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -47,16 +48,17 @@ def test_a_lost_or_silent_mate_is_its_whole_predicted_stretch():
 
 def test_discs_and_bands_hold_exactly_the_cells_within_their_radius():
     res, origin, shape = 0.5, (1.0, -2.0), (40, 60)
+    grid = Terrain(np.zeros(shape), res, origin)
     rows, cols = np.indices(shape)
     xs, ys = origin[0] + cols * res, origin[1] + rows * res
     centres = np.array([[6.0, 3.0], [20.0, 10.0], [-5.0, 0.0]])
-    got = discs(shape, res, origin, centres, 1.3)
+    got = discs(grid, centres, 1.3)
     want = np.zeros(shape, bool)
     for x, y in centres:
         want |= np.hypot(xs - x, ys - y) <= 1.3
     assert (got == want).all() and got.any()
     route = np.array([[2.0, 0.0], [22.0, 0.0]])  # a straight band: |y| <= 1 along x in [1, 23]
-    way = band(shape, res, origin, route, 1.0)
+    way = band(grid, route, 1.0)
     seg = np.hypot(np.clip(xs, 2.0, 22.0) - xs, ys)  # distance to the segment
     assert (way == (seg <= 1.0)).all()
 
@@ -109,33 +111,6 @@ def test_a_standoff_keeps_both_footprints_and_the_separation_apart(tmp_path):
 
 
 # -- whole runs over zenoh -----------------------------------------------------------------
-HEADER = """
-[mission]
-id = "{id}"
-seed = 1
-time_limit = {limit}
-speed = 1000.0
-tick = 0.1
-
-[terrain]
-generator = "flat"
-size = [{rows}, {cols}]
-resolution = 0.5
-
-[planner]
-epsilon = 0.5
-tau = 0.3
-delta = 0.5
-
-[alliance]
-theta = 1.0
-delta_fast = 5.0
-delta_slow = 0.1
-phi = 400.0
-psi = 400.0
-lambda = 600.0
-"""
-
 #: Built-in behaviours that each drive to one point: one per robot, so each takes its own.
 DRIVERS = {
     "path_planner": "goal = [{x}, {y}, {th}]",
@@ -147,7 +122,7 @@ DRIVERS = {
 
 def traffic_mission(tmp: Path, name: str, robots, *, zones="", size=(40, 80), limit=400.0):
     """A flat mission: ``robots`` as (id, start, goal, behaviour); zones as TOML text."""
-    lines = [HEADER.format(id=name, limit=limit, rows=size[0], cols=size[1]), zones]
+    lines = [header(name, *size, limit=limit), zones]
     for rid, start, goal, behavior in robots:
         lines.append(
             f'[[robots]]\nid = "{rid}"\nmodel = "atrv-mini"\nstart = {list(start)}\n'
@@ -159,13 +134,6 @@ def traffic_mission(tmp: Path, name: str, robots, *, zones="", size=(40, 80), li
     path = tmp / f"{name}.toml"
     path.write_text("\n".join(lines))
     return path
-
-
-def wall(zid: str, x0: float, y0: float, x1: float, y1: float) -> str:
-    return (
-        f'[[prohibited]]\nid = "{zid}"\nshape = "polygon"\n'
-        f"points = [[{x0}, {y0}], [{x1}, {y0}], [{x1}, {y1}], [{x0}, {y1}]]\n"
-    )
 
 
 def run_ok(launch, mission: Path, out: Path, *args, env=None) -> dict:
@@ -247,8 +215,6 @@ def test_a_robot_killed_crossing_the_way_is_an_obstacle_where_it_may_have_stoppe
         ("victim", (15, 3, math.pi / 2), (15, 17, math.pi / 2), "return_to_base"),
     ]
     mission = traffic_mission(tmp_path, "killed", robots, size=(41, 61), limit=120.0)
-    text = mission.read_text()
-    mission.write_text(text.replace("tick = 0.1", "tick = 0.1\nstranded_grace = 100.0"))
     out = tmp_path / "run"
     run = launch(mission, out, "--speed", "max", "--quiet", "--kill", "victim@6")
     run.wait(timeout=600)  # fails: nobody else can drive the victim's way

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cams.motion.trajectory import Trajectory
+from cams.world.terrain import Terrain
 
 AHEAD_POINTS = 8  # points of a robot's reference broadcast with its activity
 AHEAD_MIN = 4.0  # s: the shortest stretch they cover
@@ -122,38 +123,27 @@ def nearest(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
     return d.min(axis=1)
 
 
-def discs(
-    shape: tuple[int, int],
-    resolution: float,
-    origin: tuple[float, float],
-    centres: np.ndarray,
-    radius: float,
-) -> np.ndarray:
-    """Cells whose sample lies within ``radius`` of any of ``centres`` (a boolean grid)."""
+def discs(grid: Terrain, centres: np.ndarray, radius: float) -> np.ndarray:
+    """Cells of ``grid`` whose sample lies within ``radius`` of any of ``centres``."""
+    shape, resolution, (x0, y0) = grid.shape, grid.resolution, grid.origin
     mask = np.zeros(shape, dtype=bool)
     reach = int(math.ceil(radius / resolution)) + 1
     for x, y in np.asarray(centres, dtype=float).reshape(-1, 2):
-        c0, r0 = round((x - origin[0]) / resolution), round((y - origin[1]) / resolution)
+        c0, r0 = round((x - x0) / resolution), round((y - y0) / resolution)
         rows = np.arange(max(0, r0 - reach), min(shape[0], r0 + reach + 1))
         cols = np.arange(max(0, c0 - reach), min(shape[1], c0 + reach + 1))
         if not len(rows) or not len(cols):
             continue
-        ys = origin[1] + rows[:, None] * resolution
-        xs = origin[0] + cols[None, :] * resolution
+        ys = y0 + rows[:, None] * resolution
+        xs = x0 + cols[None, :] * resolution
         inside = np.hypot(xs - x, ys - y) <= radius
         mask[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1] |= inside
     return mask
 
 
-def band(
-    shape: tuple[int, int],
-    resolution: float,
-    origin: tuple[float, float],
-    route: np.ndarray,
-    radius: float,
-) -> np.ndarray:
-    """Cells within ``radius`` of a polyline."""
-    return discs(shape, resolution, origin, densify(route, 0.25 * resolution), radius)
+def band(grid: Terrain, route: np.ndarray, radius: float) -> np.ndarray:
+    """Cells of ``grid`` within ``radius`` of a polyline."""
+    return discs(grid, densify(route, 0.25 * grid.resolution), radius)
 
 
 def densify(route: np.ndarray, step: float) -> np.ndarray:

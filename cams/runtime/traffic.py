@@ -257,7 +257,7 @@ class Traffic:
                 touch = self.radius + mate.radius + MARGIN + 0.5 * t.resolution  # the monitor's, +
                 r = touch if touching else self.keep(mate)
                 r = min(r, float(nearest(here, body)[0]) - 1e-3)  # never over its own cell
-                mask |= discs(mask.shape, t.resolution, t.origin, body, max(r, 0.0))
+                mask |= discs(t, body, max(r, 0.0))
         return dataclasses.replace(base, forbidden=mask)
 
     def _avoid(self, now: float, mate: Mate) -> None:
@@ -377,7 +377,7 @@ class Traffic:
         mate = self.mates[asker]
         site = self._team_site(now, touching=True)  # bodies not to be driven through
         t = site.terrain
-        way = band(site.forbidden.shape, t.resolution, t.origin, self._way(mate), self.keep(mate))
+        way = band(t, self._way(mate), self.keep(mate))
         blocked = site.forbidden
         start = t.world_to_cell(*node.pose[:2], clip=True)
         roomy = self._team_site(now).forbidden  # out of everyone's way, if it can be had
