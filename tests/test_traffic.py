@@ -16,7 +16,17 @@ from pairwise import assert_no_contact, events, poses_by_tick
 from benchmarks.traffic import crowd, header, wall
 from cams.config.mission import load_mission
 from cams.config.robot_model import load_robot_model
-from cams.motion.traffic import MARGIN, Mate, ahead_of, band, discs, nearest, refuge, ring_points
+from cams.motion.traffic import (
+    MARGIN,
+    Mate,
+    ahead_of,
+    band,
+    coasting,
+    discs,
+    nearest,
+    refuge,
+    ring_points,
+)
 from cams.motion.trajectory import trajectory_from_path
 from cams.team.offline import StandingRobot
 from cams.world.terrain import Terrain
@@ -95,6 +105,15 @@ def test_ahead_samples_the_reference_and_is_empty_at_rest():
     assert np.allclose(ahead, want)
     assert ahead_of(traj, traj.t_end, 0.5) == ([], 0.0)
     assert ahead_of(None, 0.0, 0.5) == ([], 0.0)
+
+
+def test_a_body_driven_without_pp_is_predicted_on_its_arc():
+    straight, dt = coasting((1.0, 2.0, 0.0), 0.5, 0.0, 0.5)
+    t = dt * np.arange(1, 9)
+    assert np.allclose(straight, np.column_stack([1.0 + 0.5 * t, np.full(8, 2.0)]))
+    arc, _ = coasting((0.0, 0.0, 0.0), 1.0, 0.5, 0.5)  # a circle of radius 2 round (0, 2)
+    assert np.allclose(np.hypot(*(np.array(arc) - [0.0, 2.0]).T), 2.0)
+    assert np.allclose(np.arctan2(*(np.array(arc) - [0.0, 2.0]).T[::-1]) + np.pi / 2, 0.5 * t)
 
 
 def test_a_standoff_keeps_both_footprints_and_the_separation_apart(tmp_path):

@@ -110,6 +110,21 @@ def ahead_of(traj: Trajectory | None, t: float, period: float) -> tuple[list, fl
     return xy.tolist(), dt
 
 
+def coasting(
+    pose: tuple[float, float, float], v: float, omega: float, period: float
+) -> tuple[list, float]:
+    """``ahead`` for a body driven without a reference: on at its speed and turn rate."""
+    dt = (AHEAD_MIN + period) / AHEAD_POINTS
+    t = dt * np.arange(1, AHEAD_POINTS + 1)
+    th = pose[2] + omega * t
+    if abs(omega) < 1e-9:
+        x, y = pose[0] + v * t * math.cos(pose[2]), pose[1] + v * t * math.sin(pose[2])
+    else:
+        x = pose[0] + v / omega * (np.sin(th) - math.sin(pose[2]))
+        y = pose[1] - v / omega * (np.cos(th) - math.cos(pose[2]))
+    return np.column_stack([x, y]).tolist(), dt
+
+
 def gaps(own: np.ndarray, other: np.ndarray, reach: float) -> np.ndarray:
     """Surface-to-surface margin at each sample: centre distance minus ``reach``."""
     return np.hypot(own[:, 0] - other[:, 0], own[:, 1] - other[:, 1]) - reach
