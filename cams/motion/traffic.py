@@ -125,11 +125,6 @@ def coasting(
     return np.column_stack([x, y]).tolist(), dt
 
 
-def gaps(own: np.ndarray, other: np.ndarray, reach: float) -> np.ndarray:
-    """Surface-to-surface margin at each sample: centre distance minus ``reach``."""
-    return np.hypot(own[:, 0] - other[:, 0], own[:, 1] - other[:, 1]) - reach
-
-
 def nearest(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """Each point's distance to the nearest of ``centres`` (inf if there are none)."""
     if not len(centres):

@@ -42,7 +42,6 @@ from cams.motion.traffic import (
     coasting,
     densify,
     discs,
-    gaps,
     nearest,
     refuge,
 )
@@ -85,7 +84,8 @@ class Traffic:
                 )
         self._xy = np.array([m.pose for m in self.mates.values()]).reshape(-1, 2)  # as heard
         self._row = {rid: i for i, rid in enumerate(self.mates)}
-        self._far = max((self.reach(m) for m in self.mates.values()), default=0.0) + 4.0 * self.look
+        self._extent = np.zeros(len(self.mates))  # how far each one's prediction reaches
+        self._reach = max((self.reach(m) for m in self.mates.values()), default=0.0)
         self.held: str | None = None  # why the robot stands: "yield", "wait", "aside", "brake"
         self.waiting_for: str | None = None  # the teammate it yields to, waits for or avoids
         self.route = np.empty((0, 2))  # the way it wants to take while it waits
@@ -104,7 +104,9 @@ class Traffic:
         if mate is not None:
             pose = mate.pose if a.pose is None else (a.pose[0], a.pose[1])
             mate.hear(a.t, pose, a.ahead, a.ahead_dt, a.waiting_for, a.route)
-            self._xy[self._row[a.robot]] = mate.pose
+            row = self._row[a.robot]
+            self._xy[row] = mate.pose
+            self._extent[row] = float(nearest(mate.ahead, np.array([mate.pose])).max(initial=0.0))
 
     def lost(self, robot: str) -> None:
         """A teammate's token went away: its body stays where it may have stopped."""
@@ -155,8 +157,9 @@ class Traffic:
         if nav.trajectory is not self._mine and self.held is not None:
             self._go_on("the behaviour moved on")  # a new leg or a dropped task
         moving = nav.trajectory is not None and now < nav.trajectory.t_end
-        if moving and self.held in (None, "aside") and (mate := self._monitor(now)) is not None:
-            self._hold(now, "brake", mate.id)
+        found = self._scan(nav.trajectory, now) if moving and self.held in (None, "aside") else None
+        if found is not None and found[0] == "touch":  # the collision monitor
+            self._hold(now, "brake", found[1].id)
             return
         if self.held == "aside" and moving:
             return  # on its way out
@@ -169,7 +172,7 @@ class Traffic:
             self._hold(now, "brake", asker)  # at rest, it steps aside
             return
         if self._navigating(now):
-            self._check(now)
+            self._check(now, found)
 
     def _navigating(self, now: float) -> bool:
         nav = self.node.navigator
@@ -178,61 +181,48 @@ class Traffic:
     def _times(self, now: float) -> np.ndarray:
         return now + np.arange(0.0, self.look + 0.5 * STEP, STEP)
 
-    def _monitor(self, now: float) -> Mate | None:
-        """The collision monitor: a teammate it would touch (within the margin) before it stops."""
-        traj = self.node.navigator.trajectory
-        times = self._times(now)
-        ref = traj.samples(times)
-        stop = float(np.abs(ref[:, 3]).max()) / self.node.model.limits.a_max + 2 * STEP
-        soon = times <= now + stop
-        own = ref[soon, :2]
-        far = np.hypot(*(self._xy - own[0]).T) > self._far
-        for mate, skip in zip(self.mates.values(), far.tolist(), strict=True):
-            if skip:
-                continue
-            if mate.still(now):
-                d = nearest(own, mate.body(now))
-            else:
-                d = np.hypot(*(own - mate.at(times[soon])).T)
-            if (d < self.radius + mate.radius + MARGIN).any() and d.min() < d[0] - CLOSING:
-                return mate
-        return None
+    def _scan(self, traj: Trajectory, now: float) -> tuple[str, Mate] | None:
+        """The first teammate ``traj`` runs into, and how.
 
-    def _conflict(self, traj: Trajectory, now: float) -> tuple[str, Mate] | None:
-        """The first teammate ``traj`` runs into: ("still" | "brake" | "yield" | "free", mate)."""
+        ``touch``: the collision monitor's — within the margin of touching it
+        before the robot could stop, whatever else; else the first of ``still``
+        (a teammate standing in the way), ``brake`` (one on the move, met within
+        the stopping time, a tick and a retry) and ``yield`` (one with the right
+        of way, met later). A teammate only counts while the gap closes.
+        """
         times = self._times(now)
         ref = traj.samples(times)
         own = ref[:, :2]
-        stop_time = float(np.abs(ref[:, 3]).max()) / self.node.model.limits.a_max + 2 * STEP + RETRY
+        stop = float(np.abs(ref[:, 3]).max()) / self.node.model.limits.a_max + 2 * STEP
+        soon = times <= now + stop
         first: tuple[float, str, Mate] | None = None
-        far = np.hypot(*(self._xy - own[0]).T) > self._far  # cannot meet within the look-ahead
+        travel = float(np.hypot(*(own - own[0]).T).max())
+        far = np.hypot(*(self._xy - own[0]).T) > self._reach + travel + self._extent + 1.0
         for mate, skip in zip(self.mates.values(), far.tolist(), strict=True):
             if skip:
                 continue
-            reach = self.reach(mate)
-            if mate.still(now):
-                body = mate.body(now)
-                ahead = nearest(own, body)
-                d_now = float(ahead[0])
-                if not (ahead < reach).any() or ahead.min() > d_now - CLOSING:
-                    continue
-                k = int(np.flatnonzero(ahead < reach)[0])
+            still = mate.still(now)
+            d = nearest(own, mate.body(now)) if still else np.hypot(*(own - mate.at(times)).T)
+            if d.min() >= d[0] - CLOSING:
+                continue  # not closing in
+            if (d[soon] < self.radius + mate.radius + MARGIN).any():
+                return "touch", mate
+            hit = np.flatnonzero(d < self.reach(mate))
+            if not len(hit):
+                continue
+            t = times[hit[0]]
+            if still:
                 kind = "still"
+            elif t - now <= stop + RETRY:
+                kind = "brake"
             else:
-                g = gaps(own, mate.at(times), reach)
-                hit = np.flatnonzero(g < 0.0)
-                if not len(hit) or g.min() > g[0] - CLOSING:
-                    continue
-                k = int(hit[0])
-                soon = times[k] - now <= stop_time
-                kind = "brake" if soon else "yield" if mate.rank < self.rank else "free"
-            if kind != "free" and (first is None or times[k] < first[0]):
-                first = (times[k], kind, mate)
+                kind = "yield" if mate.rank < self.rank else "free"
+            if kind != "free" and (first is None or t < first[0]):
+                first = (t, kind, mate)
         return None if first is None else (first[1], first[2])
 
-    def _check(self, now: float) -> None:
+    def _check(self, now: float, found: tuple[str, Mate] | None) -> None:
         nav = self.node.navigator
-        found = self._conflict(nav.trajectory, now)
         if found is None:
             return
         kind, mate = found
@@ -356,7 +346,7 @@ class Traffic:
             return  # the one it waits for is making way: let it settle first
         base = nav.site
         nav.update_map(self._team_site(now), now)
-        ok = nav.resume(node.pose, now, lambda traj: self._conflict(traj, now) is None)
+        ok = nav.resume(node.pose, now, lambda traj: self._scan(traj, now) is None)
         nav.update_map(base, now)
         if ok:
             self._go_on("way clear")
