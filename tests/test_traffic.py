@@ -255,3 +255,36 @@ def test_the_traffic_benchmark_generates_valid_crowds(tmp_path, kind):
     done = subprocess.run([*CAMS, "validate", str(path)], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
     assert len(load_mission(path).robots) == 8
+
+
+@pytest.mark.slow
+def test_the_hauler_loads_beside_the_digger_at_a_standoff(tmp_path, launch):
+    site = (20.0, 10.0)
+    mission = traffic_mission(
+        tmp_path, "standoff", [("digger", (12, 10, 0), site, "excavate")], size=(41, 61)
+    )
+    text = mission.read_text().replace("work = 0.5", "work = 60.0")
+    text += (
+        '[[robots]]\nid = "hauler"\nmodel = "hauler"\nstart = [4.0, 4.0, 0.0]\n'
+        'behaviors = ["haul"]\n\n[[tasks]]\nid = "haul"\nbehavior = "haul"\n'
+        f"site = [{site[0]}, {site[1]}]\nwork = 10.0\n"
+        'params = { source = "digger-go", dump = [6.0, 16.0] }\n'
+    )
+    mission.write_text(text)
+    out = tmp_path / "run"
+    run_ok(launch, mission, out)
+    dug = next(e.t for e in events(out, "finished") if e.task == "digger-go")
+    loads = [e.t for e in events(out, "arrived") if e.robot == "hauler"]
+    assert loads and loads[0] < dug  # it came to load beside the digger while it dug
+    spec = load_mission(mission)
+    hauler, digger = spec.model_of("hauler"), spec.model_of("digger")
+    apart = hauler.geometry.footprint_radius + digger.geometry.footprint_radius
+    apart += max(hauler.safety.separation, digger.safety.separation)
+    ticks = poses_by_tick(out).values()
+    beside = [
+        p
+        for p in ticks
+        if {"digger", "hauler"} <= p.keys() and math.dist(p["digger"][:2], site) < 0.2
+    ]
+    assert beside and min(math.dist(p["hauler"][:2], p["digger"][:2]) for p in beside) >= apart
+    assert_no_contact(out, mission)
