@@ -18,10 +18,11 @@ import pytest
 from conftest import our_processes, summary
 
 from cams.config.mission import Zone, load_mission
+from cams.config.robot_model import load_robot_model
 from cams.motion.navigation import Navigator
-from cams.motion.replanning import WITHIN_REACH
+from cams.motion.replanning import WITHIN_REACH, leads_at
 from cams.motion.segments import COLUMNS
-from cams.motion.trajectory import Trajectory
+from cams.motion.trajectory import Trajectory, trajectory_from_path
 from cams.net import messages
 from cams.net.bus import Bus, BusConfig, Keys, free_endpoint
 from cams.net.record import read_recording
@@ -477,3 +478,24 @@ def test_robot_node_gives_the_task_up_at_rest_when_a_replan_finds_no_way(tmp_pat
     states = [m for m in sent if isinstance(m, messages.State)]
     assert abs(states[-1].v) < 0.05 and states[-1].pose[0] < 14.0 - 0.5
     assert min(s.clearance for s in states) > 0.0
+
+
+@pytest.mark.parametrize("t0", [0.3, 0.7, 2.79, 4.793802245055914])
+def test_a_replan_on_the_move_leaves_the_reference_at_the_tick_never_before(t0):
+    """A tick's start (clock.t - clock.dt) is a float sum: the reference cut there still counts.
+
+    The row ``insert_stop`` cuts at t ends at prev.t + (t - prev.t), which can be an
+    ulp past t: dropped, the lead left the reference at the row before, seconds in
+    the past, and the new trajectory ran from where the robot had long left.
+    """
+    model = load_robot_model(Path(__file__).parents[1] / "robots" / "atrv-mini.toml")
+    line = np.array([[0.0, 0.0], [0.5, 0.0], [30.0, 0.0]])
+    traj = trajectory_from_path(line, model, start_theta=0.0, t0=t0)
+    checked = 0
+    for k in range(1, 300):
+        t = round(k * 0.1, 9) - 0.1
+        if traj.t_start < t < traj.t_end - 3.0:
+            leads, _ = leads_at(traj, t, model, 20.0, 0.5, lambda a, b: False)
+            assert leads and leads[0].rows[-1].t >= t - 1e-9, (t, leads[0].rows[-1].t)
+            checked += 1
+    assert checked > 100

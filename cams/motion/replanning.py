@@ -117,7 +117,7 @@ def leads_at(
     ``hit``, the distance along the reference to the first newly forbidden point.
     ``blocked(a, b)`` says whether the chord a→b meets forbidden space.
     """
-    cut = [r for r in traj.insert_stop(t, model).table if r.t <= t]
+    cut = [r for r in traj.insert_stop(t, model).table if r.t <= t + 1e-9]  # t itself: its row
     first = _lead(cut, model, hit, resolution, blocked)
     out = [first] if isinstance(first, Lead) else []
     driven = sum(piece_of(r).length for r in cut[1:])
