@@ -53,10 +53,11 @@ def test_a_robot_never_beside_a_teammate_has_no_separation():
 def test_a_contact_counts_once_until_it_separates_and_again_when_it_touches_again():
     contacts = Contacts({"a": 0.4, "b": 0.4})
     seen = []
-    # centre distances: apart, overlapping three ticks, apart, overlapping again
-    for tick, d in enumerate((1.0, 0.79, 0.5, 0.7, 0.81, 0.6), start=1):
+    # centre distances: apart, overlapping three ticks, a jiggle (1 cm apart: still the same
+    # contact, APART), apart for real, overlapping again
+    for tick, d in enumerate((1.0, 0.79, 0.5, 0.7, 0.81, 0.79, 0.9, 0.6), start=1):
         seen.append(contacts.update([state("a", 0.0, 0.0, tick=tick), state("b", d, 0.0)]))
-    assert [len(s) for s in seen] == [0, 1, 0, 0, 0, 1]
+    assert [len(s) for s in seen] == [0, 1, 0, 0, 0, 0, 0, 1]
     assert contacts.count == 2
     assert contacts.collisions("a") == contacts.collisions("b") == 2
     assert contacts.min_separation("a") == pytest.approx(0.5 - 0.8)

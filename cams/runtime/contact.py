@@ -57,6 +57,11 @@ class Contact:
         ]
 
 
+#: m: a pair in contact counts as apart again only past this gap (a stopped body's wheel
+#: noise moves it by less, and must not make one contact many)
+APART = 0.05
+
+
 class Contacts:
     """Pairwise gaps of one mission's bodies, tick after tick: contacts and closest approaches."""
 
@@ -91,7 +96,7 @@ class Contacts:
         over = gap < 0.0
         pairs = np.ix_(idx, idx)
         began = np.triu(over & ~self.touching[pairs], 1)
-        self.touching[pairs] = over
+        self.touching[pairs] = over | (self.touching[pairs] & (gap < APART))  # apart: for real
         if not began.any():
             return []
         vx, vy = xyv[:, 3] * np.cos(xyv[:, 2]), xyv[:, 3] * np.sin(xyv[:, 2])
