@@ -13,7 +13,6 @@ import pytest
 from conftest import CAMS, summary
 from pairwise import assert_no_contact, events, poses_by_tick
 
-from benchmarks.traffic import crowd, header, wall
 from cams.config.mission import load_mission
 from cams.config.robot_model import load_robot_model
 from cams.motion.traffic import (
@@ -29,6 +28,7 @@ from cams.motion.traffic import (
 )
 from cams.motion.trajectory import trajectory_from_path
 from cams.team.offline import StandingRobot
+from cams.tools.crowds import crowd, header, wall
 from cams.world.terrain import Terrain
 
 ROOT = Path(__file__).resolve().parent.parent
