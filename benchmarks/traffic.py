@@ -28,7 +28,6 @@ from cams.net.record import read_recording
 from cams.tools.crowds import KINDS, crowd
 
 
-
 def run(mission: Path, out: Path, ghost: bool, per_process: int) -> dict:
     """One ``cams run``: its summary, with the deadlock events counted."""
     env = {**os.environ, "CAMS_TRAFFIC": "ghost" if ghost else "on"}
