@@ -186,7 +186,9 @@ def test_cams_plan_takes_negative_numbers_and_exits_missed_when_outside(
         assert "off the terrain" in err and value.split(",")[0] in err
         assert "expected one argument" not in err
     # no corrective attempt allowed: the 5 m path ends outside the tolerance, as before issue 19
+    # (with the reference on its own schedule: the governor would wait for the body)
     monkeypatch.setattr("cams.motion.navigation.ATTEMPTS", 0)
+    monkeypatch.setattr("cams.motion.governor.Governor.clock", lambda self, nav, t, pose, dt: t)
     code = main([*args, "--to", "8,3", "--initial-error", "1,-1,1.0"])
     out = capsys.readouterr().out
     assert code == EXIT_MISSED, out

@@ -40,6 +40,7 @@ from cams.config.robot_model import RobotModel
 from cams.motion.arrival import ATTEMPTS, SETTLE, Arrival, residual, within
 from cams.motion.control import TrackingController, error_posture
 from cams.motion.geometry import chord_blocked, grid_lookup
+from cams.motion.governor import Governor
 from cams.motion.profile import TooFast
 from cams.motion.replanning import (
     NO_JOIN,
@@ -78,6 +79,7 @@ class Navigator:
         self.model = model
         self.weights = weights
         self.controller = TrackingController(model)
+        self.governor = Governor(model, weights)  # holds, stops and brakes the reference
         self.trajectory: Trajectory | None = None
         self.path: Path | None = None
         self.goal: tuple[float, ...] | None = None
@@ -189,6 +191,7 @@ class Navigator:
         (obstacle within the stopping distance), the replan starts from the
         nearest free cell and the startup first backs out to it.
         """
+        self.governor.settle(self)  # the reference in mission time before it is cut
         old = self.site
         newly = site.forbidden & ~old.forbidden
         traj = self.trajectory
@@ -314,15 +317,42 @@ class Navigator:
     def step(self, t: float, measured_pose: Pose, dt: float) -> tuple[float, float]:
         """Wheel rates (ω_L, ω_R) for this control step: track the reference at time t.
 
+        The reference is sampled at the governor's time (:mod:`cams.motion.governor`):
+        t itself while the robot keeps up, held while it lags; the governor may
+        also stop the reference, replan from the pose or brake the command.
         Without a trajectory the command ramps down to rest within the limits.
         Once the reference has come to rest the goal checker runs (:meth:`_check_goal`).
         """
-        self._check_goal(t, measured_pose)
-        ref = (
-            self.trajectory.sample(t) if self.trajectory is not None else (*measured_pose, 0.0, 0.0)
-        )
-        v, omega = self.controller.command(ref, measured_pose, dt)
+        tr = self.governor.clock(self, t, measured_pose, dt)
+        traj = self.trajectory
+        self._check_goal(tr, measured_pose)
+        if self.trajectory is not traj:  # a corrective trajectory, from t
+            tr = t
+        traj = self.trajectory
+        ref = self.governor.sample(traj, tr) if traj is not None else (*measured_pose, 0.0, 0.0)
+        v, omega = self.governor.command(self, t, ref, measured_pose, dt)
         return wheel_speeds(v, omega, self.model)
+
+    def replan_from(self, pose: Pose, t: float) -> None:
+        """From rest at ``pose`` (the governor stopped the reference): PP on to the goal.
+
+        Like the goal checker's corrective trajectory, but always by way of the
+        centre of the (nearest free) cell the robot stands in, so a robot stopped
+        beside forbidden space leaves it inside free cells; with no way left, the
+        goal is missed.
+        """
+        if self.goal is None:
+            return
+        if math.dist(pose[:2], self.goal[:2]) <= self.model.tracking.goal_tolerance.xy:
+            self._correct(pose, t)  # only the turn to the goal heading is left
+            return
+        start = free_cell(self.site.forbidden, self._cell(pose))
+        try:
+            path = self._planner(start, self._cell(self.goal)).plan()
+        except NoPath as exc:
+            self._unreachable = str(in_metres(exc, pose[:2], (self.goal[0], self.goal[1])))
+            return
+        self.trajectory = self._follow(path, pose, t, None, via_first=True)  # via its cell
 
     def error(self, t: float, pose: Pose) -> Pose:
         """Error posture (5) of ``pose`` against the reference at time t."""
@@ -401,6 +431,7 @@ class Navigator:
 
     def stop(self, t: float) -> Trajectory | None:
         """Insert a stop segment at time t: ramp down to rest at a_max along the path."""
+        self.governor.settle(self)
         if self.trajectory is not None:
             self.trajectory = self.trajectory.insert_stop(t, self.model)
         return self.trajectory
