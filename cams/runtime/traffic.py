@@ -147,6 +147,8 @@ class Traffic:
         if not self.on or self.node.collided:
             return
         nav = self.node.navigator
+        if self.node.active is None and not self.driving:
+            self.node.drive(0.0, 0.0)  # a step aside with no task is over: wheels to rest
         if self.node.active is None and not self.idle_aside:  # standing with nothing to do
             if self.held is not None:
                 self._go_on("no task")
