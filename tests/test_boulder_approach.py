@@ -62,7 +62,7 @@ def test_hauler_meets_the_boulder_field_with_at_most_three_stops(mission, hauler
     robot, sent = hauler
     tick_until(robot, lambda: "stage-beacon" in robot.done, 4000)
     assert "stage-beacon" in robot.done, "the hauler never reached the beacon"
-    assert math.dist(robot.body.pose[:2], GOAL[:2]) < 0.1
+    assert math.dist(robot.driver.where()[:2], GOAL[:2]) < 0.1
     events = [m for m in sent if isinstance(m, Event)]
     kinds = [e.event for e in events]
     stops = [e for e in events if e.event == "stop_inserted"]

@@ -9,6 +9,7 @@ LAYERS = {
     "config": 0,
     "world": 1,
     "net": 1,
+    "drivers": 2,
     "planning": 2,
     "motion": 3,
     "team": 4,

@@ -64,7 +64,7 @@ def test_hidden_obstacle_is_replanned_on_the_move_and_gone_around(node):
     states = [m for m in sent if isinstance(m, State)]
     assert [s.tick for s in states] == list(range(1, tick + 1))  # one state per tick
     assert min(s.clearance for s in states) > 0.0  # never inside the rock (true map)
-    x, y, _ = robot.body.pose
+    x, y, _ = robot.driver.where()
     assert math.hypot(x - 21.0, y - 10.0) < 0.3
     # the detour is longer than the straight 19 m line
     assert states[-1].distance > 19.0
@@ -77,7 +77,7 @@ def test_a_dropped_task_leaves_no_reference_to_replan(node):
     way bring replans and stop segments the robot never drives.
     """
     robot, sent = node
-    tick_until(robot, lambda: robot.body.pose[0] >= 4.0, 1000)  # under way, rock unseen
+    tick_until(robot, lambda: robot.driver.where()[0] >= 4.0, 1000)  # under way, rock unseen
     assert robot.active == "cross" and robot.navigator.trajectory.t_end > 10.0
     robot.behaviors["cross"].stop()
     ref = robot.navigator.trajectory

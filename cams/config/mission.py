@@ -20,8 +20,10 @@ from typing import Any
 
 from cams.config import mission_checks as checks
 from cams.config.alliance import AllianceParams, resolve_alliance
+from cams.config.drivers import DEFAULT as DEFAULT_DRIVER
+from cams.config.drivers import check_clock, resolve_driver
 from cams.config.params import capabilities_of, load_capabilities
-from cams.config.registry import behavior_classes
+from cams.config.registry import behavior_classes, driver_classes
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
 from cams.config.schema import (
     NON_NEGATIVE,
@@ -125,6 +127,9 @@ class RobotSpec:
     start: tuple[float, ...] = spec(length=3, doc="x, y, theta (rad)")
     behaviors: list[str] = spec(doc="behaviour sets this robot may run")
     alliance: dict[str, Any] = spec(factory=dict, doc="per behaviour set overrides")
+    driver: Any = spec(
+        DEFAULT_DRIVER, doc='the body: a driver name, or [robots.driver] with name = "..."'
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -228,6 +233,7 @@ def load_mission(path: str | Path) -> Mission:
     capabilities: dict[str, dict[str, Any]] = {}
     if robots is not None:
         models, capabilities = _check_robots(robots, path, classes, problems, extent)
+        sections["robots"] = robots = _check_drivers(robots, sections.get("mission"), problems)
     alliance = sections.get("alliance")
     resolved = resolve_alliance(robots, alliance, problems) if robots and alliance else {}
     if tasks is not None:
@@ -308,6 +314,21 @@ def _terrain_file_header(file: Path, problems: Problems) -> tuple[tuple[int, int
         return None, None
     rows, cols = found.elevation.shape
     return (int(rows), int(cols)), found.resolution
+
+
+def _check_drivers(robots: list[RobotSpec], info: Any, problems: Problems) -> list[RobotSpec]:
+    """Each robot with its driver typed; a real body's needs of the clock checked."""
+    classes = driver_classes()
+    typed, chosen = [], []
+    for i, robot in enumerate(robots):
+        driver = resolve_driver(robot.driver, f"robots[{i}]", classes, problems)
+        if driver is not None:
+            chosen.append((f"robots[{i}]", driver))
+            robot = dataclasses.replace(robot, driver=driver)
+        typed.append(robot)
+    if info is not None:
+        check_clock(chosen, classes, info.clock, info.speed, problems)
+    return typed
 
 
 def _check_robots(

@@ -149,6 +149,7 @@ class BusRefused(RuntimeError):
 
 
 Raw = failover.Item  # a sample as a zenoh callback queues it
+NUDGE: Raw = ("", None, 0.0, None)  # queued by Bus.nudge: wakes a waiting node, carries nothing
 
 
 class Shared(Protocol):
@@ -325,6 +326,10 @@ class Bus:
             return self._queue.get_nowait()
         return self._queue.get(timeout=timeout)
 
+    def nudge(self) -> None:
+        """Wake whoever waits on this bus, with nothing to read: a driver's fresh reading."""
+        self._queue.put(NUDGE)
+
     def pending(self) -> bool:
         """Whether anything is queued that has not been polled yet."""
         return bool(self._batch) or not self._queue.empty()
@@ -345,6 +350,8 @@ class Bus:
         if isinstance(item, Inbound):
             self.counters.received += 1
             return item
+        if item is NUDGE:
+            return None
         key, payload, received, alive = item
         known = self._kinds.get(key)
         if known is None:

@@ -21,8 +21,7 @@ from __future__ import annotations
 import math
 import time
 
-from cams.net.messages import Admit, Clock, State
-from cams.world.sim import Body
+from cams.net.messages import Admit, Clock
 
 REJOIN_EVERY = 0.5  # wall seconds between two ``rejoining`` events of a robot outside
 
@@ -80,8 +79,3 @@ class Lockstep:
         self._said = now
         return True
 
-
-def resume(body: Body, state: State) -> None:
-    """Put a fresh body where control last knew it: pose, odometry, energy (at rest)."""
-    body.x, body.y, body.theta = (float(v) for v in state.pose)
-    body.odometer, body.energy, body.time = state.distance, state.energy, state.t

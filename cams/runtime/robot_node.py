@@ -37,19 +37,17 @@ from typing import Any
 import numpy as np
 
 from cams.config.mission import Mission, TaskSpec
-from cams.config.registry import load_behavior
+from cams.config.registry import load_behavior, load_driver
 from cams.config.robot_model import RobotModel
+from cams.drivers.driver import Driver, DriverRobot
 from cams.motion.navigation import Navigator
-from cams.motion.segments import COLUMNS
 from cams.net.bus import CONTROL_ID, Bus, Inbound, Keys
 from cams.net.messages import (
     Activity,
     Admit,
     Clock,
     Event,
-    Message,
     Obstacles,
-    Plan,
     Progress,
     State,
     plain,
@@ -59,20 +57,20 @@ from cams.runtime.faults import wheels_told
 from cams.runtime.inbox import TeamInbox
 from cams.runtime.ledger import Holders
 from cams.runtime.rejoin import Lockstep
+from cams.runtime.reports import Reports
 from cams.runtime.sanity import Sense
 from cams.runtime.traffic import Traffic
 from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, RobotIdentity, SensoryFeedback, Status, StepResult
 from cams.team.learning import Performance
 from cams.world.sensing import RangeSensor
-from cams.world.sim import Body
 from cams.world.site import Clearance, SiteMaps, site_maps
 from cams.world.terrain import CellLookup, terrain_from_mission
 
 log = logging.getLogger("cams.robot")
 
 
-class RobotNode(RobotIdentity):
+class RobotNode(Reports, RobotIdentity):
     """One robot: body, navigator, behaviours (one per behaviour set) and ALLIANCE."""
 
     def __init__(
@@ -93,8 +91,17 @@ class RobotNode(RobotIdentity):
         self.grid = CellLookup(self.truth.terrain)
         self._clearance = Clearance(self.truth)
         self.sensor = RangeSensor(self._model.sensor, self.prior, self.truth)
-        self.body = Body(
-            self._model, tuple(self.spec.start), seed=mission.file.mission.seed * 1009 + index
+        self.driver: Driver = load_driver(self.spec.driver.name)(self.spec.driver.params)
+        self.driver.setup(
+            DriverRobot(
+                id=robot_id,
+                model=self._model,
+                start=tuple(self.spec.start),  # type: ignore[arg-type]
+                seed=mission.file.mission.seed * 1009 + index,
+                roughness=lambda x, y: float(self.truth.roughness[self.grid.cell(x, y)]),
+                session=bus.session,
+                wake=bus.nudge,
+            )
         )
         self.known = self.prior.forbidden.copy()  # prior map plus obstacles learnt so far
         self._navigator = Navigator(self._model, self._belief(), mission.file.planner)
@@ -116,7 +123,7 @@ class RobotNode(RobotIdentity):
         self.active: str | None = None
         self._time = 0.0
         self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
-        self._decided_pose: Pose = self.body.pose  # the pose its activity reports
+        self._decided_pose: Pose = self.driver.where()  # the pose its activity reports
         self._wheels = (0.0, 0.0)
         self.wheel_scale, self.collided = 1.0, False  # wheels: a fault's factor; a contact: 0
         self._events: list[Event] = []
@@ -264,12 +271,12 @@ class RobotNode(RobotIdentity):
         """Advance from ``clock.t - clock.dt`` to ``clock.t`` and publish; then acknowledge."""
         t0 = clock.t - clock.dt
         self._time = t0
-        self._decided_pose = self.body.pose
-        self._pose = self.body.measured_pose()
+        self._decided_pose = self.driver.where()
+        self._pose = self.driver.pose().pose
         self._select(t0)
         self.traffic.tick(t0)
         if self.active is None and self._wheels == (0.0, 0.0) and not self.traffic.driving:
-            self.body.hold(clock.dt)  # parked with nothing to do: no control sub-steps
+            self.driver.hold(clock.dt)  # parked with nothing to do: no control sub-steps
         else:
             self._control(t0, clock.dt)
         self._time = clock.t
@@ -283,15 +290,13 @@ class RobotNode(RobotIdentity):
         for i in range(n):
             self._time = t0 + i * h
             if i:
-                self._pose = self.body.measured_pose()
+                self._pose = self.driver.pose().pose
             if self.active is not None:
                 self._step_behavior(h)
             elif self.traffic.driving:  # stepping aside with no task
                 self.drive(*self._navigator.step(self._time, self._pose, h))
-            x, y, _ = self.body.pose
-            self.body.step(
-                *self._wheels, h, roughness=float(self.truth.roughness[self.grid.cell(x, y)])
-            )
+            self.driver.wheels(*self._wheels)
+            self.driver.advance(h)
 
     def _select(self, now: float) -> None:
         def applicable(j: str) -> bool:
@@ -354,10 +359,11 @@ class RobotNode(RobotIdentity):
 
     def _sense(self) -> None:
         """Hidden obstacles in the sensor's range and field of view become known and shared."""
-        cells = self.sensor.sense(self.body.pose)
+        where = self.driver.where()
+        cells = self.sensor.sense(where)
         if not len(cells):
             return
-        x, y, _ = self.body.pose
+        x, y, _ = where
         self.emit("obstacle_seen", cells=len(cells), at=[x, y], clearance=self.clearance(x, y))
         self._team_put(
             self.keys.obstacles(self._id),
@@ -381,7 +387,7 @@ class RobotNode(RobotIdentity):
             return
         self.known[new[:, 0], new[:, 1]] = True
         result = self._navigator.update_map(self._belief(), self._time)
-        x, y, _ = self.body.pose
+        x, y, _ = self.driver.where()
         if result.unreachable is not None:
             self._blocked = self.active  # fails once the stop segment has come to rest
         for kind, fields in result.events():
@@ -394,107 +400,3 @@ class RobotNode(RobotIdentity):
     def clearance(self, x: float, y: float) -> float | None:
         """Metres from (x, y) to forbidden space on the true map (None if there is none)."""
         return self._clearance.at(x, y)
-
-    # -- bus output --------------------------------------------------------------------
-    def _send_progress(self, task: str, t: float | None = None) -> None:
-        """Progress as of ``t`` (default now); within tick k, t is in (t_k-1, t_k]."""
-        p = self.task_progress(task)
-        self._published_progress = p
-        self._team_put(
-            self.keys.progress(self._id, task),
-            Progress(
-                task=task,
-                t=self._time if t is None else t,
-                robot=self._id,
-                progress=p,
-                done=task in self.done,
-            ),
-        )
-
-    def _put(self, key: str, message: Message) -> None:
-        """Publish, unless the mute fault is on."""
-        if not self.muted:
-            self.bus.put(key, message)
-
-    def _team_put(self, key: str, message: Activity | Progress | Obstacles) -> None:
-        """Publish a message teammates listen to, numbered and counted (see :class:`Clock`)."""
-        if not self.muted:
-            self.team_sent += 1
-            message.n = self.team_sent
-            self.bus.put(key, message)
-
-    def say_rejoining(self, force: bool = False) -> None:
-        """Ask mission control to take this robot back into the lockstep."""
-        if not self.wall and self.lockstep.say_rejoining(force):
-            detail = {"tick": self.lockstep.last_tick, "team_sent": self.team_sent}
-            ev = Event(robot=self._id, t=self._time, event="rejoining", task=None, detail=detail)
-            self._put(self.keys.event(self._id), ev)
-
-    def _publish(self, clock: Clock) -> None:
-        k, c = self.keys, self.bus.counters
-        plan = self._navigator.trajectory
-        if plan is not None and plan is not self._last_plan:
-            self._last_plan = plan
-            self._put(
-                k.plan(self._id),
-                Plan(
-                    robot=self._id,
-                    t=float(plan.t_start),
-                    task=self.active,
-                    duration=float(plan.duration),
-                    table=[
-                        dict(zip(COLUMNS, plain(row), strict=True)) for row in plan.to_records()
-                    ],
-                ),
-            )
-        for ev in self._events:
-            self._put(k.event(self._id), ev)
-        self._events.clear()
-        decided = clock.t - clock.dt  # the activity is as of this tick's ALLIANCE update,
-        moved = plan is not None and plan is not self._broadcast_plan  # its body's news, at once
-        if self.alliance.due_broadcast(decided) or moved:  # claims made at one instant tie
-            a, self._broadcast_plan = self.alliance.broadcast(decided), plan
-            self._team_put(
-                k.activity(self._id),
-                Activity(
-                    robot=self._id,
-                    t=decided,
-                    task=a.task,
-                    behavior=self.tasks[a.task].behavior if a.task else None,
-                    progress=a.progress,
-                    motivation=a.motivations,
-                    pose=list(self._decided_pose),
-                    done=dict(self.finishes),
-                    **self.traffic.activity(decided),
-                ),
-            )
-            if self.active is not None and self.task_progress(self.active) != (
-                self._published_progress
-            ):
-                self._send_progress(self.active)
-        for task, t in self._finished:  # as of the end of the control step it ended in
-            self._send_progress(task, t)
-        self._finished.clear()
-        x, y, th = self.body.pose
-        wl, wr = self._wheels
-        self._ack = State(  # last of the tick: acknowledges it
-            robot=self._id,
-            tick=clock.tick,
-            t=clock.t,
-            pose=[float(x), float(y), float(th)],
-            v=float(self.body.v),
-            omega=float(self.body.omega),
-            wheels=[wl, wr],
-            distance=float(self.body.odometer),
-            energy=float(self.body.energy),
-            clearance=self.clearance(x, y),
-            task=self.active,
-            replans=self.replans,
-            takeovers=self.takeovers,
-            team_sent=self.team_sent,
-            sent=c.sent + 1,
-            received=c.received,
-            dropped=c.dropped_malformed,
-            refused=c.dropped_unauthorized,
-        )
-        self._put(k.state(self._id), self._ack)

@@ -31,7 +31,6 @@ from cams.net.messages import Clock
 from cams.net.senders import SenderCheck
 from cams.planning import warm_up
 from cams.runtime.field_clock import FieldClock
-from cams.runtime.rejoin import resume
 from cams.runtime.robot_faults import FaultSwitch, Killed, Switch
 from cams.runtime.robot_node import RobotNode
 from cams.team.learning import Performance
@@ -203,7 +202,7 @@ class RobotProcess(RobotNode):
                     self.done.add(tid)
         s = admit.state
         if s is not None and self.lockstep.last_tick == 0:  # a fresh process: resume
-            resume(self.body, s)
+            self.driver.resume(tuple(s.pose), s.distance, s.energy, s.t)  # type: ignore[arg-type]
             self.replans, self.takeovers, self.team_sent = s.replans, s.takeovers, s.team_sent
             self.emit("resumed", tick=s.tick, pose=s.pose, distance=s.distance, energy=s.energy)
         self.inbox.welcome(clock, list(clock.sent))

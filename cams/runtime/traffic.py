@@ -124,9 +124,9 @@ class Traffic:
     def activity(self, now: float) -> dict[str, Any]:
         """The traffic fields of this robot's activity at ``now``."""
         ahead, dt = ahead_of(self.node.navigator.trajectory, now, self.period)
-        body = self.node.body
-        if not ahead and abs(body.v) > 0.01:  # driven without PP (a plug-in): as it goes now
-            ahead, dt = coasting(body.pose, body.v, body.omega, self.period)
+        moving = self.node.driver.odometry()
+        if not ahead and abs(moving.v) > 0.01:  # driven without PP (a plug-in): as it goes now
+            ahead, dt = coasting(self.node.driver.where(), moving.v, moving.omega, self.period)
         waiting = self.waiting_for if self.held == "wait" else None
         route = self.route[:: max(1, -(-len(self.route) // MAX_ROUTE))][:MAX_ROUTE]
         return dict(
