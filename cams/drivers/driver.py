@@ -104,6 +104,13 @@ class Driver:
         """State of charge in [0, 1]; None when the body does not report one."""
         return None
 
+    def fresh(self) -> bool:
+        """Whether a reading came since the last :meth:`pose`: a real body's cue for a step.
+
+        A steppable body has none: it moves only when advanced.
+        """
+        return False
+
     def trouble(self) -> str | None:
         """Why the body cannot be driven now (stale odometry, say), or None when it can."""
         return None
@@ -122,9 +129,8 @@ class Driver:
         raise TypeError(f"{type(self).__name__} is not steppable: its body keeps its own time")
 
     def hold(self, dt: float) -> None:
-        """Stand braked for ``dt`` simulated seconds: costs no control steps (steppable only)."""
+        """Stand braked for ``dt`` seconds: no control steps; a real body is told zero."""
         self.stop()
-        self.advance(dt)
 
     def resume(self, pose: Pose, distance: float, energy: float, t: float) -> None:
         """A restarted node takes up the body where control last knew it.

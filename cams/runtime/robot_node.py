@@ -126,6 +126,8 @@ class RobotNode(Reports, RobotIdentity):
         self._decided_pose: Pose = self.driver.where()  # the pose its activity reports
         self._wheels = (0.0, 0.0)
         self.wheel_scale, self.collided = 1.0, False  # wheels: a fault's factor; a contact: 0
+        self._trouble: str | None = None  # why the driver cannot drive the body (None: it can)
+        self._tracked: float | None = None  # mission time of a real body's last control step
         self._events: list[Event] = []
         self._blocked: str | None = None  # task whose goal a replan found unreachable
         self._published_progress: float | None = None
@@ -275,6 +277,9 @@ class RobotNode(Reports, RobotIdentity):
         self._pose = self.driver.pose().pose
         self._select(t0)
         self.traffic.tick(t0)
+        if (trouble := self.driver.trouble()) != self._trouble:  # e.g. odometry gone stale
+            self._trouble = trouble
+            self.emit("driver_trouble" if trouble else "driver_ok", reason=trouble or "")
         if self.active is None and self._wheels == (0.0, 0.0) and not self.traffic.driving:
             self.driver.hold(clock.dt)  # parked with nothing to do: no control sub-steps
         else:
@@ -285,18 +290,44 @@ class RobotNode(Reports, RobotIdentity):
 
     def _control(self, t0: float, dt: float) -> None:
         """The control sub-steps of one quantum: the behaviour at the control rate, the body."""
+        if not self.driver.steppable:  # a real body keeps its own time: one step, on it, now
+            self.track(t0 + dt)
+            return
         n = max(1, round(dt * self._model.tracking.control_rate))
         h = dt / n
         for i in range(n):
             self._time = t0 + i * h
             if i:
                 self._pose = self.driver.pose().pose
-            if self.active is not None:
-                self._step_behavior(h)
-            elif self.traffic.driving:  # stepping aside with no task
-                self.drive(*self._navigator.step(self._time, self._pose, h))
-            self.driver.wheels(*self._wheels)
+            self._step(h)
             self.driver.advance(h)
+
+    def track(self, now: float) -> None:
+        """One control step of a real body at mission time ``now``, on its newest odometry.
+
+        The field clock's loop calls it whenever the driver has fresh odometry
+        (:meth:`cams.drivers.driver.Driver.fresh`), so tracking closes its loop at
+        the odometry's rate and with its delay, between the quanta too.
+        """
+        h = (
+            now - self._tracked
+            if self._tracked is not None
+            else 1.0 / self._model.tracking.control_rate
+        )
+        if h <= 0.0:  # stepped on odometry just now: the quantum's command is that one
+            self.driver.wheels(*self._wheels)
+            return
+        self._tracked = self._time = now
+        self._pose = self.driver.pose().pose
+        self._step(h)
+
+    def _step(self, h: float) -> None:
+        """The behaviour (or a step aside) for ``h`` seconds; its wheel rates to the driver."""
+        if self.active is not None:
+            self._step_behavior(h)
+        elif self.traffic.driving:  # stepping aside with no task
+            self.drive(*self._navigator.step(self._time, self._pose, h))
+        self.driver.wheels(*self._wheels)
 
     def _select(self, now: float) -> None:
         def applicable(j: str) -> bool:

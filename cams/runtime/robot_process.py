@@ -125,7 +125,7 @@ class RobotProcess(RobotNode):
         """The next valid bus message, or None when none came within ``timeout`` wall s."""
         deadline = time.monotonic() + timeout
         while (got := self.bus.poll(0.0)) is None:
-            if time.monotonic() >= deadline:
+            if time.monotonic() >= deadline or self.driver.fresh():
                 return None
             yield deadline
         return got
@@ -155,6 +155,9 @@ class RobotProcess(RobotNode):
                     self._take_in(inbound)
                 self.tick(clock)
                 self.lockstep.stepped(clock)
+                continue
+            if field is not None and self.driver.fresh():  # a real body's odometry came
+                self.track(field.now())
                 continue
             wait = 1.0 if field is None else min(max(field.wait(), 0.0), 1.0)
             got = yield from self._receive(wait)
