@@ -121,11 +121,14 @@ class RobotProcess(RobotNode):
             )
             self._put(self.keys.state(self._id), self._ack)
 
-    def _receive(self, timeout: float) -> Waits[Inbound | None]:
-        """The next valid bus message, or None when none came within ``timeout`` wall s."""
+    def _receive(self, timeout: float, odometry: bool = False) -> Waits[Inbound | None]:
+        """The next valid bus message, or None when none came within ``timeout`` wall s.
+
+        With ``odometry``, None as soon as a real body's driver has a fresh reading.
+        """
         deadline = time.monotonic() + timeout
         while (got := self.bus.poll(0.0)) is None:
-            if time.monotonic() >= deadline or self.driver.fresh():
+            if time.monotonic() >= deadline or (odometry and self.driver.fresh()):
                 return None
             yield deadline
         return got
@@ -160,7 +163,7 @@ class RobotProcess(RobotNode):
                 self.track(field.now())
                 continue
             wait = 1.0 if field is None else min(max(field.wait(), 0.0), 1.0)
-            got = yield from self._receive(wait)
+            got = yield from self._receive(wait, odometry=field is not None)
             if got is None:
                 if field is None and time.monotonic() - joined > self.join_timeout:
                     return f"no mission control start within {self.join_timeout:g} s"
