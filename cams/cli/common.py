@@ -84,6 +84,14 @@ def wall_speed_refusal(mission: Mission, speed: float | None) -> str | None:
     """Why ``--speed`` cannot run this mission: the field clock needs a finite pace."""
     if mission.file.mission.clock == "wall" and speed is not None and not math.isfinite(speed):
         return '--speed max: the mission\'s clock = "wall" paces each robot; give a finite --speed'
+    from cams.config.registry import load_driver  # validated: each loads
+
+    real = [r.id for r in mission.robots if not load_driver(r.driver.name).steppable]
+    if real and speed is not None and speed != 1.0:
+        return (
+            f"--speed {speed:g}: {', '.join(real)} drive(s) a real body, which knows no time "
+            "but the wall's (speed 1)"
+        )
     return None
 
 

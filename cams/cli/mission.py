@@ -157,6 +157,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             routers=args.routers,
             resume=bool(args.resume),
             robots_per_process=args.robots_per_process,
+            ros2_sim=args.ros2_sim,
         )
     finally:
         if live is not None:
@@ -264,6 +265,13 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         "--report",
         action="store_true",
         help="write the mission report (DIR/report/) at the end, as `cams report`",
+    )
+    p.add_argument(
+        "--no-ros2-sim",
+        dest="ros2_sim",
+        action="store_false",
+        help="start no 'cams ros2-sim' body for the robots on the ros2 driver: drive whatever "
+        "ROS 2 robots answer at each robot's connect (real ones; see docs/drivers.md)",
     )
     foxglove_option(p)
     speed_options(p)

@@ -115,6 +115,10 @@ class Driver:
         """Why the body cannot be driven now (stale odometry, say), or None when it can."""
         return None
 
+    def lost(self) -> str | None:
+        """Why the body is gone for good (its node then leaves the team), or None."""
+        return None
+
     def stop(self) -> None:
         """Come to rest now: a zero velocity."""
         self.command(0.0, 0.0)

@@ -58,6 +58,9 @@ class Ros2Params:
     odom: str = spec("odom", doc="odometry topic")
     battery_state: str = spec("battery_state", doc="battery topic")
     odom_timeout: float = spec(0.5, **POSITIVE, doc="wall s: older odometry stops the robot")
+    lost_after: float = spec(
+        5.0, **POSITIVE, doc="wall s without odometry before the robot leaves the team (lost)"
+    )
     join_timeout: float = spec(10.0, **NON_NEGATIVE, doc="wall s to reach `connect`")
 
 
@@ -93,7 +96,7 @@ class Ros2Driver(Driver):
             p.battery_state, BATTERY_STATE, lambda data, _: self._enqueue("battery", data)
         )
         self.odom: Odom | None = None
-        self.heard = -math.inf  # monotonic time the newest odometry came
+        self.heard = time.monotonic()  # when the newest odometry came (none yet: since setup)
         self._fresh = False
         self._battery: Battery | None = None
         self._charge0: float | None = None
@@ -171,15 +174,24 @@ class Ros2Driver(Driver):
     def trouble(self) -> str | None:
         """No odometry yet, or odometry older than ``odom_timeout``: the robot is stopped."""
         self._take()
+        age = time.monotonic() - self.heard
         if self.odom is None:
             return f"no odometry on {self.node.namespace}/{self.params.odom} yet"
-        age = time.monotonic() - self.heard
         if age > self.params.odom_timeout:
             return (
                 f"odometry is {age:.2f} s old (odom_timeout {self.params.odom_timeout:g} s): "
                 "stopped until it comes again"
             )
         return None
+
+    def lost(self) -> str | None:
+        """No odometry for ``lost_after``: the base is gone (off, crashed, out of reach)."""
+        self._take()
+        age = time.monotonic() - self.heard
+        if age <= self.params.lost_after:
+            return None
+        what = "no odometry" if self.odom is None else "odometry stopped"
+        return f"body lost: {what} for {age:.1f} s (lost_after {self.params.lost_after:g} s)"
 
     def command(self, v: float, omega: float) -> None:
         """Send ``cmd_vel``; zero while :meth:`trouble` says the robot cannot be driven."""

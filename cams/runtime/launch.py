@@ -131,6 +131,7 @@ def run(
     routers: int = 1,
     resume: bool = False,
     robots_per_process: int = 1,
+    ros2_sim: bool = True,
 ) -> str:
     """Run ``mission`` with its robots' processes and print the summary.
 
@@ -150,6 +151,8 @@ def run(
     control rebuilds it (``cams control --resume``) and fresh robot processes are
     taken back with their last recorded states.
     With ``robots_per_process`` N >= 2 the robots run N to a ``cams host`` process.
+    With ``ros2_sim``, every robot on the ``ros2`` driver gets a ``cams ros2-sim`` body,
+    started before the robots; without, they drive whatever answers at their ``connect``.
     """
     check_faults(mission, faults, routers)  # ValueError before anything starts
     if robots_per_process < 1:
@@ -204,6 +207,9 @@ def run(
             env,
             signal.SIGINT,  # a launcher gone ends the mission as Ctrl-C would
         )
+        sims = ros2_sims(mission, layout.connect()) if ros2_sim else {}
+        for name, args in sims.items():  # the bodies before the robots that drive them
+            team.spawn(name, args + zenoh_args, env, signal.SIGTERM)
         learn_args = ["--learn", str(learn)] if learn is not None else []
         # on the field clock each robot's own clock keeps the pace
         wall = mission.file.mission.clock == "wall"
@@ -300,6 +306,8 @@ def run(
             inject(team, fault, bus, host_of, end=True)
         for name in hosts:  # robots end by themselves on control/end
             team.stop(name)
+        for name in sims:  # a robot's body after the robot (its last command is zero)
+            team.stop(name, signal.SIGTERM)
         for name in layout.names:  # routing last: the robots' goodbyes travel on it
             team.stop(name, signal.SIGTERM)
         wall = time.monotonic() - wall0
@@ -316,6 +324,32 @@ def run(
     if interrupted:
         return "interrupted"
     return "succeeded" if code == 0 else "failed"
+
+
+def ros2_sims(mission: Mission, bus: Sequence[str]) -> dict[str, list[str]]:
+    """``cams ros2-sim`` process name → arguments, one per robot on the ``ros2`` driver.
+
+    A sim joins the CAMS bus, or listens on the robot's own ``connect`` endpoint.
+    """
+    sims = {}
+    for robot in mission.robots:
+        if robot.driver.name != "ros2":
+            continue
+        p = robot.driver.params
+        where = (
+            ["--listen", p.connect] if p.connect else [a for ep in bus for a in ("--connect", ep)]
+        )
+        sims[f"ros2-sim.{robot.id}"] = [
+            "ros2-sim",
+            "--mission",
+            str(mission.path),
+            "--id",
+            robot.id,
+            *where,
+            *("--namespace", p.namespace or f"/{robot.id}"),
+            *("--domain", str(p.domain), "--distro", p.distro),
+        ]
+    return sims
 
 
 TOLD = tuple(WHEEL_KINDS)  # kinds the node carries out itself (its wheels), on control/fault

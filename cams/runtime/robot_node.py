@@ -280,6 +280,9 @@ class RobotNode(Reports, RobotIdentity):
         if (trouble := self.driver.trouble()) != self._trouble:  # e.g. odometry gone stale
             self._trouble = trouble
             self.emit("driver_trouble" if trouble else "driver_ok", reason=trouble or "")
+        if (lost := self.driver.lost()) is not None:  # its body is gone: leave the team
+            self.emit("body_lost", reason=lost)
+            self.ended = lost
         if self.active is None and self._wheels == (0.0, 0.0) and not self.traffic.driving:
             self.driver.hold(clock.dt)  # parked with nothing to do: no control sub-steps
         else:
