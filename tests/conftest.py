@@ -114,17 +114,24 @@ def plugin_path(tmp_path_factory):
     sys.path.remove(str(root))
 
 
-def plugin_env(root: Path, module: str, source: str, entries: dict, plugin_path: Path) -> dict:
+def plugin_env(
+    root: Path,
+    module: str,
+    source: str,
+    entries: dict,
+    plugin_path: Path,
+    group: str = "cams.behaviors",
+) -> dict:
     """A child environment with one more installed-looking plug-in module beside ``dwell``.
 
-    ``entries`` maps behaviour names to ``module:Class`` entry points.
+    ``entries`` maps plug-in names to ``module:Class`` entry points of ``group``.
     """
     (root / f"{module}.py").write_text(textwrap.dedent(source))
     info = root / f"{module}-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 0.1\n")
     lines = "".join(f"{name} = {target}\n" for name, target in entries.items())
-    (info / "entry_points.txt").write_text("[cams.behaviors]\n" + lines)
+    (info / "entry_points.txt").write_text(f"[{group}]\n" + lines)
     path = os.pathsep.join([str(root), str(plugin_path), os.environ.get("PYTHONPATH", "")])
     return {"PYTHONPATH": path}
 
