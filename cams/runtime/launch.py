@@ -348,6 +348,7 @@ def ros2_sims(mission: Mission, bus: Sequence[str]) -> dict[str, list[str]]:
             *where,
             *("--namespace", p.namespace or f"/{robot.id}"),
             *("--domain", str(p.domain), "--distro", p.distro),
+            *("--cmd-vel", p.cmd_vel, "--odom", p.odom, "--battery", p.battery_state),
         ]
     return sims
 
