@@ -49,6 +49,7 @@ TWIST = "geometry_msgs/msg/Twist"
 ODOMETRY = "nav_msgs/msg/Odometry"
 BATTERY_STATE = "sensor_msgs/msg/BatteryState"
 _ids = itertools.count()  # node and entity ids: unique in the process, so in each session
+OnSample = Callable[[bytes, int | None], None]  # (CDR payload, attachment's source stamp ns)
 
 
 @functools.cache
@@ -408,13 +409,7 @@ class Ros2Publisher:
 class Ros2Subscriber:
     """One topic's zenoh subscriber and its ``MS`` liveliness token (None: bridged)."""
 
-    def __init__(
-        self,
-        session: zenoh.Session,
-        key: str,
-        token: str | None,
-        on_sample: Callable[[bytes, int | None], None],
-    ):
+    def __init__(self, session: zenoh.Session, key: str, token: str | None, on_sample: OnSample):
         self.key, self.token_key = key, token
 
         def deliver(sample: zenoh.Sample) -> None:
@@ -477,9 +472,7 @@ class Ros2Node:
         self._entities.append(publisher)
         return publisher
 
-    def subscriber(
-        self, topic: str, msgtype: str, on_sample: Callable[[bytes, int | None], None]
-    ) -> Ros2Subscriber:
+    def subscriber(self, topic: str, msgtype: str, on_sample: OnSample) -> Ros2Subscriber:
         """Declare a subscriber of ``msgtype`` on ``topic`` (and its ``MS`` token).
 
         ``on_sample(payload, stamp_ns)`` runs on one of zenoh's threads: it must only
