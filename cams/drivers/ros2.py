@@ -177,9 +177,9 @@ class Ros2Driver(Driver):
         age = time.monotonic() - self.heard
         if self.odom is None:
             return f"no odometry on {self.node.namespace}/{self.params.odom} yet"
-        if age > self.params.odom_timeout:
+        if age > self.params.odom_timeout:  # one reason for the whole stall: one event
             return (
-                f"odometry is {age:.2f} s old (odom_timeout {self.params.odom_timeout:g} s): "
+                f"odometry older than odom_timeout ({self.params.odom_timeout:g} s): "
                 "stopped until it comes again"
             )
         return None

@@ -47,6 +47,12 @@ class Holders:
         if heard is not None:
             heard.append((a.t, a.task))
 
+    def let_go(self, robot: str, t: float) -> None:
+        """A robot lost (its token gone) holds nothing from ``t`` until it claims again."""
+        heard = self._heard.get(robot)
+        if heard is not None and heard and heard[-1][1] is not None:
+            heard.append((t, None))
+
     def refusal(self, p: Progress) -> str | None:
         """Why ``p`` must not count, or None when its robot holds the task."""
         if p.robot not in self.capable:

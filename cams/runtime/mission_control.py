@@ -224,6 +224,7 @@ class MissionControl:
     def _leave(self, robot: RobotEntry) -> None:
         """Take a robot out of the lockstep (lost or failed) as of now."""
         self._admit.discard(robot.id)
+        self.ledger.holders.let_go(robot.id, self.t)  # its tasks are free for a takeover
         if robot.member:
             robot.member, robot.lost_at = False, self.t
 

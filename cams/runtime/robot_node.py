@@ -220,6 +220,7 @@ class RobotNode(Reports, RobotIdentity):
                     self.say_rejoining(force=True)
             elif not inbound.alive and inbound.ident != self._id:
                 self.alliance.lost(inbound.ident or "", self._time)
+                self.holders.let_go(inbound.ident or "", self._time)
                 self.traffic.lost(inbound.ident or "")
         elif isinstance(msg, Activity) and msg.robot != self._id:
             self.holders.hear(msg)
