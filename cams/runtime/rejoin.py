@@ -78,4 +78,3 @@ class Lockstep:
             return False
         self._said = now
         return True
-
