@@ -111,6 +111,13 @@ class Driver:
         """
         return False
 
+    def answers(self) -> list[float]:
+        """Wall seconds from each reading to the command that answered it, since the last call.
+
+        A real body's loop delay (``loop_timing`` events); a steppable body has none.
+        """
+        return []
+
     def trouble(self) -> str | None:
         """Why the body cannot be driven now (stale odometry, say), or None when it can."""
         return None

@@ -96,13 +96,16 @@ class Ros2Driver(Driver):
             p.battery_state, BATTERY_STATE, lambda data, _: self._enqueue("battery", data)
         )
         self.odom: Odom | None = None
-        self.heard = time.monotonic()  # when the newest odometry came (none yet: since setup)
+        self.heard = math.nan  # monotonic time the newest odometry came
+        self._since: float | None = None  # when the robot was first asked for, without any
         self._fresh = False
         self._battery: Battery | None = None
         self._charge0: float | None = None
         self._distance = 0.0
         self.malformed = 0
         self.sent = 0  # cmd_vel samples
+        self._answers: list[float] = []  # odometry arrival → the cmd_vel that answered it
+        self._unanswered = False
 
     def _enqueue(self, what: str, data: bytes) -> None:
         """On a zenoh thread: queue the sample and wake the node (nothing else)."""
@@ -127,7 +130,7 @@ class Ros2Driver(Driver):
     def _odometry(self, odom: Odom, heard: float) -> None:
         if self.odom is not None:
             self._distance += math.hypot(odom.x - self.odom.x, odom.y - self.odom.y)
-        self.odom, self.heard, self._fresh = odom, heard, True
+        self.odom, self.heard, self._fresh, self._unanswered = odom, heard, True, True
 
     def fresh(self) -> bool:
         """Whether odometry came since the last :meth:`pose`: time for a control step."""
@@ -174,10 +177,9 @@ class Ros2Driver(Driver):
     def trouble(self) -> str | None:
         """No odometry yet, or odometry older than ``odom_timeout``: the robot is stopped."""
         self._take()
-        age = time.monotonic() - self.heard
         if self.odom is None:
             return f"no odometry on {self.node.namespace}/{self.params.odom} yet"
-        if age > self.params.odom_timeout:  # one reason for the whole stall: one event
+        if time.monotonic() - self.heard > self.params.odom_timeout:  # one reason: one event
             return (
                 f"odometry older than odom_timeout ({self.params.odom_timeout:g} s): "
                 "stopped until it comes again"
@@ -187,7 +189,10 @@ class Ros2Driver(Driver):
     def lost(self) -> str | None:
         """No odometry for ``lost_after``: the base is gone (off, crashed, out of reach)."""
         self._take()
-        age = time.monotonic() - self.heard
+        now = time.monotonic()
+        if self.odom is None:  # counted from the first look (the mission's start), not setup
+            self._since = now if self._since is None else self._since
+        age = now - (self.heard if self.odom is not None else self._since)
         if age <= self.params.lost_after:
             return None
         what = "no odometry" if self.odom is None else "odometry stopped"
@@ -199,6 +204,14 @@ class Ros2Driver(Driver):
             v = omega = 0.0
         self._cmd.put(self.codec.encode_twist(Twist2D(float(v), float(omega))))
         self.sent += 1
+        if self._unanswered:
+            self._answers.append(time.monotonic() - self.heard)
+            self._unanswered = False
+
+    def answers(self) -> list[float]:
+        """Odometry arrival → cmd_vel sent, per sample answered since the last call."""
+        out, self._answers = self._answers, []
+        return out
 
     def close(self) -> None:
         """Zero velocity, then undeclare the node (and leave the robot's zenoh, if joined)."""

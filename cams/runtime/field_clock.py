@@ -27,6 +27,10 @@ class FieldClock:
         """Wall seconds until the next quantum is due (<= 0: due now)."""
         return self.wall0 + (self.k + 1) * self.tick / self.speed - time.monotonic()
 
+    def late(self) -> float:
+        """Wall seconds since the quantum last stepped was due (its lateness, once stepped)."""
+        return time.monotonic() - (self.wall0 + self.k * self.tick / self.speed)
+
     def now(self) -> float:
         """Mission time on this clock now, between quanta too (a real body's control steps)."""
         return (time.monotonic() - self.wall0) * self.speed

@@ -31,6 +31,7 @@ from cams.net.messages import Clock
 from cams.net.senders import SenderCheck
 from cams.planning import warm_up
 from cams.runtime.field_clock import FieldClock
+from cams.runtime.loop_timing import LoopTiming
 from cams.runtime.robot_faults import FaultSwitch, Killed, Switch
 from cams.runtime.robot_node import RobotNode
 from cams.team.learning import Performance
@@ -60,6 +61,14 @@ class RobotProcess(RobotNode):
     control_timeout: float = CONTROL_TIMEOUT  # wall seconds control's token may be gone
     reopen: Callable[[], Bus] | None = None  # a new session after a partition
     speed: float | None = None  # the field clock's pace (None: the mission's speed)
+    _timing: LoopTiming | None = None
+
+    @property
+    def timing(self) -> LoopTiming:
+        """The field clock's deadlines kept (``loop_timing`` events)."""
+        if self._timing is None:
+            self._timing = LoopTiming()
+        return self._timing
 
     def _declare(self) -> None:
         """Subscribe to what a robot hears and hold its liveliness token."""
@@ -158,6 +167,9 @@ class RobotProcess(RobotNode):
                     self._take_in(inbound)
                 self.tick(clock)
                 self.lockstep.stepped(clock)
+                self.timing.record(field.late(), self.driver.answers())
+                if (timing := self.timing.report(clock.t)) is not None:
+                    self.emit("loop_timing", **timing)
                 continue
             if field is not None and self.driver.fresh():  # a real body's odometry came
                 self.track(field.now())
