@@ -514,3 +514,22 @@ def processes(tmp_path, child_env):
     made = Processes(tmp_path, {**os.environ, **child_env})
     yield made
     made.close()
+
+
+@pytest.fixture
+def sessions():
+    """Two zenoh sessions on loopback: a peer on a free port and a client of it; both closed."""
+    import zenoh
+
+    from cams.net.bus import BusConfig, free_endpoint
+
+    ep = free_endpoint()
+    host = zenoh.open(BusConfig(mode="peer", listen=(ep,)).to_zenoh())
+    try:
+        peer = zenoh.open(BusConfig(mode="client", connect=(ep,)).to_zenoh())
+        try:
+            yield host, peer
+        finally:
+            peer.close()
+    finally:
+        host.close()

@@ -24,7 +24,9 @@ def test_shipped_mission_succeeds(tmp_path, launch, mission):
         mission = tmp_path / "fleet-8.toml"
         mission.write_text(fleet_mission(8))
         hosts = ["--robots-per-process", "4"]  # as a fleet would run: shared hosts
-    run = launch(mission, tmp_path / "run", "--speed", "max", "--quiet", "--report", *hosts)
+    wall = load_mission(mission).file.mission.clock == "wall"  # paced by its own clock
+    pace = [] if wall else ["--speed", "max"]
+    run = launch(mission, tmp_path / "run", *pace, "--quiet", "--report", *hosts)
     code = run.wait(timeout=900)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert code == 0, run.output

@@ -19,7 +19,7 @@ import pytest
 import zenoh
 from conftest import ROOT, Launch, our_processes, summary
 from pairwise import events
-from test_ros2_wire import parse_twist, sessions, write_odometry  # noqa: F401 (a fixture)
+from test_ros2_wire import parse_twist, write_odometry
 
 from cams.config.mission import load_mission
 from cams.drivers.driver import DriverRobot
@@ -99,7 +99,7 @@ def attachment_fields(att: bytes) -> tuple[int, int, int]:
 
 # -- the driver alone, on a real zenoh session -----------------------------------------
 @pytest.fixture
-def rover(sessions):  # noqa: F811 (the fixture imported above)
+def rover(sessions):
     """A ros2 driver on one session (a robot node's) and the test's robot on the other."""
     host, peer = sessions
     model = load_mission(ROOT / "missions" / "ros2-quickstart.toml").model_of("rover1")

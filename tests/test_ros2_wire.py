@@ -14,12 +14,10 @@ import struct
 import time
 
 import pytest
-import zenoh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cams.net import ros2
-from cams.net.bus import BusConfig, free_endpoint
 
 TWIST_HASH = "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a"
 ODOM_HASH = "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0"
@@ -378,21 +376,6 @@ def test_odom_round_trip(stamp, frame, child, x, y, yaw, v, omega):
 
 
 # -- a node on a real zenoh session ------------------------------------------------------
-@pytest.fixture
-def sessions():
-    """A peer listening on a free loopback port and a client of it; both closed after."""
-    ep = free_endpoint()
-    host = zenoh.open(BusConfig(mode="peer", listen=(ep,)).to_zenoh())
-    try:
-        peer = zenoh.open(BusConfig(mode="client", connect=(ep,)).to_zenoh())
-        try:
-            yield host, peer
-        finally:
-            peer.close()
-    finally:
-        host.close()
-
-
 def until_heard(send, heard: queue.SimpleQueue, timeout: float = 10.0):
     """Send until something is heard (a new subscriber takes a moment to be known): it."""
     for _ in range(round(timeout / 0.1)):

@@ -15,7 +15,7 @@ from cams.cli.common import (
     setup_logging,
 )
 from cams.net.bus import BusConfig, BusRefused
-from cams.net.ros2 import DISTROS
+from cams.net.ros2 import DISTROS, robot_namespace
 
 PROG = "cams ros2-sim"
 
@@ -31,7 +31,7 @@ def cmd_ros2_sim(args: argparse.Namespace) -> int:
         robot = mission.robot(args.id).id
         config = ros2_sim.SimConfig(
             robot=robot,
-            namespace=args.namespace or "/" + robot.replace("-", "_"),
+            namespace=args.namespace or robot_namespace(robot),
             node=args.node,
             domain=args.domain,
             distro=args.distro,

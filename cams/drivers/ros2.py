@@ -34,6 +34,7 @@ from cams.net.ros2 import (
     Odom,
     Ros2Node,
     Twist2D,
+    robot_namespace,
 )
 from cams.world.kinematics import Pose
 
@@ -83,7 +84,7 @@ class Ros2Driver(Driver):
         self.node = Ros2Node(
             session,
             name=p.node,
-            namespace=p.namespace or f"/{robot.id}",
+            namespace=p.namespace or robot_namespace(robot.id),
             domain=p.domain,
             distro=p.distro,
             bridge=p.bridge,

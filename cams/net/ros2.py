@@ -104,6 +104,11 @@ def _namespace(namespace: str) -> str:
     return ns
 
 
+def robot_namespace(robot_id: str) -> str:
+    """The ROS namespace of a mission robot by default: ``/<id>``, ``-`` made ``_`` (ROS names)."""
+    return "/" + robot_id.replace("-", "_")
+
+
 def qualify(topic: str, namespace: str) -> str:
     """The fully qualified topic name: a relative one (``cmd_vel``) is under the namespace.
 

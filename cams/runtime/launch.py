@@ -41,6 +41,7 @@ from cams.runtime.forkserver import Forked
 from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
 from cams.runtime.robot_faults import SIGNALS
+from cams.runtime.ros2_sim import ros2_sim_args
 from cams.team.learning import Performance
 
 GRACE = 10.0  # wall seconds a process gets to end by itself before SIGTERM, then SIGKILL
@@ -207,7 +208,7 @@ def run(
             env,
             signal.SIGINT,  # a launcher gone ends the mission as Ctrl-C would
         )
-        sims = ros2_sims(mission, layout.connect()) if ros2_sim else {}
+        sims = ros2_sim_args(mission, layout.connect()) if ros2_sim else {}
         for name, args in sims.items():  # the bodies before the robots that drive them
             team.spawn(name, args + zenoh_args, env, signal.SIGTERM)
         learn_args = ["--learn", str(learn)] if learn is not None else []
@@ -324,33 +325,6 @@ def run(
     if interrupted:
         return "interrupted"
     return "succeeded" if code == 0 else "failed"
-
-
-def ros2_sims(mission: Mission, bus: Sequence[str]) -> dict[str, list[str]]:
-    """``cams ros2-sim`` process name → arguments, one per robot on the ``ros2`` driver.
-
-    A sim joins the CAMS bus, or listens on the robot's own ``connect`` endpoint.
-    """
-    sims = {}
-    for robot in mission.robots:
-        if robot.driver.name != "ros2":
-            continue
-        p = robot.driver.params
-        where = (
-            ["--listen", p.connect] if p.connect else [a for ep in bus for a in ("--connect", ep)]
-        )
-        sims[f"ros2-sim.{robot.id}"] = [
-            "ros2-sim",
-            "--mission",
-            str(mission.path),
-            "--id",
-            robot.id,
-            *where,
-            *("--namespace", p.namespace or f"/{robot.id}"),
-            *("--domain", str(p.domain), "--distro", p.distro),
-            *("--cmd-vel", p.cmd_vel, "--odom", p.odom, "--battery", p.battery_state),
-        ]
-    return sims
 
 
 TOLD = tuple(WHEEL_KINDS)  # kinds the node carries out itself (its wheels), on control/fault

@@ -21,6 +21,7 @@ import queue
 import signal
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +40,7 @@ from cams.net.ros2 import (
     Ros2Node,
     Twist2D,
     qualify,
+    robot_namespace,
     type_hash,
 )
 from cams.world.kinematics import wheel_speeds
@@ -248,3 +250,30 @@ def _serve(sim: SimBase, session: zenoh.Session, bus: BusConfig, stop: threading
         )
     finally:
         node.close()
+
+
+def ros2_sim_args(mission: Mission, bus: Sequence[str]) -> dict[str, list[str]]:
+    """``cams ros2-sim`` process name → arguments, one per robot on the ``ros2`` driver.
+
+    A sim joins the CAMS bus, or listens on the robot's own ``connect`` endpoint.
+    """
+    sims = {}
+    for robot in mission.robots:
+        if robot.driver.name != "ros2":
+            continue
+        p = robot.driver.params
+        where = (
+            ["--listen", p.connect] if p.connect else [a for ep in bus for a in ("--connect", ep)]
+        )
+        sims[f"ros2-sim.{robot.id}"] = [
+            "ros2-sim",
+            "--mission",
+            str(mission.path),
+            "--id",
+            robot.id,
+            *where,
+            *("--namespace", p.namespace or robot_namespace(robot.id)),
+            *("--domain", str(p.domain), "--distro", p.distro),
+            *("--cmd-vel", p.cmd_vel, "--odom", p.odom, "--battery", p.battery_state),
+        ]
+    return sims
