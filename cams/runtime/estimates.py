@@ -37,6 +37,19 @@ class TeamEstimator:
         self.poses: dict[str, deque[tuple[float, Pose]]] = {}
         self._kinds: dict[tuple[str, str], str] = {}
 
+    def prepare(self) -> None:
+        """Estimate every claim the team can make from where it starts, before the first tick.
+
+        Estimates are planned tours, kept by cell (:mod:`cams.team.estimate`), and
+        the first ALLIANCE update asks for a whole team's at once: made before the
+        node joins, they cost no tick (on the field clock such a tick was tens of
+        milliseconds late).
+        """
+        for robot in self.mission.robots:
+            for task in self.node.tasks.values():
+                if task.behavior in robot.behaviors:
+                    self.estimate(robot.id, task.id, 0.0)
+
     def saw(self, activity: Activity) -> None:
         """Keep a teammate's pose at its activity's time."""
         if activity.pose is None:

@@ -91,6 +91,7 @@ class RobotProcess(RobotNode):
     def serve(self) -> Waits[str]:
         """The node's loop as a coroutine (see :data:`Waits`); returns why it ended."""
         warm_up()  # before joining: covered by the join timeout, not a tick's
+        self.estimates.prepare()  # so are the team's first task-time estimates
         self._declare()
         joined = time.monotonic()
         log.info("on the bus; waiting up to %g s for mission control", self.join_timeout)
