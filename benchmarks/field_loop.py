@@ -4,7 +4,7 @@ Each mission runs with ``cams run`` at speed 1, tick 0.1 s and 0.05 s: once on
 the ``ros2`` driver (a ``cams ros2-sim`` body per robot) and once on ``sim``
 (the peer: the same robots stepped in-process, on the same field clock). From
 the robots' ``loop_timing`` events it prints, per robot, each quantum's
-lateness against its deadline (p50/p99, ms; the worst window's p99) and, on
+lateness against its deadline (p50/p99 over every tick, ms) and, on
 ``ros2``, the delay from each odometry sample's arrival to the ``cmd_vel`` that
 answered it. Targets on 2 cores (issue "Real robots"): lateness p99 <= 10 ms
 at 0.1 s, odometry -> command p99 <= 5 ms.
@@ -31,6 +31,7 @@ import numpy as np
 
 from cams.net.messages import decode
 from cams.net.record import read_recording
+from cams.runtime.loop_timing import EDGES_MS
 
 CAMS = [sys.executable, "-m", "cams.cli"]
 HEAD = """
@@ -84,20 +85,28 @@ def events(out: Path, kind: str) -> list:
     return found
 
 
-def timing(out: Path) -> dict[str, dict[str, float]]:
-    """Per robot: median p50 and worst p99 of its windows, lateness and odometry → command."""
-    per: dict[str, dict[str, list[float]]] = {}
+def quantile_bound(counts: np.ndarray, q: float) -> float:
+    """The upper edge (ms) of the histogram bin holding quantile ``q`` (a bound, exact counts)."""
+    k = int(np.searchsorted(np.cumsum(counts), q * counts.sum()))
+    return float(EDGES_MS[k])
+
+
+def timing(out: Path) -> dict[str, float]:
+    """Over every robot and window: lateness and odometry → command p50/p99 bounds, max (ms)."""
+    hist = {"late": np.zeros(len(EDGES_MS)), "odom_to_cmd": np.zeros(len(EDGES_MS))}
+    worst = dict.fromkeys(hist, 0.0)
     for ev in events(out, "loop_timing"):
-        d = per.setdefault(ev.robot, {})
-        for key, value in ev.detail.items():
-            if key.endswith(("_p50_ms", "_p99_ms")):
-                d.setdefault(key, []).append(value)
-    return {
-        robot: {
-            k: float(np.median(v) if k.endswith("p50_ms") else max(v)) for k, v in d.items()
-        }
-        for robot, d in per.items()
-    }
+        for name in hist:
+            if f"{name}_hist" in ev.detail:
+                hist[name] += ev.detail[f"{name}_hist"]
+                worst[name] = max(worst[name], ev.detail[f"{name}_max_ms"])
+    found = {}
+    for name, counts in hist.items():
+        if counts.sum():
+            found[f"{name}_p50"] = quantile_bound(counts, 0.50)
+            found[f"{name}_p99"] = quantile_bound(counts, 0.99)
+            found[f"{name}_max"] = worst[name]
+    return found
 
 
 def run(mission: Path, out: Path, *extra: str) -> dict:
@@ -111,9 +120,10 @@ def run(mission: Path, out: Path, *extra: str) -> dict:
 
 
 def team(args: argparse.Namespace, tmp: Path) -> None:
-    print(f"{args.robots} robots, wall clock at speed 1; per robot: p50 / worst window's p99, ms")
-    print(f"{'tick':>6} {'driver':<6} {'result':<10} {'late p50':>9} {'late p99':>9}", end="")
-    print(f" {'odom>cmd p50':>13} {'odom>cmd p99':>13} {'p99 vs sim':>11}")
+    print(f"{args.robots} robots, wall clock at speed 1; ms over every robot's ticks")
+    print("(p50/p99: the upper edge of the histogram bin holding it)")
+    print(f"{'tick':>6} {'driver':<6} {'result':<10} {'late p50':>9} {'p99':>6} {'max':>7}", end="")
+    print(f" {'odom>cmd p50':>13} {'p99':>6} {'max':>7} {'late p99 vs sim':>16}")
     for tick in map(float, args.ticks.split(",")):
         peer = None
         for driver in ("sim", "ros2"):
@@ -122,15 +132,12 @@ def team(args: argparse.Namespace, tmp: Path) -> None:
             out = tmp / f"run-{driver}-{tick}"
             result = run(mission, out)["result"]
             t = timing(out)
-            late99 = max(r["late_p99_ms"] for r in t.values())
-            late50 = float(np.median([r["late_p50_ms"] for r in t.values()]))
-            answer = [r for r in t.values() if "odom_to_cmd_p99_ms" in r]
-            a50 = np.median([r["odom_to_cmd_p50_ms"] for r in answer]) if answer else math.nan
-            a99 = max((r["odom_to_cmd_p99_ms"] for r in answer), default=math.nan)
-            ratio = "" if peer is None else f"{late99 / peer:.2f}x"
-            peer = late99 if peer is None else peer
-            print(f"{tick:>6g} {driver:<6} {result:<10} {late50:>9.2f} {late99:>9.2f}", end="")
-            print(f" {a50:>13.2f} {a99:>13.2f} {ratio:>11}")
+            ratio = "" if peer is None else f"{t['late_p99'] / peer:.2f}x"
+            peer = t["late_p99"] if peer is None else peer
+            print(f"{tick:>6g} {driver:<6} {result:<10} {t['late_p50']:>9g}", end="")
+            print(f" {t['late_p99']:>6g} {t['late_max']:>7.1f}", end="")
+            a50, a99, amax = (t.get(f"odom_to_cmd_{k}", math.nan) for k in ("p50", "p99", "max"))
+            print(f" {a50:>13g} {a99:>6g} {amax:>7.1f} {ratio:>16}")
 
 
 PATH_MISSION = """

@@ -10,11 +10,15 @@ reads them).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 WINDOW = 10.0  # simulated seconds per report
+#: Upper edges (ms) of the histogram each report carries, so that windows and robots add up
+#: to exact counts (a percentile over a whole run is then known to within a bin).
+EDGES_MS = (0.5, 1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 30, 50, 100, 200, 500, 1000, math.inf)
 
 
 class LoopTiming:
@@ -44,9 +48,11 @@ class LoopTiming:
 def _stats(name: str, samples: list[float]) -> dict[str, Any]:
     ms = 1e3 * np.asarray(samples)
     p50, p99 = np.percentile(ms, [50, 99])
+    counts = np.bincount(np.searchsorted(EDGES_MS, ms), minlength=len(EDGES_MS))
     return {
         f"{name}_n": len(ms),
         f"{name}_p50_ms": round(float(p50), 3),
         f"{name}_p99_ms": round(float(p99), 3),
         f"{name}_max_ms": round(float(ms.max()), 3),
+        f"{name}_hist": counts.tolist(),  # samples <= each of EDGES_MS (and > the one before)
     }
