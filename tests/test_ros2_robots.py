@@ -194,6 +194,8 @@ def test_stalled_odometry_stops_a_rover_and_a_lost_body_hands_its_task_on(tmp_pa
         listener = Listener(run.endpoint, "rover1")
         moving = lambda item: abs(parse_twist(item[1])[0][0]) > 0.2  # noqa: E731
         listener.until(moving, 60.0)  # rover1 under way on its survey
+        tokens = [str(r.ok.key_expr) for r in listener.session.liveliness().get("@ros2_lv/**")]
+        graph = {"/".join(token.split("/")[5:9]) for token in tokens}
         sim1 = sim_pid(mission, "rover1")
         os.kill(sim1, signal.SIGSTOP)  # its odometry stalls; the base cannot move either
         stalled = time.time()
@@ -209,6 +211,10 @@ def test_stalled_odometry_stops_a_rover_and_a_lost_body_hands_its_task_on(tmp_pa
         if listener is not None:
             listener.close()
         run.close()
+    # `ros2 node list` / `ros2 topic list` on the robot: the CAMS node and the base, each
+    # with its publisher and subscribers (kind/enclave/namespace/node, '/' written '%')
+    for kind, node in (("NN", "cams"), ("MP", "cams"), ("MS", "cams"), ("NN", "base")):
+        assert f"{kind}/%/%rover1/{node}" in graph, graph
     stale = [parse_twist(p) for t, p, _ in during if t > stalled + 0.5 + 0.15]
     assert stale and all(v == [0.0, 0.0, 0.0] and w == [0.0, 0.0, 0.0] for v, w in stale)
     seqs = [attachment_fields(a)[0] for _, _, a in listener.log]
