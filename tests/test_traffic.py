@@ -288,3 +288,21 @@ def test_the_hauler_loads_beside_the_digger_at_a_standoff(tmp_path, launch):
     ]
     assert beside and min(math.dist(p["hauler"][:2], p["digger"][:2]) for p in beside) >= apart
     assert_no_contact(out, mission)
+
+
+@pytest.mark.slow
+def test_a_goal_held_by_a_stalled_robot_is_given_up_not_waited_for(tmp_path, launch):
+    robots = [
+        ("runner", (2, 10, 0), (15, 10, 0), "path_planner"),
+        ("stuck", (15.6, 10, 0), (28, 10, 0), "path_planner"),
+    ]
+    mission = traffic_mission(tmp_path, "stalled", robots, size=(41, 61), limit=120.0)
+    out = tmp_path / "run"
+    run = launch(mission, out, "--speed", "max", "--quiet", "--fault", "stuck@0.2:stall")
+    run.wait(timeout=600)  # fails: neither goal can be had
+    blocked = [e for e in events(out, "goal_blocked") if e.robot == "runner"]
+    assert blocked and "stuck" in blocked[0].detail["reason"], run.output
+    failed = [e for e in events(out, "fault") if e.robot == "runner"]
+    assert failed and failed[0].t < 60.0  # given up after its patience, not at the time limit
+    assert not [e for e in events(out, "step_aside") if e.robot == "stuck"]  # it cannot
+    assert summary(out)["collisions"] == 0

@@ -171,6 +171,11 @@ class Governor:
         self._sampled: tuple[Trajectory | None, float, Any] = (None, 0.0, None)
         self._clear: tuple[object, np.ndarray] | None = None  # a site's forbidden mask, its EDT
 
+    @property
+    def stalled(self) -> bool:
+        """A stall was judged and the wheels have not been seen to turn since."""
+        return self._stalled_at and not self._moved
+
     # -- what the navigator asks, every control step -------------------------------------
     def clock(self, nav: Navigator, t: float, pose: Pose, dt: float) -> float:
         """The reference time for this control step at mission time t; holds, stops, replans."""

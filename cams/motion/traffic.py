@@ -44,6 +44,7 @@ class Mate:
     waiting_for: str | None = None
     route: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     lost: bool = False
+    immobile: bool = False  # it says it cannot move: no use waiting for it to make way
 
     def hear(
         self,
@@ -53,6 +54,7 @@ class Mate:
         ahead_dt: float,
         waiting_for: str | None,
         route: list[list[float]],
+        immobile: bool = False,
     ) -> None:
         """Take a newer activity (an older one changes nothing)."""
         if t < self.t:
@@ -61,6 +63,7 @@ class Mate:
         self.ahead = np.asarray(ahead, dtype=float).reshape(-1, 2)
         self.ahead_dt, self.waiting_for = ahead_dt, waiting_for
         self.route = np.asarray(route, dtype=float).reshape(-1, 2)
+        self.immobile = immobile
 
     @property
     def horizon(self) -> float:

@@ -187,6 +187,7 @@ class Activity(Message):
     ahead_dt: NonNegative = 0.0
     waiting_for: Id | None = None  # the teammate standing in its way, if it waits for one
     route: Annotated[list[XY], _at_most(MAX_ROUTE)] = msgspec.field(default_factory=list)
+    immobile: bool = False  # it cannot move (stalled, in contact, its body stopped): go round
     n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 

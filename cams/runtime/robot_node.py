@@ -168,6 +168,26 @@ class RobotNode(Reports, RobotIdentity):
         """Wheel speeds (rad/s) held until the next call; a stall or slow fault scales them."""
         self._wheels = (float(self.wheel_scale * wheel_left), float(self.wheel_scale * wheel_right))
 
+    @property
+    def immobile(self) -> bool:
+        """Whether it cannot move now, so teammates go round it or give up on waiting.
+
+        Its wheels told 0 (a stall, a contact), a stall PP judged, or a body its
+        driver cannot drive.
+        """
+        return (
+            self.collided
+            or self.wheel_scale == 0.0
+            or self._navigator.governor.stalled
+            or self._trouble is not None
+        )
+
+    def give_up(self, why: str) -> None:
+        """Fail the active task once the robot stands: its goal is out of reach for now."""
+        if self.active is not None:
+            self._blocked = self.active
+            self.emit("goal_blocked", reason=why)
+
     def task_progress(self, task_id: str) -> float:
         """Best-known progress of a task: own work, teammates' broadcasts and progress."""
         return 1.0 if task_id in self.done else self.alliance.progress(task_id)
@@ -365,7 +385,7 @@ class RobotNode(Reports, RobotIdentity):
         assert self.active is not None
         task = self.active
         traj = self._navigator.trajectory
-        if task == self._blocked and traj is not None and self._time >= traj.t_end:  # unreachable
+        if task == self._blocked and (traj is None or self._time >= traj.t_end):  # unreachable
             self._blocked = None
             result = StepResult(Status.FAILURE, self.task_progress(task))
         else:

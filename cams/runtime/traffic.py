@@ -103,7 +103,7 @@ class Traffic:
         mate = self.mates.get(a.robot)
         if mate is not None:
             pose = mate.pose if a.pose is None else (a.pose[0], a.pose[1])
-            mate.hear(a.t, pose, a.ahead, a.ahead_dt, a.waiting_for, a.route)
+            mate.hear(a.t, pose, a.ahead, a.ahead_dt, a.waiting_for, a.route, a.immobile)
             row = self._row[a.robot]
             self._xy[row] = mate.pose
             self._extent[row] = float(nearest(mate.ahead, np.array([mate.pose])).max(initial=0.0))
@@ -130,7 +130,11 @@ class Traffic:
         waiting = self.waiting_for if self.held == "wait" else None
         route = self.route[:: max(1, -(-len(self.route) // MAX_ROUTE))][:MAX_ROUTE]
         return dict(
-            ahead=ahead, ahead_dt=dt, waiting_for=waiting, route=route.tolist() if waiting else []
+            ahead=ahead,
+            ahead_dt=dt,
+            waiting_for=waiting,
+            route=route.tolist() if waiting else [],
+            immobile=self.node.immobile,
         )
 
     def taken(self, points: np.ndarray) -> np.ndarray:
@@ -302,6 +306,8 @@ class Traffic:
         One with the right of way, always; one without, only if this robot has
         nowhere to go or has itself stood :data:`PATIENCE` seconds.
         """
+        if self.node.immobile:
+            return None  # it cannot make way: the other goes round it or gives up
         going = self.node.navigator.goal is not None and self.node.active is not None
         patient = self.held is not None and now - self.since >= PATIENCE
         for mate in self.mates.values():
@@ -346,6 +352,11 @@ class Traffic:
             return
         if self.held == "wait" and not self.mates[self.waiting_for or ""].still(now):
             return  # the one it waits for is making way: let it settle first
+        if self.held == "wait" and self.mates[self.waiting_for or ""].immobile:
+            if now - self.since >= PATIENCE:  # it will not make way: the goal is out of reach
+                node.give_up(f"the way is blocked by {self.waiting_for}, which cannot move")
+                self._go_on("gave up")
+                return
         base = nav.site
         nav.update_map(self._team_site(now), now)
         ok = nav.resume(node.pose, now, lambda traj: self._scan(traj, now) is None)
