@@ -13,11 +13,14 @@ import shutil
 import numpy as np
 import pytest
 from conftest import ROOT, summary
+from pairwise import events
 
 from cams.config.mission import load_mission
 from cams.motion import governor as gov
 from cams.motion.navigation import Navigator
 from cams.motion.trajectory import Trajectory, trajectory_from_path
+from cams.net.messages import decode
+from cams.net.record import read_recording
 from cams.world.sim import Body
 from cams.world.site import Clearance, site_maps
 
@@ -302,6 +305,22 @@ def test_quickstart_under_wheel_faults_keeps_every_robot_out(tmp_path, launch, f
         assert r["min_clearance"] is not None and r["min_clearance"] > 0.0, (rid, run.output)
     faulted = {f.split("@")[0] for f in faults if not f.endswith("slow:1")}
     assert max(robots[rid]["distance"] for rid in faulted) > 20.0  # a degraded robot drove
+    stalled = {f.split("@")[0] for f in faults if f.endswith(":stall")}
+    said = {(e.robot, e.detail["reason"]) for e in events(out, "reference_stopped")}
+    assert not stalled or {(rid, "stalled") for rid in stalled} & said, said  # published
+    plans: dict[str, list] = {}
+    for rec in read_recording(out):
+        if rec.key.endswith("/plan"):
+            plan = decode("plan", rec.payload)
+            plans.setdefault(plan.robot, []).append(plan.table)
+    retimed = {  # the same reference later (a re-timing keeps its object): published again
+        rid
+        for rid, tables in plans.items()
+        for a, b in zip(tables, tables[1:], strict=False)
+        if (a[0]["x"], a[0]["y"]) == (b[0]["x"], b[0]["y"]) and a[-1]["t"] < b[-1]["t"]
+    }
+    slowed = {f.split("@")[0] for f in faults if ":slow:0" in f}
+    assert not slowed or retimed, slowed  # a lagging body's reference was re-timed, and said
 
 
 def test_delay_moves_the_schedule_in_place(world):

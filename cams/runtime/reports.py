@@ -72,8 +72,9 @@ class Reports:
     def _publish(self, clock: Clock) -> None:
         k, c = self.keys, self.bus.counters
         plan = self._navigator.trajectory
-        if plan is not None and plan is not self._last_plan:
-            self._last_plan = plan
+        retimed = self._navigator.governor.retimes  # a re-timing keeps the object: say it again
+        if plan is not None and (plan is not self._last_plan or retimed != self._retimed):
+            self._last_plan, self._retimed = plan, retimed
             self._put(
                 k.plan(self._id),
                 Plan(

@@ -132,6 +132,7 @@ class RobotNode(Reports, RobotIdentity):
         self._blocked: str | None = None  # task whose goal a replan found unreachable
         self._published_progress: float | None = None
         self._last_plan: Any = None  # the trajectory last published on robot/<id>/plan
+        self._retimed = 0  # the governor's re-timings of it when it was published
         self._broadcast_plan: Any = None  # the trajectory its last activity told of
         self.replans = 0
         self.takeovers = 0
@@ -308,6 +309,8 @@ class RobotNode(Reports, RobotIdentity):
             self.driver.hold(clock.dt)  # parked with nothing to do: no control sub-steps
         else:
             self._control(t0, clock.dt)
+        for kind, fields in self._navigator.governor.pop_events():  # PP's interventions
+            self.emit(kind, **fields)
         self._time = clock.t
         self._sense()
         self._publish(clock)
