@@ -252,6 +252,14 @@ class Bus:
 
     def put_raw(self, key: str, payload: bytes) -> None:
         """Publish bytes as they are (the recorder's replay and the garbage tests use it)."""
+        self.declare(key).put(payload)
+        self.counters.sent += 1
+
+    def declare(self, key: str) -> Any:
+        """The publisher of ``key``, declared now if it was not.
+
+        A node declares its own keys before it joins, so that no tick pays for it.
+        """
         pub = self._publishers.get(key)
         if pub is None:
             pub = (
@@ -260,8 +268,7 @@ class Bus:
                 else self._session.declare_publisher(key, **PUBLISH_QOS)
             )
             self._publishers[key] = pub
-        pub.put(payload)
-        self.counters.sent += 1
+        return pub
 
     def show(self, key: str, message: Message) -> None:
         """Publish to watchers, best effort: to other sessions only (not this one's recorder).

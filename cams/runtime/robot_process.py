@@ -78,6 +78,11 @@ class RobotProcess(RobotNode):
         b.subscribe(k.admit(self._id))
         b.watch_liveliness(k.alive())
         b.token(k.alive(self._id))
+        rid = self._id
+        for key in (k.state(rid), k.activity(rid), k.event(rid), k.plan(rid), k.obstacles(rid)):
+            b.declare(key)
+        for task in self.tasks:
+            b.declare(k.progress(rid, task))
 
     def run(self) -> str:
         """Serve ticks on this thread until mission control ends the mission; why it ended."""
