@@ -44,6 +44,11 @@ def test_kinds_with_an_argument_check_its_range():
                 parse_fault(f"r@1:{kind.name}:{bad}")
 
 
+def test_a_duration_may_be_inf_as_its_range_says():
+    for kind in ("hang", "freeze", "mute", "partition"):  # (0, inf]: for the rest of the run
+        assert parse_fault(f"scout1@40:{kind}:inf") == Fault("scout1", 40.0, kind, float("inf"))
+
+
 def test_the_grammar_lists_every_kind():
     assert all(f":{name}" in grammar() for name in KINDS)
 

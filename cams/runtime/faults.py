@@ -82,7 +82,7 @@ def parse_fault(text: str) -> Fault:
         return Fault(robot, at, kind.name)
     arg = _number(arg_text)
     low, high = kind.arg_range
-    if not (low < arg <= high and math.isfinite(arg)):
+    if not low < arg <= high:  # NaN fails too; inf is in where the top is (a freeze for good)
         raise ValueError(
             f"--fault {text!r}: {kind.name} needs {kind.arg} in ({low:g}, {high:g}], "
             f"found {arg_text or 'nothing'!r}"
