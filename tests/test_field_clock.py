@@ -178,9 +178,11 @@ def test_wall_clock_control_killed_robots_finish_restarted_control_summarizes(
     says it finished it, at that time.
 
     Routers apart, the robots still hear each other: each task is finished exactly once.
-    With control as the router nothing the robots say meanwhile reaches anyone (each takes
-    its silent teammate for failed and does both tasks), and the restarted control hears
-    no progress of a finish: it learns them from the finishes the activities report.
+    With control as the router nothing the robots say meanwhile reaches anyone: a robot
+    that hears nobody holds (the lost link, test_field_link.py), so this mission lets them
+    go on alone (a long lost_link_timeout); each takes its silent teammate for failed and
+    does both tasks, and the restarted control hears no progress of a finish: it learns
+    them from the finishes the activities report.
     """
     eps = [free_endpoint(), free_endpoint()]
     mission = fleet(
@@ -191,6 +193,9 @@ def test_wall_clock_control_killed_robots_finish_restarted_control_summarizes(
         clock="wall",
         extra=routers_table(eps) if apart else "",
     )
+    if not apart:
+        alone = 'clock = "wall"\nlost_link_timeout = 600.0'
+        mission.write_text(mission.read_text().replace('clock = "wall"', alone))
     out = tmp_path / "run"
     routes, robots = processes.team(mission, out, eps, apart)
     processes.kill_under_way("control")

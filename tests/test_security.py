@@ -140,6 +140,7 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
     assert writes["publish:r1"] == ["cams/fleet/robot/r1/**"]
     assert sorted(writes["publish:control"]) == [
         "cams/fleet/clock",
+        "cams/fleet/control/beat",
         "cams/fleet/control/contact",
         "cams/fleet/control/end",
         "cams/fleet/control/start",
@@ -148,7 +149,7 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
         "cams/fleet/view",
     ]
     assert sorted(writes["publish:operator"]) == [
-        f"cams/fleet/control/{c}" for c in ("abort", "fault", "pause", "resume")
+        f"cams/fleet/control/{c}" for c in ("abort", "fault", "pause", "release", "resume")
     ]
     conf = json.loads((sec_dir / "zenoh" / "r1.json5").read_text())
     assert conf["transport"]["link"]["tls"]["enable_mtls"] is True

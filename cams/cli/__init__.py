@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import foxglove, mission, nodes, plugins, ros2, router, secure, tools
+from cams.cli import foxglove, mission, nodes, operate, plugins, ros2, router, secure, tools
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     nodes.add_robot(sub)
     nodes.add_host(sub)
     router.add_router(sub)
+    operate.add_operator_verbs(sub)
     ros2.add_ros2_sim(sub)
     mission.add_replay(sub)
     mission.add_report(sub)

@@ -63,6 +63,12 @@ class MissionInfo:
         choices=("lockstep", "wall"),
         doc="lockstep: control's clock, deterministic; wall: each robot's own, paced by speed",
     )
+    lost_link: str = spec(
+        "hold",
+        choices=("hold", "resume"),
+        doc="wall clock, a robot that heard nobody: hold until released, or resume with the link",
+    )
+    lost_link_timeout: float = spec(2.0, **POSITIVE, doc="wall s")
     stranded_grace: float = spec(30.0, **NON_NEGATIVE, doc="simulated s a task may lack a robot")
     description: str = spec("")
 

@@ -3,9 +3,9 @@
 Mission control is the zenoh router every robot connects to, so it enforces the
 access-control list generated from the mission (:func:`acl`): robot X may
 publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
-control only ``clock``, ``view``, ``control/start``, ``control/end``, ``control/contact``,
+control only ``clock``, ``view``, ``control/start|end|contact|beat``,
 every robot's ``admit`` and ``event`` (``robot_failed``, ``collision``) and ``alive/control``,
-the ``operator`` only ``control/pause|resume|abort|fault``; everyone may subscribe.
+the ``operator`` only ``control/pause|resume|abort|fault|release``; everyone may subscribe.
 Everything else is denied. Progress travels under the holder's own key space
 (``robot/<id>/progress/<task>``, schema version 2) so that this list can say it.
 """
@@ -20,8 +20,8 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID, SecurityDir
 
 #: The control commands each non-robot identity may publish.
 COMMANDS = {
-    CONTROL_ID: ("start", "end", "contact"),
-    OPERATOR_ID: ("pause", "resume", "abort", "fault"),
+    CONTROL_ID: ("start", "end", "contact", "beat"),
+    OPERATOR_ID: ("pause", "resume", "abort", "fault", "release"),
 }
 _READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 

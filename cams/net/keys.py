@@ -57,7 +57,7 @@ class Keys:
         return f"{self.prefix}/clock"
 
     def control(self, cmd: str = "*") -> str:
-        """``control/<cmd>``: start, pause, resume, abort, end, fault, contact."""
+        """``control/<cmd>``: start, pause, resume, abort, end, fault, contact, beat, release."""
         return f"{self.prefix}/control/{cmd}"
 
     def view(self) -> str:

@@ -246,12 +246,13 @@ class Obstacles(Message):
 
 
 class Control(Message):
-    """A command; the key's last chunk says which (start, pause, resume, abort, end)."""
+    """A command; the key's last chunk says which (start, pause, resume, abort, end, beat, ...)."""
 
     kind: ClassVar[str] = "control"
     sender: Id
     t: NonNegative
     reason: Text
+    robot: Id | None = None  # the robot a command is for (release); None: every robot
 
 
 class Admit(Message):

@@ -4,10 +4,11 @@ The wire (:mod:`cams.net.access`) decides who may publish under which key; these
 checks tie a payload to its key, in every mode, as a second line of defence:
 the id in a ``robot/<id>/...`` key must be a robot of the mission and equal the
 payload's ``robot``; a progress key's task must equal the payload's ``task``;
-``control/start``, ``control/end`` and ``control/contact`` (two bodies touched: both
-stop) count only from mission control, and
-``control/fault`` (which can end a robot of a shared host) only from the operator. What
-fails is dropped and counted (``messages.dropped_unauthorized``).
+``control/start``, ``control/end``, ``control/contact`` (two bodies touched: both
+stop) and ``control/beat`` (the field clock's heartbeat, which says whether the team is
+paused) count only from mission control, and ``control/fault`` (which can end a robot of
+a shared host) and ``control/release`` (a robot held for a lost link drives on) only from
+the operator. What fails is dropped and counted (``messages.dropped_unauthorized``).
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID
 from cams.net.messages import Control, Message
 
 #: Commands only mission control gives (the clock has no sender: the wire decides).
-CONTROL_ONLY = ("start", "end", "contact")
-OPERATOR_ONLY = ("fault",)  # what only the operator (``cams run``) tells
+CONTROL_ONLY = ("start", "end", "contact", "beat")
+OPERATOR_ONLY = ("fault", "release")  # what only the operator (cams run, cams release) tells
 
 
 class SenderCheck:

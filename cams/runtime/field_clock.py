@@ -5,7 +5,9 @@ field clock it steps every ``tick / speed`` wall seconds of its own monotonic
 clock from when it heard ``control/start``: quantum k covers simulated time
 ((k-1)·tick, k·tick], whatever control does. No tick waits for anyone (there is
 no acknowledgement and no promised message), so a robot that falls behind its
-pace steps its quanta back to back until it has caught up.
+pace steps its quanta back to back until it has caught up. A robot held
+(:mod:`cams.runtime.link`: paused, or its link lost) stands still, and its clock
+with it.
 """
 
 from __future__ import annotations
@@ -18,10 +20,15 @@ from cams.net.messages import Clock
 class FieldClock:
     """A robot's own clock: the next quantum and when it is due."""
 
-    def __init__(self, tick: float, speed: float):
+    def __init__(self, tick: float, speed: float, k: int = 0):
+        """``k``: the quanta already stepped (a restarted robot goes on from its last)."""
         self.tick, self.speed = tick, speed
-        self.wall0 = time.monotonic()
-        self.k = 0  # quanta stepped
+        self.k = k  # quanta stepped
+        self.stand()
+
+    def stand(self) -> None:
+        """Stand still until now: the next quantum is due a tick period from now (a hold)."""
+        self.wall0 = time.monotonic() - self.k * self.tick / self.speed
 
     def wait(self) -> float:
         """Wall seconds until the next quantum is due (<= 0: due now)."""

@@ -41,6 +41,7 @@ from cams.runtime.robot_process import (
     JOIN_TIMEOUT,
     RobotProcess,
     Waits,
+    exit_on_sigterm,
     team_keys,
 )
 from cams.runtime.sanity import Sense
@@ -116,7 +117,7 @@ class Host:
                     self.bell.wait(min(max(min(due.values()) - time.monotonic(), 0.0), 0.5))
         finally:
             for node in self.nodes.values():
-                node.bus.close()
+                node.close()  # each body at rest first (a node already closed: nothing)
             self.fanout.close()
         return self.reasons
 
@@ -132,10 +133,12 @@ class Host:
             self.reasons[rid] = end.value
         except Killed:
             self.reasons[rid] = "killed (a kill fault)"
+            self.nodes[rid].close(goodbye=False)  # a SIGKILL's stand-in says nothing
+            return None
         except Exception as exc:  # one robot's failure is not its host's
             log.exception("robot %s failed", rid)
             self.reasons[rid] = f"failed: {type(exc).__name__}: {exc}"
-        self.nodes[rid].bus.close()
+        self.nodes[rid].close()
         return None
 
 
@@ -147,6 +150,7 @@ def main(
     speed: float | None = None,
 ) -> bool:
     """``cams host``: run the nodes until the mission ends; whether control ended each one."""
+    exit_on_sigterm()
     host = Host(mission, configs, performance, control_timeout, speed)
     reasons = host.run()
     for rid, reason in reasons.items():

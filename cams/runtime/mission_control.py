@@ -28,7 +28,9 @@ On the field clock (``[mission] clock = "wall"``) the robots keep their own time
 (:mod:`cams.runtime.field_clock`): control publishes no clock and waits for no
 acknowledgement. Its time is the newest robot state's; it records, keeps the
 ledger (catching up from the finishes each activity reports after a restart),
-ends the mission by the same rules and writes the summary.
+ends the mission by the same rules and writes the summary; it beats, which says
+whether the team is paused, and admits robots that come back
+(:mod:`cams.runtime.field_control`).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from cams.net.messages import Admit, Clock, Control, Event, RobotView, TaskView,
 from cams.net.record import Recorder, write_summary
 from cams.net.senders import SenderCheck
 from cams.runtime.contact import Contacts
+from cams.runtime.field_control import FieldControl
 from cams.runtime.inbox import Numbering
 from cams.runtime.ledger import RobotEntry, TaskLedger
 from cams.runtime.resume import rebuild
@@ -66,7 +69,7 @@ REJOINING = "rejoining"  # the event a robot outside the lockstep sends to be re
 INTERRUPTED = "interrupted (Ctrl-C)"  # the reason of a run ended by SIGINT
 
 
-class MissionControl:
+class MissionControl(FieldControl):
     """Runs one mission's clock over a bus and records it to ``run_dir``."""
 
     def __init__(
@@ -97,11 +100,12 @@ class MissionControl:
         self.sense = Sense(mission)
         self.robots = {r.id: RobotEntry(r.id) for r in mission.robots}
         self.heard = Numbering()  # which of each robot's team messages have come
-        self.recorder = Recorder(
-            self.run_dir, {"mission": mission.id, "mission_file": str(mission.path)}
-        )
+        meta: dict[str, Any] = {"mission": mission.id, "mission_file": str(mission.path)}
+        meta["endpoints"] = bus.config.endpoints()  # where an operator joins (cams release)
+        self.recorder = Recorder(self.run_dir, meta)
         self.t = 0.0
         self.tick = 0
+        self.going = False  # said start (or resume): robots that come back are admitted
         self.paused = False
         self.aborted: str | None = None
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
@@ -113,6 +117,7 @@ class MissionControl:
             {r.id: mission.model_of(r.id).geometry.footprint_radius for r in mission.robots}
         )
         self._touched = -math.inf  # simulated time contacts were last looked for (field clock)
+        self._beats = self.keys.control("beat")
 
     # -- inbound -----------------------------------------------------------------------
     def _take(self, timeout: float) -> bool:
@@ -132,6 +137,8 @@ class MissionControl:
         key, payload, received, alive = item
         if self.replayed and payload is not None and hash((key, payload)) in self.replayed:
             return  # recorded before a restart: zenoh-ext recovery hands a new subscriber caches
+        if key == self._beats:
+            return  # its own heartbeat (the field clock): nothing the record needs
         self.recorder.write(received, key, payload, alive)
         inbound = self.bus.decode(item)
         if inbound is None:
@@ -162,7 +169,7 @@ class MissionControl:
                 robot.alive = bool(inbound.alive)
                 if self.wall and robot.alive and robot.joined:  # no lockstep to admit it to
                     robot.member, robot.lost_at = True, None
-                if robot.alive and robot.joined and self.tick > 0:
+                if robot.alive and robot.joined and (self.tick > 0 or self.wall and self.going):
                     self._admit.add(robot.id)  # restarted, or its link healed
                 robot.joined = robot.joined or robot.alive
                 if not robot.alive:
@@ -173,6 +180,7 @@ class MissionControl:
             self.ledger.held(msg)
             if self.wall:
                 self.t = max(self.t, msg.t)
+                self._admit.discard(msg.robot)  # stepping: it took its admission, or needs none
         elif inbound.kind in TEAM:
             if msg.robot in self.robots:
                 self.heard.come(msg.robot, msg.n)
@@ -254,19 +262,25 @@ class MissionControl:
     def _readmit(self) -> None:
         """Take back every robot that returned, as of the next tick."""
         tick = self.tick + 1
-        t = round(tick * self.mission.file.mission.tick, 9)
         for rid in sorted(self._admit):
             robot = self.robots[rid]
             if robot.member or not robot.alive:
                 continue
-            progress = {tid: e.progress for tid, e in self.ledger.tasks.items()}
-            self.bus.put(
-                self.keys.admit(rid),
-                Admit(robot=rid, tick=tick, t=t, state=robot.last, progress=progress),
-            )
+            admit = self._admission(rid, tick)
+            self.bus.put(self.keys.admit(rid), admit)
             robot.member, robot.lost_at, robot.acked = True, None, self.tick
-            log.warning("robot %s re-admitted at tick %d (t=%.2f s)", rid, tick, t)
+            log.warning("robot %s re-admitted at tick %d (t=%.2f s)", rid, tick, admit.t)
         self._admit.clear()
+
+    def _admission(self, rid: str, tick: int) -> Admit:
+        """A robot's admission from ``tick`` on: its newest state, the ledger's progress."""
+        return Admit(
+            robot=rid,
+            tick=tick,
+            t=round(tick * self.mission.file.mission.tick, 9),
+            state=self.robots[rid].last,
+            progress={tid: e.progress for tid, e in self.ledger.tasks.items()},
+        )
 
     def _late(self) -> list[str]:
         """Live robots that have not acknowledged the current tick, or not all it said is here."""
@@ -321,6 +335,7 @@ class MissionControl:
             self._say("resume", f"mission control restarted at {at}")
         else:
             self._say("start")
+        self.going = True
         if self.wall:
             return self._run_wall()
         # paced from t = 0 (a resumed clock does not wait for the time already run)
@@ -333,9 +348,7 @@ class MissionControl:
                 return end
             if not self._live() and not self.paused:
                 if not self._await_return():
-                    return FAILED, (
-                        f"no robot is alive (none came back within {self.rejoin_grace:g} s)"
-                    )
+                    return self._none_back()
             elif self.paused:
                 self._pump(0.1)
             if not self._live() or self.paused:  # the clock stood still: pace from now
@@ -366,23 +379,9 @@ class MissionControl:
             return FAILED, why
         return None
 
-    def _run_wall(self) -> tuple[str, str]:
-        """The field clock: record and keep the ledger until the mission ends."""
-        alone: float | None = None  # wall time the last robot left
-        tick = self.mission.file.mission.tick
-        look = min(0.05, max(0.005, tick / self.speed))  # wall s: a look for contacts a tick
-        while (end := self._ended()) is None:
-            if self._live() or self.paused:
-                alone = None
-            elif alone is None:
-                alone = time.monotonic()
-            elif time.monotonic() - alone > self.rejoin_grace:
-                return FAILED, f"no robot is alive (none came back within {self.rejoin_grace:g} s)"
-            self._pump(look)
-            if self.t >= self._touched + tick - 1e-9:
-                self._touched = self.t
-                self.touch()
-        return end
+    def _none_back(self) -> tuple[str, str]:
+        """The end when no robot came back within ``rejoin_grace`` of the last leaving."""
+        return FAILED, f"no robot is alive (none came back within {self.rejoin_grace:g} s)"
 
     def _await_acks(self) -> None:
         deadline = time.monotonic() + self.ack_timeout

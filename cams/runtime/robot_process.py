@@ -15,22 +15,32 @@ control restarted) before it ends.
 On the field clock (``[mission] clock = "wall"``) the robot steps its own quanta
 (:mod:`cams.runtime.field_clock`) from ``control/start`` on, taking in every
 teammate message due by then and waiting for none; losing control does not stop
-it, and ``control_timeout`` still bounds how long it goes on without control.
+it, and ``control_timeout`` still bounds how long it goes on without control. A
+pause, or a link lost (:mod:`cams.runtime.link`), holds it: it stands, and its
+clock with it. A fresh process of a robot mission control knew is admitted with
+its last state (``robot/<id>/admit``) and goes on from there, as in the lockstep.
+
+However the node ends but by a kill (control/end, SIGTERM, SIGINT, an exception),
+its body comes to rest first (:meth:`RobotProcess.close`).
 """
 
 from __future__ import annotations
 
 import logging
+import signal
 import time
 from collections.abc import Callable, Generator
-from typing import TypeVar
+from typing import Any, NoReturn, TypeVar
+
+import msgspec
 
 from cams.config.mission import Mission
 from cams.net.bus import Bus, BusConfig, Inbound, Keys
-from cams.net.messages import Clock
+from cams.net.messages import Admit, Clock
 from cams.net.senders import SenderCheck
 from cams.planning import warm_up
 from cams.runtime.field_clock import FieldClock
+from cams.runtime.link import Link
 from cams.runtime.loop_timing import LoopTiming
 from cams.runtime.robot_faults import FaultSwitch, Killed, Switch
 from cams.runtime.robot_node import RobotNode
@@ -53,6 +63,15 @@ def team_keys(k: Keys) -> tuple[str, ...]:
     return (k.clock(), k.control(), k.activity(), k.progress(), k.obstacles())
 
 
+def exit_on_sigterm() -> None:
+    """Let SIGTERM end the process as SystemExit, so that each node's body stops first."""
+    signal.signal(signal.SIGTERM, _terminated)
+
+
+def _terminated(signum: int, frame: Any) -> NoReturn:
+    raise SystemExit(128 + signum)
+
+
 class RobotProcess(RobotNode):
     """The node of ``cams robot``: served from the bus until the mission ends."""
 
@@ -62,6 +81,14 @@ class RobotProcess(RobotNode):
     reopen: Callable[[], Bus] | None = None  # a new session after a partition
     speed: float | None = None  # the field clock's pace (None: the mission's speed)
     _timing: LoopTiming | None = None
+
+    def __init__(
+        self, mission: Mission, robot_id: str, bus: Bus, performance: Performance | None = None
+    ):
+        super().__init__(mission, robot_id, bus, performance)
+        self.link = Link(robot_id, mission.file.mission, self.emit)  # the field clock's holds
+        self._standing = False  # held, and said so
+        self._closed = False
 
     @property
     def timing(self) -> LoopTiming:
@@ -157,17 +184,19 @@ class RobotProcess(RobotNode):
         return None
 
     def _serve_wall(self, joined: float) -> Waits[str]:
-        """The field clock: from control/start, step a quantum every tick/speed wall seconds."""
-        info = self._mission.file.mission
+        """The field clock: from control/start (or an admission), a quantum every tick/speed s.
+
+        Held (paused, or its link lost) the robot steps none: it stands (:meth:`_held`).
+        """
         field: FieldClock | None = None
         while self.ended is None:
             yield from self._obey_faults()
             if (gone := self._gone()) is not None:
                 return gone
-            if field is None and self.started:
-                field = FieldClock(info.tick, self.speed or info.speed)
-                log.info("control/start heard: stepping every %g wall s", info.tick / field.speed)
-            if field is not None and field.wait() <= 0:
+            if field is None:
+                field = self._field_clock()
+            driving = field is not None and not self._held(field)
+            if field is not None and driving and field.wait() <= 0:
                 clock = field.next()
                 for inbound in self.inbox.due(clock):
                     self._take_in(inbound)
@@ -177,17 +206,106 @@ class RobotProcess(RobotNode):
                 if (timing := self.timing.report(clock.t)) is not None:
                     self.emit("loop_timing", **timing)
                 continue
-            if field is not None and self.driver.fresh():  # a real body's odometry came
+            if field is not None and driving and self.driver.fresh():  # a real body's odometry
                 self.track(field.now())
                 continue
             wait = 1.0 if field is None else min(max(field.wait(), 0.0), 1.0)
-            got = yield from self._receive(wait, odometry=field is not None)
+            got = yield from self._receive(wait, odometry=driving)
             if got is None:
                 if field is None and time.monotonic() - joined > self.join_timeout:
                     return f"no mission control start within {self.join_timeout:g} s"
             elif not isinstance(got.message, Clock):  # the field clock is the robot's own
+                self.link.hear(got)
                 self.handle(got)
         return self.ended
+
+    def _field_clock(self) -> FieldClock | None:
+        """The field clock once the mission is under way for this robot, else None.
+
+        A fresh process admitted by mission control (a restart) takes up its last
+        known state and goes on from that state's quantum. Otherwise the clock starts
+        at 0 on control/start once a beat at t = 0 came: a start that zenoh's cache
+        hands a process joining later comes with beats of a mission under way.
+        """
+        info = self._mission.file.mission
+        admit = self.lockstep.admit
+        if admit is None and not (self.started and self.link.begun):
+            return None
+        field = FieldClock(info.tick, self.speed or info.speed, admit.tick - 1 if admit else 0)
+        every = info.tick / field.speed
+        if admit is not None:
+            self._take_up(admit, fresh=True)
+            at = round(field.k * info.tick, 9)
+            log.info("admitted: going on from t=%g s, stepping every %g wall s", at, every)
+        else:
+            log.info("control/start heard: stepping every %g wall s", every)
+        self.link.watch()
+        return field
+
+    def _held(self, field: FieldClock) -> bool:
+        """Whether the robot is held (:mod:`cams.runtime.link`); held, it stands.
+
+        Zero velocity at once and again every tick period, each time with a state of
+        where it stands; the clock stands with it (re-based: no burst of quanta after).
+        """
+        if not self.link.holds():
+            self._standing = False
+            return False
+        if not self._standing or field.wait() <= 0:
+            self._standing = True
+            field.stand()
+            self._halt()
+            self._say_standing()
+        return True
+
+    def _halt(self) -> None:
+        """Zero velocity now, braked where it stands (a steppable body's time stands still)."""
+        self.drive(0.0, 0.0)
+        self.driver.hold(0.0)
+
+    def _say_standing(self) -> None:
+        """Publish the events queued, and the last state again as the body stands now."""
+        for ev in self._events:
+            self._put(self.keys.event(self._id), ev)
+        self._events.clear()
+        if self._ack is None:
+            return
+        x, y, th = self.driver.where()
+        o, c = self.driver.odometry(), self.bus.counters
+        state = msgspec.structs.replace(
+            self._ack,
+            pose=[float(x), float(y), float(th)],
+            v=float(o.v),
+            omega=float(o.omega),
+            wheels=list(self._wheels),
+            distance=float(o.distance),
+            energy=float(o.energy),
+            clearance=self.clearance(x, y),
+            sent=c.sent + 1,
+            received=c.received,
+            dropped=c.dropped_malformed,
+            refused=c.dropped_unauthorized,
+        )
+        self._put(self.keys.state(self._id), state)
+
+    def close(self, goodbye: bool = True) -> None:
+        """Leave the bus; with ``goodbye``, the body at rest first (:meth:`Driver.close`).
+
+        Ended other than by mission control (a signal, an exception) the robot also
+        says where it stands, wheels at zero. A kill fault stands for SIGKILL: no
+        goodbye.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if goodbye:
+                self._halt()
+                if self.ended is None:
+                    self._say_standing()
+                self.driver.close()
+        finally:
+            self.bus.close()
 
     def _on_clock(self, clock: Clock) -> Waits[None]:
         """Step a tick of the lockstep; outside it, ask to be taken back."""
@@ -219,20 +337,25 @@ class RobotProcess(RobotNode):
                 self.handle(got)
         if admit is None:
             return False
+        self._take_up(admit, fresh=self.lockstep.last_tick == 0)
+        self.inbox.welcome(clock, list(clock.sent))
+        for inbound in self.inbox.due(clock):
+            self._take_in(inbound)
+        return True
+
+    def _take_up(self, admit: Admit, fresh: bool) -> None:
+        """Take the ledger's task progress and, in a ``fresh`` process, the last known state."""
         for tid, p in admit.progress.items():
             if tid in self.tasks:
                 self.alliance.record_progress(tid, p)
                 if p >= 1.0:
                     self.done.add(tid)
         s = admit.state
-        if s is not None and self.lockstep.last_tick == 0:  # a fresh process: resume
+        if s is not None and fresh:  # a restart: the body where it was, counters as they were
             self.driver.resume(tuple(s.pose), s.distance, s.energy, s.t)  # type: ignore[arg-type]
             self.replans, self.takeovers, self.team_sent = s.replans, s.takeovers, s.team_sent
+            self._time, self._ack = s.t, s
             self.emit("resumed", tick=s.tick, pose=s.pose, distance=s.distance, energy=s.energy)
-        self.inbox.welcome(clock, list(clock.sent))
-        for inbound in self.inbox.due(clock):
-            self._take_in(inbound)
-        return True
 
     def _obey_faults(self) -> Waits[None]:
         """Carry out faults: mute toggles, freeze and partition block until they end.
@@ -290,6 +413,7 @@ def main(
 ) -> bool:
     """``cams robot``: run one node until the mission ends; whether control ended it."""
     switch = FaultSwitch().install()
+    exit_on_sigterm()
 
     def open_bus() -> Bus:
         with switch.shielded():  # zenoh's threads never take a fault signal
@@ -302,6 +426,6 @@ def main(
     try:
         reason = node.run()
     finally:
-        node.bus.close()
+        node.close()
     print(f"cams robot {robot_id}: {reason}", flush=True)
     return reason.startswith("control/end")

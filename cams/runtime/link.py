@@ -1,0 +1,120 @@
+"""What holds a robot on the field clock: a pause, and a lost link.
+
+On the field clock (``[mission] clock = "wall"``) no clock of mission control's
+paces the robots, so nothing stops them by withholding a tick. Two things hold one:
+
+* **A pause.** The operator's ``control/pause`` stops every robot until its
+  ``control/resume``. Mission control hears it and says so in each heartbeat
+  (``control/beat``, every :data:`BEAT_PERIOD` wall seconds, ``reason``
+  :data:`PAUSED`), so a robot that joins or comes back mid-pause, or missed the
+  command, is held too. The robots also take the operator's commands as they come
+  (a pause reaches them with mission control away); a beat that does not say
+  :data:`PAUSED` ends a pause only once a beat has said it, so a beat sent before
+  control heard the pause cannot end it.
+* **A lost link.** A robot that hears nobody (no beat, no teammate, no operator)
+  for ``[mission] lost_link_timeout`` wall seconds can be neither paused nor told
+  anything, so it holds (``link_lost``). Anything heard again is ``link_back``;
+  it drives on after the operator's ``control/release`` naming it (or every
+  robot, ``robot`` nil) with ``[mission] lost_link = "hold"``, or by itself once
+  the link is back with ``"resume"`` (``released``, detail ``by``, no task: ALLIANCE's
+  ``released`` of a task always names one).
+
+Held, a robot sends its driver zero velocity at once and at every tick period,
+reports where it stands, and its field clock stands still
+(:meth:`cams.runtime.field_clock.FieldClock.stand`): no quantum is stepped, so the
+mission's time stands still with a paused team, and a robot held alone takes up
+its trajectory where it stopped.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+from cams.config.mission import MissionInfo
+from cams.net.bus import CONTROL_ID, OPERATOR_ID, Inbound
+
+log = logging.getLogger("cams.robot")
+
+BEAT_PERIOD = 0.25  # wall seconds between two of mission control's heartbeats
+PAUSED = "paused"  # a heartbeat's reason while the team is paused
+#: What robots send (their own, delivered back to their session, proves nothing).
+ROBOT_KINDS = ("state", "activity", "progress", "obstacles", "event", "plan")
+
+
+class Link:
+    """One robot's word from the team: whether it is paused, and whether it hears anyone."""
+
+    def __init__(self, robot_id: str, info: MissionInfo, emit: Callable[..., Any]):
+        self.robot_id = robot_id
+        self.timeout = info.lost_link_timeout
+        self.resume = info.lost_link == "resume"
+        self.emit = emit  # the node's event queue
+        self.heard = time.monotonic()  # when another process was last heard
+        self.watching = False  # the watch runs with the field clock
+        self.paused = False
+        self.told = False  # paused by the operator: a beat ends it only once one said PAUSED
+        self.begun = False  # a beat of a mission at t = 0: a start now, not one long made
+        self.lost = False  # nobody heard for the timeout
+        self.held = False  # held for a lost link, until released
+
+    def watch(self) -> None:
+        """Watch the link from now (the robot's field clock starts)."""
+        self.watching, self.heard = True, time.monotonic()
+
+    def holds(self) -> bool:
+        """Whether the robot is to stand: paused, or held for a link lost (noticed here)."""
+        silent = time.monotonic() - self.heard
+        if self.watching and not self.lost and silent > self.timeout:
+            self.lost = self.held = True
+            log.warning("link lost: nothing heard for %.1f s; holding", silent)
+            self.emit("link_lost", silent=round(silent, 3))
+        return self.paused or self.held
+
+    def hear(self, inbound: Inbound) -> None:
+        """Take note of a message: one from another process proves the link."""
+        if not self._from_others(inbound):
+            return
+        self.heard = time.monotonic()
+        if self.lost:
+            self.lost = False
+            log.warning("link back")
+            self.emit("link_back")
+            if self.resume:
+                self._release("link")
+        msg = inbound.message
+        if inbound.kind != "control" or msg is None:
+            return
+        sender = getattr(msg, "sender", None)
+        if inbound.ident == "beat" and sender == CONTROL_ID:
+            said = getattr(msg, "reason", "") == PAUSED
+            self.begun = self.begun or getattr(msg, "t", None) == 0.0
+            self.told = self.told and not said
+            if not self.told:
+                self._pause(said, "mission control")
+        elif inbound.ident in ("pause", "resume") and sender == OPERATOR_ID:
+            self.told = inbound.ident == "pause"
+            self._pause(self.told, "the operator")
+        elif inbound.ident == "release" and getattr(msg, "robot", None) in (None, self.robot_id):
+            if self.held:
+                self._release("operator")
+            else:
+                log.info("released by the operator, but not held")
+
+    def _from_others(self, inbound: Inbound) -> bool:
+        """Whether ``inbound`` came from another process (a token's loss comes from none)."""
+        if inbound.kind == "alive":
+            return bool(inbound.alive) and inbound.ident != self.robot_id
+        return inbound.kind not in ROBOT_KINDS or inbound.ident != self.robot_id
+
+    def _pause(self, paused: bool, by: str) -> None:
+        if paused != self.paused:
+            log.warning("%s by %s", "paused" if paused else "pause over", by)
+        self.paused = paused
+
+    def _release(self, by: str) -> None:
+        self.held = False
+        log.warning("released by %s: driving on", by)
+        self.emit("released", task=None, by=by)  # no task: not ALLIANCE's ``released``
