@@ -10,7 +10,7 @@ from behaviors.path_planner import PathPlanner
 from cams.behavior import POINT, SOURCE, Pose, Status, StepResult, spec
 from cams.config.mission import TaskSpec
 from cams.config.robot_model import RobotModel
-from cams.team.estimate import travel_time
+from cams.team.estimate import travel, travel_time
 
 _EPS = 1e-9
 
@@ -71,6 +71,19 @@ class Haul(PathPlanner):
         source = next(t for t in self.robot.mission.tasks if t.id == task.params.source)
         dig_left = source.work * (1.0 - self.robot.task_progress(source.id))
         return max(drive, dig_left + there)
+
+    def energy(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Every trip's legs (each driven ``trips`` times) and idle power over the estimate."""
+        assert task.site is not None  # guaranteed by ``requires`` on validation
+        dump, capacity = task.params.dump, Bucket(**model.capabilities["bucket"]).capacity
+        trips = math.ceil(task.work * (1.0 - self.robot.task_progress(task.id)) / capacity)
+        if trips <= 0:
+            return 0.0
+        there = travel(self.robot, model, task.site, dump).joules
+        back = travel(self.robot, model, dump, task.site).joules
+        legs = travel(self.robot, model, pose, task.site).joules + trips * there
+        seconds = self.estimate(task, pose, model)
+        return legs + (trips - 1) * back + model.power.idle_power * seconds
 
     def start(self, task: TaskSpec, progress: float) -> None:
         """Start empty, heading for the dig site."""

@@ -46,14 +46,17 @@ def load(path: str, *, feasible: bool = False) -> Mission | None:
     """The validated mission, or None after printing every problem.
 
     With ``feasible``, also check start poses and task points against the prior
-    map (builds the terrain, so only the commands that start a mission do it).
+    map, and tasks against one battery's energy (builds the terrain, so only the
+    commands that start a mission do it).
     """
     try:
         mission = load_mission(path)
         if feasible:
+            from cams.team.reach import check_energy  # planning work: only when asked
             from cams.world.feasibility import check_feasible  # numpy/scipy work: only when asked
 
             check_feasible(mission)
+            check_energy(mission)  # every task fits one battery (with [[chargers]] only)
         for line in mission.warnings:
             print(line, file=sys.stderr)
         return mission

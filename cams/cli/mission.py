@@ -53,11 +53,20 @@ def _summary(mission: Mission) -> str:
     ]
     for r in f.robots:
         pose = ", ".join(f"{v:g}" for v in r.start)
-        lines.append(f"    {r.id:<12} {r.model:<10} at ({pose})  sets: {', '.join(r.behaviors)}")
+        b = mission.models[r.model].battery
+        charge = r.charge if r.charge is not None else 1
+        battery = f"  battery {b.capacity:g} kJ at {charge:g}" if b else ""
+        lines.append(
+            f"    {r.id:<12} {r.model:<10} at ({pose})  sets: {', '.join(r.behaviors)}{battery}"
+        )
     lines.append(f"  tasks     {len(f.tasks)}")
     for task in f.tasks:
         after = f"  after {', '.join(task.depends_on)}" if task.depends_on else ""
         lines.append(f"    {task.id:<16} {task.behavior:<15} work {task.work:g}{after}")
+    if f.chargers:
+        lines.append(f"  chargers  {len(f.chargers)}")
+        for c in f.chargers:
+            lines.append(f"    {c.id:<16} at ({c.at[0]:.10g}, {c.at[1]:.10g})  slots {c.slots}")
     return "\n".join(lines)
 
 

@@ -20,6 +20,7 @@ from typing import Any
 
 from cams.config import mission_checks as checks
 from cams.config.alliance import AllianceParams, resolve_alliance
+from cams.config.chargers import Charger, check_chargers
 from cams.config.drivers import DEFAULT as DEFAULT_DRIVER
 from cams.config.drivers import check_clock, resolve_driver
 from cams.config.params import capabilities_of, load_capabilities
@@ -136,6 +137,9 @@ class RobotSpec:
     driver: Any = spec(
         DEFAULT_DRIVER, doc='the body: a driver name, or [robots.driver] with name = "..."'
     )
+    charge: float | None = spec(
+        None, min=0.0, max=1.0, doc="state of charge at the start (a [battery] model's; 1)"
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -164,6 +168,7 @@ class MissionFile:
     alliance: AllianceParams = spec(factory=AllianceParams)
     robots: list[RobotSpec] = spec()
     tasks: list[TaskSpec] = spec()
+    chargers: list[Charger] = spec(factory=list)
     bus: BusSpec = spec(factory=BusSpec)
 
 
@@ -245,6 +250,7 @@ def load_mission(path: str | Path) -> Mission:
     if tasks is not None:
         offered = {b for r in robots for b in r.behaviors} if robots is not None else None
         sections["tasks"] = check_tasks(tasks, offered, classes, problems, extent)
+    check_chargers(sections.get("chargers") or [], robots or [], models, extent, problems)
     checks.check_budgets(sections.get("mission"), terrain, shape, robots or [], models, problems)
     if "bus" in sections:
         checks.check_routers(sections["bus"], problems)

@@ -91,6 +91,16 @@ class Power:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Battery:
+    """What the robot runs on: drained by the ``[power]`` model, refilled at a charger."""
+
+    capacity: float = spec(**POSITIVE, doc="kJ stored when full")
+    reserve: float = spec(0.1, min=0.0, max=1.0, doc="state of charge never planned into")
+    charge_power: float = spec(**POSITIVE, doc="kW a charger puts in")
+    recharge_to: float = spec(0.9, min=0.0, max=1.0, min_exclusive=True, doc="charge to this")
+
+
+@dataclass(frozen=True, kw_only=True)
 class Body:
     """Errors and noise of the simulated body, for robustness tests."""
 
@@ -114,6 +124,7 @@ class RobotModel:
     tracking: Tracking = spec()
     power: Power = spec()
     body: Body = spec(factory=Body)
+    battery: Battery | None = spec(None, doc="none: it never runs down")
     capabilities: dict[str, dict[str, Any]] = spec(
         factory=dict,
         compare=False,  # no motion depends on it; models stay hashable for the planning caches
@@ -134,9 +145,28 @@ def load_robot_model(path: str | Path) -> RobotModel:
                 "safety.omega_safe",
                 f"expected at most limits.omega_max ({model.limits.omega_max:g})",
             )
+        _check_battery(model, problems)
     problems.raise_if_any()
     assert model is not None
     return model
+
+
+def _check_battery(model: RobotModel, problems: Problems) -> None:
+    """A reserve below the charge it recharges to, and a charger that outruns idle power."""
+    b = model.battery
+    if b is None:
+        return
+    if b.reserve >= b.recharge_to:
+        problems.add(
+            "battery.reserve",
+            f"expected less than battery.recharge_to ({b.recharge_to:g}), found {b.reserve:g}",
+        )
+    if b.charge_power * 1000.0 <= model.power.idle_power:
+        problems.add(
+            "battery.charge_power",
+            f"expected more than power.idle_power ({model.power.idle_power:g} W), "
+            f"found {b.charge_power * 1000.0:g} W",
+        )
 
 
 def search_path(mission_file: str | Path | None = None) -> list[Path]:

@@ -53,6 +53,7 @@ class DriverRobot:
     roughness: Callable[[float, float], float]  # the true terrain's roughness at (x, y), m
     session: Any  # the robot node's zenoh session (the CAMS bus)
     wake: Callable[[], None]  # wakes the node at once: call it (only) from a fresh reading
+    slope: Callable[[float, float, float], float] | None = None  # rise/run at (x, y) along θ
 
 
 class Driver:

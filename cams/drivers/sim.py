@@ -21,6 +21,7 @@ class SimDriver(Driver):
         super().setup(robot)
         self.body = Body(robot.model, robot.start, seed=robot.seed)
         self._roughness = robot.roughness
+        self._slope = robot.slope
         self._wheels = (0.0, 0.0)
 
     def wheels(self, left: float, right: float) -> None:
@@ -46,9 +47,10 @@ class SimDriver(Driver):
         return Odometry(b.v, b.omega, b.odometer, b.energy)
 
     def advance(self, dt: float) -> None:
-        """Drive the body ``dt`` s on the roughness under it."""
-        x, y, _ = self.body.pose
-        self.body.step(*self._wheels, dt, roughness=self._roughness(x, y))
+        """Drive the body ``dt`` s on the roughness and slope under it."""
+        x, y, theta = self.body.pose
+        slope = self._slope(x, y, theta) if self._slope is not None else 0.0
+        self.body.step(*self._wheels, dt, roughness=self._roughness(x, y), slope=slope)
 
     def hold(self, dt: float) -> None:
         """Braked: no noise, no slip, idle power only."""

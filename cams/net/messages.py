@@ -160,6 +160,10 @@ class State(Message):
     received: Count
     dropped: Count
     refused: Count  # messages dropped because their sender may not say them
+    charge: Fraction | None = None  # state of charge (None: it has no battery)
+    charges: Count = 0  # charges begun
+    charging_time: NonNegative = 0.0  # s on a charger
+    depleted: bool = False  # flat: the robot stopped dead
 
 
 class Activity(Message):
@@ -188,6 +192,8 @@ class Activity(Message):
     waiting_for: Id | None = None  # the teammate standing in its way, if it waits for one
     route: Annotated[list[XY], _at_most(MAX_ROUTE)] = msgspec.field(default_factory=list)
     immobile: bool = False  # it cannot move (stalled, in contact, its body stopped): go round
+    charger: Id | None = None  # the charger it claims: heads for, waits at or charges at
+    slot: Count | None = None  # its slot there, once it holds one
     n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 
@@ -277,6 +283,7 @@ class RobotView(msgspec.Struct, forbid_unknown_fields=True):
     task: Id | None
     v: Finite
     t: NonNegative
+    charge: Fraction | None = None  # state of charge (None: no battery)
 
 
 class TaskView(msgspec.Struct, forbid_unknown_fields=True):

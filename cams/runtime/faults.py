@@ -38,10 +38,15 @@ KINDS: dict[str, FaultKind] = {
         FaultKind("partition", "DURATION", "its zenoh session closes for DURATION, then reopens"),
         FaultKind("stall", None, "wheels stop; the node stays alive and keeps broadcasting"),
         FaultKind("slow", "FACTOR", "wheel speeds scaled by FACTOR", (0.0, 1.0)),
+        FaultKind(
+            "battery", "CHARGE", "its state of charge drops to CHARGE (a cell fails)", (0.0, 1.0)
+        ),
     )
 }
 #: Kinds the robot node carries out itself on ``control/fault``: their wheel-speed factor.
 WHEEL_KINDS = {"stall": lambda arg: 0.0, "slow": lambda arg: arg}
+#: Every kind the robot node carries out itself: the wheel kinds and its battery's charge.
+NODE_KINDS = (*WHEEL_KINDS, "battery")
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, BusRefused, In
 from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock, Control, Event, State, decode
 from cams.net.record import SUMMARY, read_meta, read_recording
-from cams.runtime.faults import WHEEL_KINDS, Fault
+from cams.runtime.faults import NODE_KINDS, Fault
 from cams.runtime.forkserver import Forked
 from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
@@ -327,7 +327,7 @@ def run(
     return "succeeded" if code == 0 else "failed"
 
 
-TOLD = tuple(WHEEL_KINDS)  # kinds the node carries out itself (its wheels), on control/fault
+TOLD = NODE_KINDS  # kinds the node carries out itself (wheels, charge), on control/fault
 HOST = "host.{}"  # a shared host's process and log name; a '.' is never in a robot id
 
 
@@ -442,8 +442,11 @@ def report(run_dir: Path, wall: float) -> str:
         apart = r.get("min_separation")
         separation = f"{apart:.2f} m" if apart is not None else "-"
         hits = f"  collisions {r['collisions']}" if r.get("collisions") else ""
+        if "min_charge" in r:  # a robot with a battery
+            hits += f"  min charge {100 * r['min_charge']:.0f}%  charges {r['charges']}"
+        state = "depleted" if r.get("depleted") else "alive" if r["alive"] else "DEAD"
         lines.append(
-            f"    {r['id']:<10} {'alive' if r['alive'] else 'DEAD':<5} "
+            f"    {r['id']:<10} {state:<5} "
             f"{r['distance']:7.1f} m {r['energy'] / 1000:8.2f} kJ "
             f"replans {r['replans']:<3} takeovers {r['takeovers']:<3} "
             f"final pose {pose}  min clearance {clearance}  min separation {separation}{hits}"

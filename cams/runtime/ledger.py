@@ -262,6 +262,7 @@ class RobotEntry:
     lost_at: float | None = None
     min_separation: float | None = None  # m, surface to the nearest teammate (None: never one)
     collisions: int = 0  # contacts it was in
+    min_charge: float | None = None  # lowest state of charge its states showed (None: no battery)
 
     def update(self, s: State) -> None:
         """Keep the newest state, the tick it acknowledges and the closest approach."""
@@ -271,6 +272,9 @@ class RobotEntry:
         self.acked = max(self.acked, s.tick)
         if s.clearance is not None:
             self.min_clearance = min(self.min_clearance, s.clearance)
+        if s.charge is not None:
+            low = self.min_charge
+            self.min_charge = s.charge if low is None else min(low, s.charge)
 
     def summary(self) -> dict[str, Any]:
         """The robot's entry in summary.json."""
@@ -286,4 +290,15 @@ class RobotEntry:
             "min_clearance": self.min_clearance if math.isfinite(self.min_clearance) else None,
             "min_separation": self.min_separation,
             "collisions": self.collisions,
+        } | (self._battery() if s is not None and s.charge is not None else {})
+
+    def _battery(self) -> dict[str, Any]:
+        """A robot with a battery: its lowest charge, charges, time on chargers, whether flat."""
+        s = self.last
+        assert s is not None
+        return {
+            "min_charge": self.min_charge,
+            "charges": s.charges,
+            "charging_time": s.charging_time,
+            "depleted": s.depleted,
         }

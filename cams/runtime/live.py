@@ -45,6 +45,7 @@ class _Robot:
     task: str | None = None
     speed: float = 0.0
     t: float = 0.0  # simulated time of its newest state
+    charge: float | None = None  # state of charge of a robot with a battery
 
 
 @dataclass
@@ -118,7 +119,7 @@ class LiveView:
         if isinstance(msg, View):
             for rid, seen in msg.robots.items():
                 if (r := self.robots.get(rid)) is not None:
-                    r.task, r.speed, r.t = seen.task, seen.v, seen.t
+                    r.task, r.speed, r.t, r.charge = seen.task, seen.v, seen.t, seen.charge
             for tid, entry in msg.tasks.items():
                 if (t := self.tasks.get(tid)) is not None:
                     t.progress, t.holder, t.done = entry.progress, entry.holder, entry.done
@@ -170,12 +171,15 @@ class LiveView:
     def _state(self, r: _Robot) -> str:
         if r.alive is False and self.ended and r.t >= self.sim_time - self._tick:
             return "ended"  # worked to the last tick and left on control/end
+        if r.alive is False and r.charge is not None and r.charge <= 0.0:
+            return "depleted"  # its battery went flat: it stopped dead
         return {None: "joining", True: "alive", False: "DEAD"}[r.alive]
 
     def _robot_line(self, rid: str, r: _Robot) -> str:
         doing = f"{self.behavior_of.get(r.task, '?')}/{r.task}" if r.task else "idle"
         speed = round(r.speed, 2) + 0.0  # never "-0.00"
-        return f"  robot {rid:<12} {self._state(r):<7} {doing:<28} {speed:5.2f} m/s"
+        charge = f"  charge {100 * r.charge:3.0f}%" if r.charge is not None else ""
+        return f"  robot {rid:<12} {self._state(r):<7} {doing:<28} {speed:5.2f} m/s{charge}"
 
     def _folded(self) -> list[str]:
         """One line per behaviour (and one for idle robots) when a line per robot won't fit."""

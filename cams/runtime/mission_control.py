@@ -215,7 +215,7 @@ class MissionControl(FieldControl):
         return View(
             t=self.t,
             robots={
-                r.id: RobotView(task=r.last.task, v=r.last.v, t=r.last.t)
+                r.id: RobotView(task=r.last.task, v=r.last.v, t=r.last.t, charge=r.last.charge)
                 for r in self.robots.values()
                 if r.last is not None
             },

@@ -8,6 +8,8 @@ silences all of it.
 
 from __future__ import annotations
 
+from typing import Any
+
 from cams.motion.segments import COLUMNS
 from cams.net.bus import Bus, Keys
 from cams.net.messages import (
@@ -34,6 +36,7 @@ class Reports:
     team_sent: int
     _ack: State | None
     _events: list[Event]
+    battery: Any  # a NodeBattery, or None (cams.runtime.battery)
 
     def _send_progress(self, task: str, t: float | None = None) -> None:
         """Progress as of ``t`` (default now); within tick k, t is in (t_k-1, t_k]."""
@@ -92,7 +95,9 @@ class Reports:
         self._events.clear()
         decided = clock.t - clock.dt  # the activity is as of this tick's ALLIANCE update,
         moved = plan is not None and plan is not self._broadcast_plan  # its body's news, at once
-        if self.alliance.due_broadcast(decided) or moved:  # claims made at one instant tie
+        battery = self.battery  # a robot with a battery says its charger claim at once too
+        news = battery is not None and battery.news()
+        if self.alliance.due_broadcast(decided) or moved or news:  # one instant's claims tie
             a, self._broadcast_plan = self.alliance.broadcast(decided), plan
             self._team_put(
                 k.activity(self._id),
@@ -100,12 +105,15 @@ class Reports:
                     robot=self._id,
                     t=decided,
                     task=a.task,
-                    behavior=self.tasks[a.task].behavior if a.task else None,
+                    behavior=self.tasks[a.task].behavior
+                    if a.task
+                    else (battery.behavior_name if battery else None),
                     progress=a.progress,
                     motivation=a.motivations,
                     pose=list(self._decided_pose),
                     done=dict(self.finishes),
                     **self.traffic.activity(decided),
+                    **(battery.activity() if battery is not None else {}),
                 ),
             )
             if self.active is not None and self.task_progress(self.active) != (
@@ -137,5 +145,6 @@ class Reports:
             received=c.received,
             dropped=c.dropped_malformed,
             refused=c.dropped_unauthorized,
+            **(battery.state() if battery is not None else {}),
         )
         self._put(k.state(self._id), self._ack)

@@ -52,6 +52,7 @@ from cams.net.messages import (
     State,
     plain,
 )
+from cams.runtime.battery import NodeBattery
 from cams.runtime.estimates import TeamEstimator
 from cams.runtime.faults import wheels_told
 from cams.runtime.inbox import TeamInbox
@@ -64,7 +65,7 @@ from cams.team.alliance import Alliance, TeammateActivity
 from cams.team.behavior import Behavior, Pose, RobotIdentity, SensoryFeedback, Status, StepResult
 from cams.team.learning import Performance
 from cams.world.sensing import RangeSensor
-from cams.world.site import Clearance, SiteMaps, site_maps
+from cams.world.site import Clearance, Incline, SiteMaps, site_maps
 from cams.world.terrain import CellLookup, terrain_from_mission
 
 log = logging.getLogger("cams.robot")
@@ -101,6 +102,7 @@ class RobotNode(Reports, RobotIdentity):
                 roughness=lambda x, y: float(self.truth.roughness[self.grid.cell(x, y)]),
                 session=bus.session,
                 wake=bus.nudge,
+                slope=Incline(self.truth.terrain),
             )
         )
         self.known = self.prior.forbidden.copy()  # prior map plus obstacles learnt so far
@@ -149,6 +151,7 @@ class RobotNode(Reports, RobotIdentity):
         self.control_lost: float | None = None  # wall time control's token went away
         self.traffic = Traffic(self)  # teammates' bodies: separation kept (cams.runtime.traffic)
         self._taken = self.traffic.taken  # where a standoff may not be: teammates' bodies
+        self.battery = NodeBattery.of(self)  # None without a [battery] (cams.runtime.battery)
 
     # -- RobotHandle (id, model, mission, navigator: RobotIdentity) ---------------------
     @property
@@ -168,6 +171,11 @@ class RobotNode(Reports, RobotIdentity):
     def drive(self, wheel_left: float, wheel_right: float) -> None:
         """Wheel speeds (rad/s) held until the next call; a stall or slow fault scales them."""
         self._wheels = (float(self.wheel_scale * wheel_left), float(self.wheel_scale * wheel_right))
+
+    @property
+    def idle(self) -> bool:
+        """Whether it runs no behaviour set: no task and, with a battery, no recharge."""
+        return self.active is None and (self.battery is None or not self.battery.recharging)
 
     @property
     def immobile(self) -> bool:
@@ -243,8 +251,12 @@ class RobotNode(Reports, RobotIdentity):
                 self.alliance.lost(inbound.ident or "", self._time)
                 self.holders.let_go(inbound.ident or "", self._time)
                 self.traffic.lost(inbound.ident or "")
+                if self.battery is not None:
+                    self.battery.lost(inbound.ident or "")
         elif isinstance(msg, Activity) and msg.robot != self._id:
             self.holders.hear(msg)
+            if self.battery is not None:
+                self.battery.hear(msg.robot, msg.t, msg.charger, msg.slot)
             self.traffic.hear(msg)
             self.estimates.saw(msg)  # before ALLIANCE hears of a claim it may estimate
             finished = self._own_finishes(msg)
@@ -279,6 +291,8 @@ class RobotNode(Reports, RobotIdentity):
             self.ended = f"control/{inbound.ident}: {getattr(msg, 'reason', '')}"
         elif inbound.kind == "control" and inbound.ident in ("fault", "contact"):  # --fault
             self.wheel_scale, self.collided = wheels_told(inbound.ident, msg, self)
+            if self.battery is not None:
+                self.battery.told(msg.reason)
 
     def _own_finishes(self, a: Activity) -> tuple[str, ...]:
         """The sender's own finishes in ``a.done`` that count by the ledger's rule, now done."""
@@ -297,6 +311,8 @@ class RobotNode(Reports, RobotIdentity):
         self._time = t0
         self._decided_pose = self.driver.where()
         self._pose = self.driver.pose().pose
+        if self.battery is not None:
+            self.battery.tick(clock.dt)  # the charge; at 0 it stops dead and leaves the team
         self._select(t0)
         self.traffic.tick(t0)
         if (trouble := self.driver.trouble()) != self._trouble:  # e.g. odometry gone stale
@@ -305,7 +321,7 @@ class RobotNode(Reports, RobotIdentity):
         if (lost := self.driver.lost()) is not None:  # its body is gone: leave the team
             self.emit("body_lost", reason=lost)
             self.ended = lost
-        if self.active is None and self._wheels == (0.0, 0.0) and not self.traffic.driving:
+        if self.idle and self._wheels == (0.0, 0.0) and not self.traffic.driving:
             self.driver.hold(clock.dt)  # parked with nothing to do: no control sub-steps
         else:
             self._control(t0, clock.dt)
@@ -352,6 +368,8 @@ class RobotNode(Reports, RobotIdentity):
         """The behaviour (or a step aside) for ``h`` seconds; its wheel rates to the driver."""
         if self.active is not None:
             self._step_behavior(h)
+        elif not self.idle and self.battery is not None:  # the implicit recharge set
+            self.battery.step(h)
         elif self.traffic.driving:  # stepping aside with no task
             self.drive(*self._navigator.step(self._time, self._pose, h))
         self.driver.wheels(*self._wheels)
@@ -359,7 +377,8 @@ class RobotNode(Reports, RobotIdentity):
     def _select(self, now: float) -> None:
         def applicable(j: str) -> bool:
             done = j in self.done or j in self.failed
-            return not done and self.behaviors[j].applicable(self.tasks[j])
+            ready = not done and self.behaviors[j].applicable(self.tasks[j])
+            return ready and (self.battery is None or self.battery.fits(j))  # energy-feasible
 
         active = self.alliance.update(now, SensoryFeedback(applicable, self.tasks), self.done)
         for ev in self.alliance.pop_events():
@@ -383,6 +402,8 @@ class RobotNode(Reports, RobotIdentity):
                 self.behaviors[active].start(self.tasks[active], self.task_progress(active))
             else:
                 self.drive(0.0, 0.0)
+        if self.battery is not None:
+            self.battery.select(now, active)
 
     def _step_behavior(self, h: float) -> None:
         assert self.active is not None

@@ -151,9 +151,9 @@ class Traffic:
         if not self.on or self.node.collided:
             return
         nav = self.node.navigator
-        if self.node.active is None and not self.driving:
+        if self.node.idle and not self.driving:
             self.node.drive(0.0, 0.0)  # a step aside with no task is over: wheels to rest
-        if self.node.active is None and not self.idle_aside:  # standing with nothing to do
+        if self.node.idle and not self.idle_aside:  # standing with nothing to do
             if self.held is not None:
                 self._go_on("no task")
             if now >= self._retry and (asker := self._asked(now)) is not None:
@@ -308,7 +308,7 @@ class Traffic:
         """
         if self.node.immobile:
             return None  # it cannot make way: the other goes round it or gives up
-        going = self.node.navigator.goal is not None and self.node.active is not None
+        going = self.node.navigator.goal is not None and not self.node.idle
         patient = self.held is not None and now - self.since >= PATIENCE
         for mate in self.mates.values():
             if mate.waiting_for != self.node.id or not mate.still(now) or mate.lost:
@@ -351,7 +351,8 @@ class Traffic:
             self._go_on("made way")
             return
         if self.held == "wait" and not self.mates[self.waiting_for or ""].still(now):
-            return  # the one it waits for is making way: let it settle first
+            if not self._gone_by(self.mates[self.waiting_for or ""], now):
+                return  # the one it waits for is making way: let it settle first
         if self.held == "wait" and self.mates[self.waiting_for or ""].immobile:
             if now - self.since >= PATIENCE:  # it will not make way: the goal is out of reach
                 node.give_up(f"the way is blocked by {self.waiting_for}, which cannot move")
@@ -366,6 +367,14 @@ class Traffic:
         elif self.held != "wait" and (blocker := self._blocker(now)) is not None:
             self._held(now, "wait", blocker)  # no way past a still teammate: ask it to make way
         self._mine = nav.trajectory
+
+    def _gone_by(self, mate: Mate, now: float) -> bool:
+        """Whether ``mate``, on the move, is already well clear of the way this robot waits on.
+
+        A teammate driving off on a long leg never settles near here: wait no longer.
+        """
+        way = np.vstack([self.node.pose[:2], self.route])
+        return bool(nearest(way, mate.body(now)).min() > 2.0 * self.keep(mate))
 
     def _blocker(self, now: float) -> str | None:
         """The still teammate nearest the way this robot wants to take, if it stands in it."""

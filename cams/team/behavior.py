@@ -61,6 +61,8 @@ import numpy as np
 
 from cams.config.params import NoParams, task_points
 from cams.motion.traffic import MARGIN, ring_points
+from cams.team.tally import add, tally
+from cams.world.energy import RollingEnergy, flat_energy
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission, TaskSpec
@@ -315,8 +317,22 @@ class Behavior:
         travel = 0.0
         for stop in stops:
             travel += straight_time(model, here, stop)
+            add(flat_energy(RollingEnergy.of(model), math.dist(here[:2], stop[:2])))
             here = tuple(stop)
         return travel + task.work * (1.0 - self.robot.task_progress(task.id))
+
+    def energy(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """Joules for a robot of ``model`` at ``pose`` to finish ``task``: a battery's check.
+
+        The default: the terrain energy of every leg :meth:`estimate` plans (the
+        planner's P(φ, k) along each path, :mod:`cams.team.tally`) and idle power
+        over the estimate's seconds. Override it when the behaviour spends more
+        (a tool's power, reported with ``robot.spend``) or drives a leg more than
+        once for one estimate of it (the stock haul).
+        """
+        with tally() as legs:
+            seconds = self.estimate(task, pose, model)
+        return legs[0] + model.power.idle_power * max(seconds, 0.0)
 
     def stop(self) -> None:
         """Stop working on the task; the robot must be left standing."""

@@ -1,4 +1,4 @@
-"""Travel-time estimates for behaviours' ``estimate``: the planner's path at a model's speeds.
+"""Travel estimates for behaviours' ``estimate``: the planner's path at a model's speeds.
 
 L-ALLIANCE sets impatience (phi) and acquiescence (lambda) from how long a task
 should take. A behaviour's estimate is mostly travel, so this module answers
@@ -9,14 +9,16 @@ before driving. Where no map or no path is available the straight line at the
 model's top speed stands in (a lower bound, so a claimant is never cut short by
 an estimate that is too long). Answers are cached per map (by content), model and
 end cells: every claim a robot hears asks again for the same few legs, and the
-robots of a host with equal maps ask for the same ones.
+robots of a host with equal maps ask for the same ones. Each leg carries the
+terrain energy of its path as well, for a battery's energy-feasible choice
+(:meth:`cams.team.behavior.Behavior.energy`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -25,12 +27,69 @@ from cams.planning import NoPath
 from cams.planning.memo import Recent
 from cams.planning.search import plan_on_site
 from cams.team.behavior import RobotHandle, straight_time
+from cams.team.tally import add
+from cams.world.energy import RollingEnergy, flat_energy, path_energy
 
 if TYPE_CHECKING:
     from cams.config.robot_model import RobotModel
     from cams.world.site import SiteMaps
 
-_legs: Recent[float] = Recent(4096)  # seconds per (map, model, planner, end cells, heading)
+
+class Leg(NamedTuple):
+    """One planned leg: its time at the model's speeds and the terrain energy of its path."""
+
+    seconds: float
+    joules: float
+    reached: bool = True  # False: no path, the straight line stands in
+
+
+_legs: Recent[Leg] = Recent(4096)  # per (map, model, planner, end cells, heading)
+
+
+def travel(
+    robot: RobotHandle, model: RobotModel, start: Sequence[float], goal: Sequence[float]
+) -> Leg:
+    """Time and energy for a robot of ``model`` to drive from ``start`` (x, y[, θ]) to ``goal``.
+
+    Planned on ``robot``'s own prior map (``robot.navigator.site``), so one robot
+    estimates a teammate of another model on the map it knows itself. The energy
+    is the planner's own, P(φ, k) along the path's cells (:func:`path_energy`);
+    where there is no path, that of the straight line on level ground.
+    """
+    site: SiteMaps | None = getattr(robot.navigator, "site", None)
+    if site is None or math.dist(start[:2], goal[:2]) < 1e-6:
+        return _straight(model, start, goal)
+    terrain = site.terrain
+    a = terrain.world_to_cell(float(start[0]), float(start[1]))
+    b = terrain.world_to_cell(float(goal[0]), float(goal[1]))
+    theta = round(float(start[2]) if len(start) > 2 else 0.0, 1)
+    weights = robot.mission.file.planner
+
+    def plan() -> Leg:  # cell to cell: the answer is the key's alone, whoever asks first
+        here, there = terrain.cell_to_world(*a), terrain.cell_to_world(*b)
+        try:
+            path = plan_on_site(site, model, weights, here, there)
+            points = np.column_stack(terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1]))
+            seconds = float(trajectory_from_path(points, model, start_theta=theta).duration)
+            joules = path_energy(
+                RollingEnergy.of(model),
+                terrain.elevation,
+                site.roughness,
+                terrain.resolution,
+                path.cells,
+            )
+            return Leg(seconds, joules)
+        except NoPath:  # no path: the straight line, marked
+            return _straight(model, (*here, theta), there)._replace(reached=False)
+        except ValueError:  # a single cell: the straight line
+            return _straight(model, (*here, theta), there)
+
+    return _legs.get((site.fingerprint, model.name, weights, a, b, theta), plan)
+
+
+def _straight(model: RobotModel, start: Sequence[float], goal: Sequence[float]) -> Leg:
+    distance = math.dist(start[:2], goal[:2])
+    return Leg(straight_time(model, start, goal), flat_energy(RollingEnergy.of(model), distance))
 
 
 def travel_time(
@@ -38,28 +97,11 @@ def travel_time(
 ) -> float:
     """Seconds for a robot of ``model`` to drive from ``start`` (x, y[, theta]) to ``goal``.
 
-    Planned on ``robot``'s own prior map (``robot.navigator.site``), so one robot
-    estimates a teammate of another model on the map it knows itself.
+    The leg's energy goes to the open tally (:mod:`cams.team.tally`), if any.
     """
-    site: SiteMaps | None = getattr(robot.navigator, "site", None)
-    if site is None or math.dist(start[:2], goal[:2]) < 1e-6:
-        return straight_time(model, start, goal)
-    terrain = site.terrain
-    a = terrain.world_to_cell(float(start[0]), float(start[1]))
-    b = terrain.world_to_cell(float(goal[0]), float(goal[1]))
-    theta = round(float(start[2]) if len(start) > 2 else 0.0, 1)
-    weights = robot.mission.file.planner
-
-    def plan() -> float:  # cell to cell: the answer is the key's alone, whoever asks first
-        here, there = terrain.cell_to_world(*a), terrain.cell_to_world(*b)
-        try:
-            path = plan_on_site(site, model, weights, here, there)
-            points = np.column_stack(terrain.cell_to_world(path.cells[:, 0], path.cells[:, 1]))
-            return float(trajectory_from_path(points, model, start_theta=theta).duration)
-        except (NoPath, ValueError):  # no path, or a single cell: the straight line
-            return straight_time(model, (*here, theta), there)
-
-    return _legs.get((site.fingerprint, model.name, weights, a, b, theta), plan)
+    leg = travel(robot, model, start, goal)
+    add(leg.joules)
+    return leg.seconds
 
 
 def tour_time(

@@ -25,6 +25,7 @@ from cams.motion.segments import wrap_angle  # noqa: E402
 from cams.motion.trajectory import Trajectory, TrajectoryError  # noqa: E402
 from cams.net.messages import Plan  # noqa: E402
 from cams.runtime.contact import contacts_of  # noqa: E402
+from cams.tools.charge import battery_table, plot_charge
 from cams.tools.figures import plot_motivations, plot_terrain, plot_timeline, plot_tracking
 from cams.tools.run import Run, load_run, plan_trajectory
 
@@ -220,6 +221,8 @@ def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
         ),
         ("Task holders over time", plot_timeline(run, out / "timeline.png")),
     ]
+    if (charge := plot_charge(run, out / "charge.png")) is not None:
+        figures.append(("State of charge per robot, and the chargers' occupancy", charge))
     for r in run.mission.robots:
         figures.append(
             (
@@ -228,6 +231,8 @@ def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
             )
         )
     tables = [*summary_tables(run), trajectory_table(run)]
+    if (batteries := battery_table(run)) is not None:
+        tables.insert(3, batteries)  # after the robots
     title = f"CAMS report: mission {run.mission.id}, {run.run_dir.name}"
     (out / "index.html").write_text(
         "\n".join(

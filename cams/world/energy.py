@@ -10,7 +10,7 @@ may pass any other :class:`EnergyModel` to
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -52,3 +52,28 @@ class RollingEnergy:
         c_rr = self.rolling_resistance + self.roughness_gain * phi
         work = (self.mass * GRAVITY / self.efficiency) * length * cos_a * (c_rr + k)
         return np.maximum(work, 0.0)
+
+
+def path_energy(
+    model: EnergyModel, elevation: np.ndarray, roughness: np.ndarray, resolution: float, cells: Any
+) -> float:
+    """Energy (J) of driving through grid ``cells`` ((N, 2) rows, cols) in order.
+
+    Each step is priced as the planner prices it (cost (4) without the weights):
+    its 3-D length, signed slope and the two cells' mean roughness.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if len(cells) < 2:
+        return 0.0
+    a, b = cells[:-1], cells[1:]
+    run = np.hypot(*(b - a).T) * resolution
+    rise = elevation[b[:, 0], b[:, 1]] - elevation[a[:, 0], a[:, 1]]
+    phi = 0.5 * (roughness[a[:, 0], a[:, 1]] + roughness[b[:, 0], b[:, 1]])
+    ok = run > 0.0
+    k = np.divide(rise, run, out=np.zeros_like(rise), where=ok)
+    return float(model(phi[ok], k[ok], np.hypot(rise, run)[ok]).sum())
+
+
+def flat_energy(model: RollingEnergy, distance: float) -> float:
+    """Energy (J) of rolling ``distance`` m on smooth level ground."""
+    return float(model(np.float64(0.0), np.float64(0.0), np.float64(max(distance, 0.0))))

@@ -12,9 +12,12 @@ mission.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy import ndimage
 
+from cams.config.chargers import slot_points, slot_spacing
 from cams.config.mission import Mission
 from cams.config.params import task_points
 from cams.config.schema import Problems
@@ -85,7 +88,51 @@ def check_feasible(mission: Mission) -> None:
                 f"walled off by forbidden space for model "
                 f"{robot.model}: cannot reach {', '.join(cut_off)}",
             )
+    _check_chargers(mission, sites, region, problems)
     problems.raise_if_any()
+
+
+def _check_chargers(
+    mission: Mission,
+    sites: dict[str, SiteMaps],
+    region: Callable[[str, tuple[float, ...]], int],
+    problems: Problems,
+) -> None:
+    """Each charger slot free and reached by a robot with a battery; each such robot a charger."""
+    battery = [(i, r) for i, r in enumerate(mission.robots) if mission.model_of(r.id).battery]
+    if not battery:
+        return
+    models = [mission.model_of(r.id) for _, r in battery]
+    spacing = slot_spacing(
+        [m.geometry.footprint_radius for m in models], [m.safety.separation for m in models]
+    )
+    served: set[str] = set()
+    for k, charger in enumerate(mission.file.chargers):
+        for s, point in enumerate(slot_points(charger, spacing)):
+            what = f"slot {s} at [{point[0]:.2f}, {point[1]:.2f}]" if charger.slots > 1 else "it"
+            reasons = [_forbidden(sites[r.model], point) for _, r in battery]
+            if all(reasons):
+                problems.add(
+                    f"chargers[{k}].at",
+                    f"{what} lies in forbidden space for every robot with a battery: {reasons[0]}",
+                )
+                continue
+            here = {
+                r.id for _, r in battery if region(r.model, r.start) == region(r.model, point) > 0
+            }
+            if not here:
+                problems.add(
+                    f"chargers[{k}].at",
+                    f"no robot with a battery can reach {what} from its start on the prior map "
+                    f"({', '.join(r.id for _, r in battery)} are walled off by forbidden space)",
+                )
+            served |= here
+    for i, robot in battery:
+        if mission.file.chargers and robot.id not in served:
+            problems.add(
+                f"robots[{i}].start",
+                f"robot {robot.id!r} runs on a battery but can reach no charger on the prior map",
+            )
 
 
 def _forbidden(site: SiteMaps, point: tuple[float, ...]) -> str:

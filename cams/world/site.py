@@ -20,7 +20,7 @@ from scipy import ndimage, spatial
 
 from cams.config.mission import Mission, PlannerSpec, Zone
 from cams.config.robot_model import RobotModel
-from cams.world.terrain import Terrain, terrain_from_mission
+from cams.world.terrain import CellLookup, Terrain, terrain_from_mission
 
 ROUGHNESS_METHODS = ("plane_residual", "variance")
 _DIRECT_KERNEL_MAX = 121  # taps; larger disc kernels go through the FFT
@@ -154,6 +154,20 @@ def gradient(terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
     """(∂z/∂x, ∂z/∂y) by central differences (one-sided at borders)."""
     dz_dy, dz_dx = np.gradient(terrain.elevation, terrain.resolution)
     return dz_dx, dz_dy
+
+
+class Incline:
+    """Rise over run along a heading at a point: the slope a body rolls up (> 0) or down."""
+
+    def __init__(self, terrain: Terrain):
+        dz_dx, dz_dy = gradient(terrain)
+        self.dz_dx, self.dz_dy = dz_dx.tolist(), dz_dy.tolist()  # plain floats: hot loops
+        self.grid = CellLookup(terrain)
+
+    def __call__(self, x: float, y: float, theta: float) -> float:
+        """The slope at the nearest sample to (x, y), along heading ``theta``."""
+        r, c = self.grid.cell(x, y)
+        return self.dz_dx[r][c] * math.cos(theta) + self.dz_dy[r][c] * math.sin(theta)
 
 
 def slope(terrain: Terrain) -> np.ndarray:

@@ -1,0 +1,323 @@
+"""A robot node's battery: its charge, the energy-feasible choice and the ``recharge`` set.
+
+Only a robot whose model has a ``[battery]`` has one (:meth:`NodeBattery.of`);
+every other robot behaves as if this module did not exist. Each tick the node
+calls, in this order:
+
+1. :meth:`NodeBattery.tick` — the charge: the energy the body drew over the last
+   quantum taken out (a real body's driver reports the charge itself:
+   ``BatteryState.percentage``), a charger's ``charge_power`` put in while the
+   robot stands at its slot. At 0 the robot stops dead, says ``depleted`` and
+   leaves the team (its process ends, so its teammates take its task over as
+   from a failed robot).
+2. :meth:`NodeBattery.fits` inside ALLIANCE's sensory feedback — a task set is
+   ready only if ``Behavior.energy`` of the task from here plus the energy from
+   the task's end to the nearest charger fits in the charge above ``reserve``
+   (re-estimated every :data:`RECHECK` s). A held task that no longer fits is
+   released, its progress kept for whoever takes it.
+3. :meth:`NodeBattery.select` — the ``recharge`` set's motivation
+   (:mod:`cams.team.charging`); at theta it claims a charger and runs the stock
+   ``recharge`` behaviour (``behaviors/recharge.py``) until charged.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from cams.config.chargers import RECHARGE, slot_points, slot_spacing
+from cams.config.params import task_points
+from cams.config.registry import load_behavior
+from cams.runtime.faults import parse_fault
+from cams.team.behavior import Behavior, Status
+from cams.team.charging import (
+    THRESHOLD,
+    THRESHOLD_CHARGE,
+    ChargerBook,
+    RechargeSet,
+    recharge_policy,
+)
+from cams.team.estimate import travel
+from cams.world.battery import Charge
+
+RECHECK = 2.0  # simulated s an energy estimate of a task is kept
+RECHOOSE = 1.0  # simulated s between a queued robot's looks for a free charger
+FULL = 1.0 - 1e-9
+HELD_SLACK = 0.5  # share of the reserve a held task may run into before it is let go
+
+
+class NodeBattery:
+    """The battery of one :class:`cams.runtime.robot_node.RobotNode` (see the module docstring)."""
+
+    def __init__(self, node: Any):  # a RobotNode (which imports this module)
+        self.node = node
+        mission, model = node.mission, node.model
+        self.spec = model.battery
+        start = node.spec.charge
+        self.charge = Charge(self.spec, 1.0 if start is None else start)
+        self.measured = not node.driver.steppable  # a real body: its driver reports the charge
+        battery_robots = [mission.model_of(r.id) for r in mission.robots]
+        battery_robots = [m for m in battery_robots if m.battery is not None]
+        spacing = slot_spacing(
+            [m.geometry.footprint_radius for m in battery_robots],
+            [m.safety.separation for m in battery_robots],
+        )
+        self.chargers = {c.id: c for c in mission.file.chargers}
+        self.slots = {c.id: slot_points(c, spacing) for c in mission.file.chargers}
+        self.spacing = spacing
+        taus = [p.tau for p in node.alliance.sets.values()]
+        self.book = ChargerBook(
+            node.id, {c.id: c.slots for c in mission.file.chargers}, max(taus, default=3.0)
+        )
+        defaults = mission.file.alliance
+        self.motivation = RechargeSet(defaults.theta, defaults.delta_fast, self.spec)
+        self.policy = recharge_policy()
+        self.behavior: Behavior = load_behavior(RECHARGE)()
+        self.behavior.setup(node)
+        self.recharging = False
+        self.plugged: str | None = None  # "charger/slot" while it charges
+        self._drawn = node.driver.odometry().energy  # J the body had drawn at the last tick
+        self._needs: dict[str, tuple[float, float]] = {}  # task → (when estimated, joules)
+        self._ready: dict[str, bool] = {}  # this tick's ready sets → fit by energy
+        self.stranded = False
+        self._said: tuple[str | None, int | None] = (None, None)
+        self._looked = -math.inf
+        self._said_low = False
+        self._topped = False  # charged, and not below recharge_to since
+        self._wait: tuple[str, tuple[float, float]] | None = None  # charger, where to queue
+
+    @classmethod
+    def of(cls, node: Any) -> NodeBattery | None:
+        """The node's battery, or None when its model has none."""
+        return cls(node) if node.model.battery is not None else None
+
+    # -- the charge ----------------------------------------------------------------------
+    def tick(self, dt: float) -> None:
+        """The charge at the start of a quantum; a flat battery ends the robot."""
+        node, charge = self.node, self.charge
+        drawn = node.driver.odometry().energy
+        if self.measured and (level := node.driver.battery()) is not None:
+            charge.set(level)
+            if self.plugged:
+                charge.charging_time += dt
+        else:
+            charge.draw(drawn - self._drawn)
+            if self.plugged:
+                charge.put(dt)
+        self._drawn = drawn
+        if charge.depleted and node.ended is None:
+            self.book.claim(None, node.time)
+            if self.recharging:
+                self.behavior.stop()
+                self.recharging, self.plugged = False, None
+            node.driver.stop()
+            node.wheel_scale = 0.0  # stops dead: no wheel turns again
+            x, y, _ = node.driver.where()
+            node.emit("depleted", at=[x, y], charges=charge.charges)
+            node.ended = "depleted: the battery is flat"
+
+    def told(self, reason: str) -> None:
+        """A ``control/fault`` ``ROBOT@S:battery:CHARGE`` for this robot sets its charge."""
+        try:
+            fault = parse_fault(reason)
+        except ValueError:
+            return
+        if fault.robot == self.node.id and fault.kind == "battery" and fault.arg is not None:
+            self.charge.set(fault.arg)
+
+    def state(self) -> dict[str, Any]:
+        """The battery fields of the robot's State."""
+        c = self.charge
+        return dict(
+            charge=c.level, charges=c.charges, charging_time=c.charging_time, depleted=c.depleted
+        )
+
+    # -- energy-feasible choice ----------------------------------------------------------
+    def fits(self, task_id: str) -> bool:
+        """Sensory feedback's energy term: whether set ``task_id`` may be ready now."""
+        level = self.charge.level
+        if self.policy == THRESHOLD:
+            ok = level >= THRESHOLD_CHARGE
+        elif self.recharging and level < self.spec.recharge_to:
+            self._ready[task_id] = False  # charging anyway: no estimate needed yet
+            return False
+        else:
+            held = task_id == self.node.active  # half the reserve absorbs an estimate's wobble
+            slack = HELD_SLACK * self.spec.reserve * self.charge.capacity if held else 0.0
+            ok = self.need(task_id) <= self.charge.spare + slack
+        if not ok and task_id == self.node.active:  # it lets its task go, progress kept
+            need = self._needs[task_id][1] if task_id in self._needs else 0.0
+            self.node.emit("energy_short", need=need, spare=self.charge.spare)
+        self._ready[task_id] = ok
+        return ok and not self.recharging
+
+    def need(self, task_id: str) -> float:
+        """Joules to finish the task from here and reach the nearest charger from its end."""
+        now = self.node.time
+        known = self._needs.get(task_id)
+        if known is not None and now - known[0] < RECHECK:
+            return known[1]
+        node = self.node
+        task = node.tasks[task_id]
+        joules = float(node.behaviors[task_id].energy(task, node.pose, node.model))
+        points = [p for _, p in task_points(task)]
+        end = points[-1] if points else node.pose
+        total = joules + self.home(end)
+        self._needs[task_id] = (now, total)
+        return total
+
+    def home(self, point: Any) -> float:
+        """Joules from ``point`` to the nearest charger it can reach (inf if none)."""
+        return min((j for j, _ in self._to_chargers(point)), default=math.inf)
+
+    def _to_chargers(self, point: Any) -> list[tuple[float, str]]:
+        """(joules, charger) of each charger reachable from ``point``: the way and idle power."""
+        out = []
+        for cid, c in self.chargers.items():
+            leg = travel(self.node, self.node.model, point, c.at)
+            if leg.reached:
+                out.append((leg.joules + self.node.model.power.idle_power * leg.seconds, cid))
+        return out
+
+    # -- the recharge set ----------------------------------------------------------------
+    def select(self, now: float, active: str | None) -> None:
+        """After ALLIANCE's update: the recharge set's motivation; start it at theta."""
+        ready, self._ready = self._ready, {}
+        free = [ok for j, ok in ready.items() if not self.node.alliance.claimants(j, now)]
+        self.stranded = bool(free) and not any(free)  # no task it could take now fits
+        if self.recharging:
+            return
+        level, spec = self.charge.level, self.spec
+        if self.policy == THRESHOLD:
+            go = active is None and level < THRESHOLD_CHARGE
+        else:
+            if level < spec.recharge_to:
+                self._topped = False  # drawn below recharge_to since: charging helps again
+            stranded = active is None and self.stranded
+            feedback = level < spec.recharge_to or (stranded and not self._topped)
+            go = self.motivation.update(now, level, stranded, feedback, active is not None)
+            go = go and active is None
+        if go and not self._start(now):
+            self.motivation.reset()
+
+    def _start(self, now: float) -> bool:
+        """Claim the best charger and start the recharge behaviour; False if none is reachable."""
+        charger = self._choose(now)
+        if charger is None:
+            if not self._said_low:
+                self._said_low = True
+                self.node.emit("no_charger", charge=self.charge.level)
+            return False
+        self.book.claim(charger, now)
+        self.recharging, self._looked = True, now
+        self.node.emit("recharge", charger=charger, charge=self.charge.level)
+        self.behavior.start(None, 0.0)  # type: ignore[arg-type]
+        return True
+
+    def _choose(self, now: float) -> str | None:
+        """A charger with a free slot, the cheapest to reach; else the shortest queue."""
+        here = self.node.pose
+        options = [
+            (0 if (free := self.book.free(cid, now)) > 0 else 1, -free, joules, cid)
+            for joules, cid in self._to_chargers(here)
+        ]
+        return min(options)[3] if options else None
+
+    def step(self, h: float) -> None:
+        """One control step of the recharge behaviour."""
+        now = self.node.time
+        mine = self.book.mine
+        if mine is not None:
+            self.book.claim(mine, now)  # still claimed: heard as of now
+        if mine is not None and self.book.my_slot(now) is None and now - self._looked >= RECHOOSE:
+            self._looked = now
+            better = self._choose(now)
+            if better is not None and better != mine and self.book.free(better, now) > 0:
+                self.book.claim(better, now)
+                self.node.emit("recharge", charger=better, charge=self.charge.level)
+        result = self.behavior.step(h)
+        if result.status is not Status.RUNNING:
+            self._finish(result.status is Status.SUCCESS)
+
+    def _finish(self, charged: bool) -> None:
+        self.behavior.stop()
+        charger = self.book.mine
+        self.book.claim(None, self.node.time)
+        self.recharging, self.plugged = False, None
+        self.motivation.reset()
+        self._needs.clear()  # estimated on the old charge and place: estimate again
+        self._topped = charged  # "stranded" alone sends it again only once below recharge_to
+        kind = "charged" if charged else "recharge_failed"
+        self.node.emit(kind, charger=charger, charge=self.charge.level)
+        self.node.drive(0.0, 0.0)
+
+    # -- what the recharge behaviour asks ------------------------------------------------
+    def goal(self) -> tuple[str, tuple[float, float]] | None:
+        """Where to go now: ("slot", point) once it holds a slot, else ("wait", near it)."""
+        mine = self.book.mine
+        if mine is None:
+            return None
+        slot = self.book.my_slot(self.node.time)
+        if slot is not None:
+            return "slot", self.slots[mine][slot]
+        if self._wait is None or self._wait[0] != mine:
+            self._wait = mine, self._waiting_point(mine)
+        return "wait", self._wait[1]
+
+    def _waiting_point(self, charger: str) -> tuple[float, float]:
+        """Beside the charger's slots, on the side it comes from, off any slot (chosen once)."""
+        c = self.chargers[charger]
+        ring = 0.0 if c.slots == 1 else self.spacing / (2.0 * math.sin(math.pi / c.slots))
+        own = self.node.model
+        other = ring + self.spacing - own.geometry.footprint_radius - own.safety.separation
+        x, y = self.node.standoff(c.at, max(other, 0.0))
+        return float(x), float(y)
+
+    def plug(self) -> None:
+        """Standing at its slot: charging from now."""
+        if self.plugged is None:
+            mine = self.book.mine
+            slot = self.book.my_slot(self.node.time)
+            self.plugged = f"{mine}/{slot}"
+            self.charge.charges += 1
+            self.node.emit("charging", charger=mine, slot=slot, charge=self.charge.level)
+
+    def unplug(self) -> None:
+        """Left its slot (or lost it)."""
+        self.plugged = None
+
+    def done(self) -> bool:
+        """Charged: full, or at ``recharge_to`` with a task that fits (see ``stranded``)."""
+        level = self.charge.level
+        if level >= FULL:
+            return True
+        if level < self.spec.recharge_to:
+            return False
+        return self.policy == THRESHOLD or not self.stranded
+
+    # -- the bus -------------------------------------------------------------------------
+    def hear(self, robot: str, t: float, charger: str | None, slot: int | None) -> None:
+        """A teammate's activity: its charger claim."""
+        self.book.hear(robot, t, charger, slot)
+
+    def lost(self, robot: str) -> None:
+        """A teammate is gone, and its claim."""
+        self.book.lost(robot)
+
+    def activity(self) -> dict[str, Any]:
+        """The charger fields of this robot's activity."""
+        mine = self.book.mine
+        slot = self.book.my_slot(self.node.time) if mine is not None else None
+        self._said = (mine, slot)
+        return dict(charger=mine, slot=slot)
+
+    def news(self) -> bool:
+        """Whether its claim changed since the last activity (then it broadcasts at once)."""
+        mine = self.book.mine
+        slot = self.book.my_slot(self.node.time) if mine is not None else None
+        return (mine, slot) != self._said
+
+    @property
+    def behavior_name(self) -> str | None:
+        """``recharge`` while it recharges (the activity's behaviour), else None."""
+        return RECHARGE if self.recharging else None
