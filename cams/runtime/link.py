@@ -64,10 +64,14 @@ class Link:
         """Watch the link from now (the robot's field clock starts)."""
         self.watching, self.heard = True, time.monotonic()
 
-    def holds(self) -> bool:
-        """Whether the robot is to stand: paused, or held for a link lost (noticed here)."""
+    def holds(self, quiet: bool = True) -> bool:
+        """Whether the robot is to stand: paused, or held for a link lost (noticed here).
+
+        ``quiet``: nothing waits to be read. A robot that could not listen (a long step,
+        a freeze) has not heard what came meanwhile: its silence is not yet known.
+        """
         silent = time.monotonic() - self.heard
-        if self.watching and not self.lost and silent > self.timeout:
+        if quiet and self.watching and not self.lost and silent > self.timeout:
             self.lost = self.held = True
             log.warning("link lost: nothing heard for %.1f s; holding", silent)
             self.emit("link_lost", silent=round(silent, 3))

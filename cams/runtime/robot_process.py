@@ -248,7 +248,7 @@ class RobotProcess(RobotNode):
         Zero velocity at once and again every tick period, each time with a state of
         where it stands; the clock stands with it (re-based: no burst of quanta after).
         """
-        if not self.link.holds():
+        if not self.link.holds(quiet=not self.bus.pending()):
             self._standing = False
             return False
         if not self._standing or field.wait() <= 0:
