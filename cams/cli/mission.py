@@ -27,6 +27,7 @@ from cams.cli.common import (
     zenoh_config_option,
 )
 from cams.cli.foxglove import foxglove_option, start_live
+from cams.config.georef import frame_line
 from cams.config.mission import Mission
 from cams.config.traffic import traffic_mode
 from cams.net.bus import CONTROL_ID, BusConfig, BusRefused
@@ -45,14 +46,15 @@ def _summary(mission: Mission) -> str:
     lines = [
         f"mission {mission.id}: seed {f.mission.seed}, time limit {f.mission.time_limit:g} s, "
         f"speed {f.mission.speed:g}x, tick {f.mission.tick:g} s",
-        f"  terrain   {source}, x [{x0:g}, {x1:g}] m, y [{y0:g}, {y1:g}] m",
+        f"  terrain   {source}, x [{x0:.10g}, {x1:.10g}] m, y [{y0:.10g}, {y1:.10g}] m",
+        *([f"  frame     {frame}"] if (frame := frame_line(t, mission.path.parent)) else []),
         f"  zones     {len(f.prohibited)} prohibited, {len(f.hidden_obstacles)} hidden obstacles",
         f"  planner   alpha1 {f.planner.alpha1:g}, alpha2 {f.planner.alpha2:g}, "
         f"epsilon {f.planner.epsilon:g} m, tau {f.planner.tau:g} m, delta {f.planner.delta:g} m",
         f"  robots    {len(f.robots)}",
     ]
     for r in f.robots:
-        pose = ", ".join(f"{v:g}" for v in r.start)
+        pose = ", ".join(f"{v:.10g}" for v in r.start)
         b = mission.models[r.model].battery
         charge = r.charge if r.charge is not None else 1
         battery = f"  battery {b.capacity:g} kJ at {charge:g}" if b else ""

@@ -18,11 +18,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cams.config import georef
 from cams.config import mission_checks as checks
 from cams.config.alliance import AllianceParams, resolve_alliance
 from cams.config.chargers import Charger, check_chargers
 from cams.config.drivers import DEFAULT as DEFAULT_DRIVER
 from cams.config.drivers import check_clock, resolve_driver
+from cams.config.geotiff import is_geotiff
 from cams.config.params import capabilities_of, load_capabilities
 from cams.config.registry import behavior_classes, driver_classes
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
@@ -93,7 +95,14 @@ class TerrainSpec:
     """The ``[terrain]`` table: a generator with its size, or a file."""
 
     generator: str | None = spec(None, choices=("mars", "flat"))
-    file: str | None = spec(None, doc=".npy or .npz, relative to the mission file")
+    file: str | None = spec(None, doc=".npy, .npz or GeoTIFF (.tif), relative to the mission")
+    band: int = spec(1, min=1, doc="GeoTIFF: the band of elevations")
+    frame: str = spec(
+        "local",
+        choices=("local", "crs"),
+        doc="GeoTIFF: metres from its lower-left sample, or its CRS's coordinates",
+    )
+    nodata: float | None = spec(None, doc="GeoTIFF: the no-data value, where the file has none")
     size: tuple[int, ...] = spec((128, 128), length=2, min=2, doc="rows, cols")
     resolution: float | None = spec(None, min=1e-6, max=1e6, doc="m per cell")
     origin: tuple[float, ...] = spec((0.0, 0.0), length=2, doc="x, y of sample (0, 0)")
@@ -227,7 +236,9 @@ def load_mission(path: str | Path) -> Mission:
     classes = behavior_classes()
     if "tasks" in table:
         table = {**table, "tasks": lift_misplaced_params(table["tasks"], classes, problems)}
+    table, geo = georef.resolve(table, path, Zone, problems)  # GeoJSON points and zones
     sections = _load_sections(table, problems)
+    sections.update(geo.loaded)
     terrain, robots, tasks = sections.get("terrain"), sections.get("robots"), sections.get("tasks")
     shape, extent = _check_terrain(terrain, path, problems) if terrain else (None, None)
     if terrain is not None and not checks.check_terrain_ranges(terrain, problems):
@@ -236,7 +247,7 @@ def load_mission(path: str | Path) -> Mission:
         extent = None
     zones: list[tuple[str, Zone]] = []
     for group in ("prohibited", "hidden_obstacles"):
-        zones += [(f"{group}[{i}]", z) for i, z in enumerate(sections.get(group) or [])]
+        zones += geo.placed(group, sections.get(group) or [], extent, problems)
     for where, zone in zones:
         checks.check_zone(zone, where, extent, problems)
     check_unique([z.id for _, z in zones], "zone", problems, [w for w, _ in zones])
@@ -298,6 +309,9 @@ def _check_terrain(t: TerrainSpec, path: Path, problems: Problems) -> tuple[Any,
     if (t.generator is None) == (t.file is None):
         problems.add("terrain", "expected exactly one of 'generator' or 'file'")
         return None, None
+    if t.file is not None and is_geotiff(t.file):
+        return georef.check_dem_terrain(t, path.parent, problems)
+    georef.check_plain_terrain(t, problems)
     resolution = t.resolution
     if t.file is not None:
         shape, file_res = _terrain_file_header(path.parent / t.file, problems)

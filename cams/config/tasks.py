@@ -87,8 +87,8 @@ def off_terrain(point: tuple[float, ...], extent: Extent | None, what: str) -> s
     if extent[0] <= x <= extent[2] and extent[1] <= y <= extent[3]:
         return ""
     return (
-        f"expected a {what} on the terrain (x in [{extent[0]:g}, {extent[2]:g}], "
-        f"y in [{extent[1]:g}, {extent[3]:g}]), found {list(point)}"
+        f"expected a {what} on the terrain (x in [{extent[0]:.10g}, {extent[2]:.10g}], "
+        f"y in [{extent[1]:.10g}, {extent[3]:.10g}]), found {list(point)}"
     )
 
 

@@ -72,7 +72,7 @@ from scipy import ndimage
 from cams.config.mission import PlannerSpec
 from cams.config.robot_model import RobotModel
 from cams.motion.control import TrackingController
-from cams.motion.segments import LINE, Segment
+from cams.motion.segments import LINE, Segment, same_point
 from cams.motion.trajectory import Trajectory
 from cams.world.kinematics import Pose
 from cams.world.site import SiteMaps
@@ -418,7 +418,7 @@ class Governor:
         if i >= len(self._rests):
             return None
         t_rest, x, y = self._rests[i]
-        if math.dist((x, y), goal[:2]) > 1e-9:
+        if not same_point((x, y), goal):
             return None
         if math.dist((x, y), pose[:2]) <= self.model.tracking.goal_tolerance.xy:
             return None

@@ -53,6 +53,7 @@ from cams.motion.replanning import (
     free_cell,
     leads_at,
 )
+from cams.motion.segments import same_point
 from cams.motion.trajectory import Trajectory, trajectory_from_path
 from cams.planning import DStarLite, NoPath, Path, changed_cells, forbid, in_metres, site_edge_costs
 from cams.world.kinematics import Pose, wheel_speeds
@@ -387,7 +388,7 @@ class Navigator:
         traj, goal = self.trajectory, self.goal
         if traj is None or goal is None or self.arrival is not None or t < traj.t_end:
             return
-        if math.dist(traj.end_pose[:2], goal[:2]) > 1e-9:  # a stop is no arrival
+        if not same_point(traj.end_pose, goal):  # a stop is no arrival
             if self._unreachable is not None:  # a replan found no way: missed, now at rest
                 self.arrival = Arrival(
                     "missed", t, *residual(goal, pose), self._attempts, self._unreachable

@@ -30,6 +30,16 @@ _GL_PAIRS = tuple(zip(_GL_U.tolist(), _GL_H.tolist(), strict=True))
 EPS = 1e-12
 
 
+def same_point(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether two world points (x, y, ...) are one, up to rounding.
+
+    1e-9 m, plus 1e-13 of the coordinates' size: a DEM's CRS coordinates (UTM
+    northings of 5e6 m) carry float rounding of some 1e-9 m into a path's end.
+    """
+    scale = max(abs(a[0]), abs(a[1]), abs(b[0]), abs(b[1]))
+    return math.dist(a[:2], b[:2]) <= 1e-9 + 1e-13 * scale
+
+
 def wrap_angle(a: float) -> float:
     """Angle wrapped to (−π, π]."""
     return math.pi - (math.pi - a) % (2.0 * math.pi)

@@ -65,6 +65,7 @@ from cams.motion.segments import (
     advance_many,
     make_row,
     piece_of,
+    same_point,
     wrap_angle,
 )
 
@@ -306,7 +307,8 @@ class Trajectory:
         """This trajectory followed by ``other``, which must start at this one's end, at rest."""
         end, start = self._rows[-1], other.table[0]
         gap = math.hypot(end.x - start.x, end.y - start.y)
-        if gap > 1e-9 or abs(end.theta - start.theta) > 1e-9 or abs(end.t - start.t) > 1e-9:
+        apart = not same_point((end.x, end.y), (start.x, start.y))
+        if apart or abs(end.theta - start.theta) > 1e-9 or abs(end.t - start.t) > 1e-9:
             raise TrajectoryError(
                 f"cannot join: the next trajectory starts {gap:.3g} m, "
                 f"{end.theta - start.theta:.3g} rad and "

@@ -141,7 +141,8 @@ def _forbidden(site: SiteMaps, point: tuple[float, ...]) -> str:
     if not site.at(site.forbidden, x, y):
         return ""
     if site.at(site.prohibited, x, y):
-        return "inside a prohibited zone or its epsilon margin"
+        nodata = " or the DEM's no-data cells" if site.terrain.nodata is not None else ""
+        return f"inside a prohibited zone{nodata} or its epsilon margin"
     return (
         "on challenging terrain (slope or roughness beyond the robot's limits) or within tau of it"
     )

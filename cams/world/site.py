@@ -336,6 +336,8 @@ def make_site_maps(
     k = slope(terrain)
     hard = within(challenging(phi, k, model), planner.tau, res)
     banned = zone_mask(terrain, prohibited, planner.epsilon)
+    if terrain.nodata is not None:  # a DEM's unknown samples: prohibited, with the same margins
+        banned |= within(terrain.nodata, planner.epsilon, res)
     unseen = zone_mask(terrain, hidden, planner.epsilon)
     forbidden = hard | banned | (unseen if include_hidden else False)
     slow = within(banned, planner.delta, res) & ~banned

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cams.config.geotiff import is_geotiff, read_dem
 from cams.config.mission import MarsParams, Mission
 from cams.config.terrain_file import TerrainFileError, read_terrain_file
 
@@ -25,11 +26,17 @@ class TerrainError(ValueError):
 # ---------------------------------------------------------------- the grid
 @dataclass(frozen=True, eq=False)
 class Terrain:
-    """Elevation z (m) on a regular grid of ``resolution`` metres; sample (0, 0) at ``origin``."""
+    """Elevation z (m) on a regular grid of ``resolution`` metres; sample (0, 0) at ``origin``.
+
+    ``nodata`` marks the samples a surveyed DEM has no elevation for (their
+    ``elevation`` is filled from the nearest known sample); the site maps forbid
+    them as prohibited space (:func:`cams.world.site.make_site_maps`).
+    """
 
     elevation: np.ndarray
     resolution: float
     origin: tuple[float, float] = (0.0, 0.0)
+    nodata: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         z = np.asarray(self.elevation)
@@ -42,6 +49,14 @@ class Terrain:
             raise TerrainError(f"origin: expected finite (x, y), found {self.origin!r}")
         z = np.array(z, dtype=np.float64, order="C")  # a private, read-only copy
         z.flags.writeable = False
+        if self.nodata is not None:
+            mask = np.array(self.nodata, dtype=bool, order="C")
+            if mask.shape != z.shape:
+                raise TerrainError(
+                    f"nodata: expected a mask of shape {z.shape}, found {mask.shape}"
+                )
+            mask.flags.writeable = False
+            object.__setattr__(self, "nodata", mask if mask.any() else None)
         object.__setattr__(self, "elevation", z)
         object.__setattr__(self, "resolution", res)
         object.__setattr__(self, "origin", (x0, y0))
@@ -150,6 +165,29 @@ def load_terrain(
         raise TerrainError(f"{path}: {exc}") from None
 
 
+def load_dem(path: str | Path, band: int = 1, nodata: float | None = None, *, crs: bool) -> Terrain:
+    """A GeoTIFF DEM's band as a terrain (:mod:`cams.config.geotiff`).
+
+    With ``crs`` sample (0, 0) lies at its CRS coordinates, else at (0, 0) (the
+    ``local`` frame). No-data samples take the elevation of the nearest known
+    one and are marked in ``Terrain.nodata``.
+    """
+    from scipy import ndimage
+
+    path = Path(path)
+    try:
+        z, missing, header = read_dem(path, band, nodata)
+    except TerrainFileError as exc:
+        raise TerrainError(f"{path}: {exc}") from None
+    if missing.any():
+        nearest = ndimage.distance_transform_edt(
+            missing, return_distances=False, return_indices=True
+        )
+        z = z[tuple(nearest)]
+    origin = header.corner if crs else (0.0, 0.0)
+    return Terrain(z, header.resolution, origin, nodata=missing)
+
+
 # ---------------------------------------------------------------- generators
 def generate_flat(
     size: tuple[int, int], resolution: float, origin: tuple[float, float] = (0.0, 0.0)
@@ -250,6 +288,8 @@ def terrain_from_mission(mission: Mission) -> Terrain:
     if t.file is not None:
         path = mission.terrain_file()
         assert path is not None
+        if is_geotiff(path):
+            return load_dem(path, t.band, t.nodata, crs=t.frame == "crs")
         return load_terrain(path, t.resolution, origin if origin != (0.0, 0.0) else None)
     assert t.resolution is not None
     size = (int(t.size[0]), int(t.size[1]))
