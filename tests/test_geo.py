@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from test_fuzz import QUICK, mutated
 
 rasterio = pytest.importorskip("rasterio")  # pip install 'cams[geo]' (in the test extra)
 from rasterio.transform import Affine, from_origin  # noqa: E402
@@ -670,6 +673,24 @@ def test_point_features_give_task_points_and_poses(site):
     )
 
 
+def test_a_charger_may_stand_at_a_point_feature(tmp_path):
+    rover = (REPO / "robots" / "atrv-mini.toml").read_text().replace('"atrv-mini"', '"rover-e"')
+    battery = "\n[battery]\ncapacity = 8.0\nreserve = 0.1\ncharge_power = 0.3\nrecharge_to = 0.9\n"
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "rover-e.toml").write_text(rover + battery)
+    folder = tmp_path / "missions"  # robots/ beside the mission's folder
+    folder.mkdir()
+    write_tif(folder / "site.tif", relief())
+    doc = collection(feature("dock", {"type": "Point", "coordinates": to_crs(4.0, 3.0)}))
+    (folder / "points.geojson").write_text(json.dumps(doc))
+    path = mission(folder)
+    text = path.read_text().replace('"atrv-mini"', '"rover-e"')
+    dock = '{ file = "points.geojson", feature = "dock", id_property = "name" }'
+    path.write_text(text + f'\n[[chargers]]\nid = "dock"\nat = {dock}\n')
+    m = load_mission(path)
+    assert m.file.chargers[0].at == (4.0, 3.0)
+
+
 def test_geojson_beside_a_terrain_without_crs_is_in_mission_coordinates(tmp_path):
     doc = collection(
         feature("pit", {"type": "Polygon", "coordinates": [[[10, 10], [14, 10], [14, 14]]]}),
@@ -709,6 +730,46 @@ def test_the_shipped_real_dem_mission_reads_its_site_from_the_files():
     terrain = terrain_from_mission(m)
     assert terrain.nodata is not None and terrain.nodata.sum() == 48
     check_feasible(m)
+
+
+# ---------------------------------------------------------------- mutated files
+SHIPPED = REPO / "missions"
+
+
+@pytest.fixture(scope="module")
+def real_copy(tmp_path_factory):
+    """A copy of missions/real-dem.* with the stock robots beside it, for mutating."""
+    folder = tmp_path_factory.mktemp("real")
+    (folder / "robots").symlink_to(REPO / "robots")
+    (folder / "missions").mkdir()
+    for path in SHIPPED.glob("real-dem*"):
+        shutil.copy(path, folder / "missions")
+    return folder / "missions"
+
+
+def _loads_or_says_why(path: Path) -> None:
+    try:
+        load_mission(path)
+    except ValidationError as exc:
+        assert exc.problems and all(line.startswith(f"{path}: ") for line in exc.problems)
+
+
+@QUICK
+@given(data=mutated((SHIPPED / "real-dem.toml").read_bytes()))
+def test_mutated_real_dem_missions_load_or_say_why(real_copy, data):
+    (real_copy / "m.toml").write_bytes(data)
+    _loads_or_says_why(real_copy / "m.toml")
+
+
+@QUICK
+@given(
+    zones=mutated((SHIPPED / "real-dem-zones.geojson").read_bytes()),
+    points=mutated((SHIPPED / "real-dem-points.geojson").read_bytes()),
+)
+def test_mutated_geojson_files_load_or_say_why(real_copy, zones, points):
+    (real_copy / "real-dem-zones.geojson").write_bytes(zones)
+    (real_copy / "real-dem-points.geojson").write_bytes(points)
+    _loads_or_says_why(real_copy / "real-dem.toml")
 
 
 if __name__ == "__main__":

@@ -109,8 +109,8 @@ def read_geojson(path: Path) -> tuple[list[Any], str | None]:
             raw = fh.read(int(limits.FILE_BYTES.value) + 1)
     except FileNotFoundError:
         raise GeoJSONError(f"file not found: {path}") from None
-    except OSError as exc:
-        raise GeoJSONError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (OSError, ValueError) as exc:  # a directory, no permission, a NUL in the name
+        raise GeoJSONError(f"cannot read {path}: {getattr(exc, 'strerror', None) or exc}") from None
     if len(raw) > limits.FILE_BYTES.value:
         raise GeoJSONError(f"{path.name}: {limits.FILE_BYTES.over(len(raw))}")
 
