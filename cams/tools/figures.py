@@ -157,6 +157,8 @@ def plot_terrain(run: Run, path: Path) -> Path:
             linewidths=0.8,
             linestyles="dotted",
         )
+    if terrain.nodata is not None:  # a DEM's no-data cells, forbidden like a prohibited zone
+        ax.contourf(xs, ys, terrain.nodata, levels=[0.5, 1.5], colors=["black"], alpha=0.55)
     found = np.array([c for o in run.obstacles for c in o.cells], dtype=float).reshape(-1, 2)
     if len(found):
         fx, fy = terrain.cell_to_world(found[:, 0], found[:, 1])
@@ -216,7 +218,8 @@ def plot_terrain(run: Run, path: Path) -> Path:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(
-        f"{mission.id}: red prohibited (solid: ε margin, dashed: δ slow zone), purple hidden",
+        f"{mission.id}: red prohibited (solid: ε margin, dashed: δ slow zone), purple hidden"
+        + (", black no data" if terrain.nodata is not None else ""),
         fontsize="small",
     )
     if ax.get_legend_handles_labels()[0]:
