@@ -234,6 +234,19 @@ def test_projected_dem_in_the_local_frame_is_metres_from_its_lower_left_sample(s
     assert f"CRS {UTM55S} (WGS 84 / UTM zone 55S), 0.5 m cells, band 1" in out
 
 
+@pytest.mark.parametrize("flip", ["south-up", "east-to-west"])
+def test_a_grid_stored_in_another_order_is_the_same_terrain(tmp_path, flip):
+    z = relief()
+    if flip == "south-up":  # the file's first row is the southern one: y grows with the row
+        stored, transform = z[::-1], Affine(RES, 0, WEST, 0, RES, NORTH - ROWS * RES)
+    else:  # north-up, but the first column is the eastern one
+        stored, transform = z[:, ::-1], Affine(-RES, 0, WEST + COLS * RES, 0, -RES, NORTH)
+    write_tif(tmp_path / "site.tif", stored, transform=transform)  # stored[::-1] as its rows
+    assert geotiff.read_header(tmp_path / "site.tif").corner == CORNER
+    terrain = terrain_from_mission(load_mission(mission(tmp_path)))
+    assert np.array_equal(terrain.elevation, z) and terrain.origin == (0.0, 0.0)
+
+
 def test_the_crs_frame_takes_the_dems_coordinates(site, capsys):
     x, y = to_crs(3.0, 3.0)
     path = mission(
