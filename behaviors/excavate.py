@@ -19,6 +19,7 @@ class ExcavateParams:
     rough_slowdown: float = spec(
         1.0, min=0.0, doc="extra dig time at the robot's roughness limit, as a share"
     )
+    power: float = spec(0.0, min=0.0, doc="W the dig draws beyond idle power (a battery pays it)")
 
 
 class Excavate(PathPlanner):
@@ -60,6 +61,14 @@ class Excavate(PathPlanner):
         left = task.work * (1.0 - self.robot.task_progress(task.id))
         return travel_time(self.robot, model, pose, task.site) + left / rate
 
+    def energy(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
+        """The legs and idle power (the base class's), and the dig's own power over its time."""
+        assert task.site is not None  # guaranteed by ``requires`` on validation
+        slowdown = self.robot.roughness_at(*task.site) / model.limits.max_roughness
+        rate = 1.0 / (1.0 + task.params.rough_slowdown * slowdown)
+        left = task.work * (1.0 - self.robot.task_progress(task.id))
+        return super().energy(task, pose, model) + task.params.power * left / rate
+
     def step(self, dt: float) -> StepResult:
         """Drive to the site, then dig standing still."""
         if not self._digging:
@@ -69,6 +78,7 @@ class Excavate(PathPlanner):
             if not self._digging:
                 return StepResult(Status.RUNNING, self.progress)
         self.robot.drive(0.0, 0.0)
+        self.spend(self.params.power * dt)
         work = self.task.work
         self.progress = 1.0 if work <= 0 else min(1.0, self.progress + dt * self.dig_rate() / work)
         return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING, self.progress)

@@ -3,8 +3,9 @@
 Two lean missions on flat ground with one one-slot charger and 8 kJ rovers
 (about 100 m of driving a charge):
 
-- one robot whose three surveys take more than two charges: it charges twice or
-  more, finishes, and never goes below its reserve; the report draws charge.png;
+- the shipped ``missions/charging.toml``: one robot whose three surveys take more
+  than two charges charges twice or more, finishes, and never goes below its
+  reserve; the report draws charge.png;
 - a team of three: two start low at once (one charges, the other waits beside
   the charger, neither goes flat), the full one takes the first task (none of
   the low ones takes a task that would strand it), and a battery fault drops the
@@ -52,31 +53,6 @@ lambda = 400.0
 id = "dock"
 at = [{dock}]
 """
-SOLO = (
-    HEAD.format(id="solo", dock="3.0, 3.0")
-    + """
-[[robots]]
-id = "r1"
-model = "rover-e"
-start = [5.0, 2.0, 0.0]
-behaviors = ["survey"]
-
-[[tasks]]
-id = "a"
-behavior = "survey"
-params = { points = [[28.0, 3.0], [28.0, 28.0]] }
-
-[[tasks]]
-id = "b"
-behavior = "survey"
-params = { points = [[3.0, 28.0], [28.0, 28.0]] }
-
-[[tasks]]
-id = "c"
-behavior = "survey"
-params = { points = [[15.0, 15.0], [28.0, 15.0], [15.0, 28.0]] }
-"""
-)
 TEAM = (
     HEAD.format(id="team", dock="4.0, 4.0")
     + """
@@ -148,16 +124,17 @@ def spans(run_dir: Path, robot: str) -> list[tuple[float, float]]:
 
 @pytest.mark.slow
 def test_a_robot_that_must_charge_twice_finishes_above_its_reserve(tmp_path):
-    mission, env = setup_run(tmp_path, SOLO)
     out = tmp_path / "run"
-    run = Launch(mission, out, "--speed", "max", "--quiet", "--report", env=env)
+    run = Launch(REPO / "missions" / "charging.toml", out, "--speed", "max", "--quiet", "--report")
     assert run.wait() == 0, run.output
     s = summary(out)
     assert s["result"] == "succeeded", run.output
     (robot,) = s["robots"]
     assert robot["charges"] >= 2 and not robot["depleted"], robot
     assert robot["min_charge"] >= 0.1, robot  # never below its reserve
-    assert robot["charging_time"] == pytest.approx(sum(b - a for a, b in spans(out, "r1")), abs=0.5)
+    assert robot["charging_time"] == pytest.approx(
+        sum(b - a for a, b in spans(out, "rover1")), abs=0.5
+    )
     states = [
         decode("state", r.payload)
         for r in read_recording(out)

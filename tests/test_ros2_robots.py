@@ -2,7 +2,8 @@
 
 One run of a small two-rover mission on the field clock at speed 1. Midway the
 test freezes rover1's body (SIGSTOP: its odometry stalls) and then lets it go,
-and later kills rover2's body outright. The test listens to rover1's `cmd_vel`
+pauses the mission (`cams pause`) and resumes it, and then kills rover2's body
+outright. The test listens to rover1's `cmd_vel`
 itself, on rmw_zenoh's exact key, decoding every Twist with its own CDR reader.
 """
 
@@ -12,12 +13,13 @@ import os
 import queue
 import signal
 import struct
+import subprocess
 import time
 from pathlib import Path
 
 import pytest
 import zenoh
-from conftest import ROOT, Launch, our_processes, summary
+from conftest import CAMS, ROOT, Launch, our_processes, summary
 from pairwise import events
 from test_ros2_wire import parse_twist, write_odometry
 
@@ -41,6 +43,14 @@ def small_mission(directory: Path) -> Path:
     path = directory / "ros2-small.toml"
     path.write_text(text)
     return path
+
+
+def operate(verb: str, run_dir: Path) -> None:
+    """``cams pause|resume --run RUN_DIR``, as an operator types it."""
+    done = subprocess.run(
+        [*CAMS, verb, "--run", str(run_dir)], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def sim_pid(mission: Path, robot: str) -> int:
@@ -205,6 +215,12 @@ def test_stalled_odometry_stops_a_rover_and_a_lost_body_hands_its_task_on(tmp_pa
             os.kill(sim1, signal.SIGCONT)
         resumed = time.time()
         listener.until(lambda item: item[0] > resumed and moving(item), 20.0)  # drives on
+        operate("pause", out)  # the operator's pause: zero on every cmd_vel until resume
+        paused = time.time()
+        held = listener.until(lambda item: item[0] > paused + 1.5, 10.0)
+        operate("resume", out)
+        unpaused = time.time()
+        listener.until(lambda item: item[0] > unpaused and moving(item), 20.0)
         os.kill(sim_pid(mission, "rover2"), signal.SIGKILL)  # rover2's body is gone for good
         assert run.wait(timeout=180) == 0, run.output
     finally:
@@ -215,8 +231,11 @@ def test_stalled_odometry_stops_a_rover_and_a_lost_body_hands_its_task_on(tmp_pa
     # with its publisher and subscribers (kind/enclave/namespace/node, '/' written '%')
     for kind, node in (("NN", "cams"), ("MP", "cams"), ("MS", "cams"), ("NN", "base")):
         assert f"{kind}/%/%rover1/{node}" in graph, graph
+    zero = ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
     stale = [parse_twist(p) for t, p, _ in during if t > stalled + 0.5 + 0.15]
-    assert stale and all(v == [0.0, 0.0, 0.0] and w == [0.0, 0.0, 0.0] for v, w in stale)
+    assert stale and all(twist == zero for twist in stale)
+    pause = [parse_twist(p) for t, p, _ in held if t > paused + 0.2]
+    assert len(pause) >= 5 and all(twist == zero for twist in pause)  # said, every tick period
     seqs = [attachment_fields(a)[0] for _, _, a in listener.log]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every cmd_vel numbered, in order
     s = summary(out)

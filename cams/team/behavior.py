@@ -147,6 +147,12 @@ class RobotIdentity:
         """This robot's PP (a ``cams.motion.navigation.Navigator``)."""
         return self._navigator
 
+    def spend(self, joules: float) -> None:
+        """A behaviour's own draw (a tool's), taken from the robot's battery if it has one."""
+        battery = getattr(self, "battery", None)  # a robot node's (cams.runtime.battery)
+        if battery is not None:
+            battery.charge.draw(joules)
+
     def _taken(self, points: np.ndarray) -> np.ndarray:
         """Which of ``points`` a teammate's body covers (the node knows; alone, none)."""
         return np.zeros(len(points), dtype=bool)
@@ -294,6 +300,15 @@ class Behavior:
         self.params = task.params
         self.progress = progress
 
+    def spend(self, joules: float) -> None:
+        """Report energy the behaviour draws itself (a drill, a bucket): the battery pays it.
+
+        On a handle without a battery (or none at all) it costs nothing.
+        """
+        spend = getattr(self.robot, "spend", None)
+        if spend is not None:
+            spend(joules)
+
     def capability(self, name: str) -> Any:
         """This robot's capability ``name``, typed by the dataclass in ``capabilities``."""
         return self.robot.mission.capabilities[self.robot.id][name]
@@ -327,8 +342,9 @@ class Behavior:
         The default: the terrain energy of every leg :meth:`estimate` plans (the
         planner's P(φ, k) along each path, :mod:`cams.team.tally`) and idle power
         over the estimate's seconds. Override it when the behaviour spends more
-        (a tool's power, reported with ``robot.spend``) or drives a leg more than
-        once for one estimate of it (the stock haul).
+        (a tool's power, reported with :meth:`spend`; the stock excavate's
+        ``power``) or drives a leg more than once for one estimate of it (the
+        stock haul).
         """
         with tally() as legs:
             seconds = self.estimate(task, pose, model)
