@@ -23,7 +23,7 @@ from hypothesis import given
 from test_fuzz import QUICK, mutated
 
 rasterio = pytest.importorskip("rasterio")  # pip install 'cams[geo]' (in the test extra)
-from rasterio.transform import Affine, from_origin  # noqa: E402
+from rasterio.transform import Affine  # noqa: E402
 
 from cams import cli  # noqa: E402
 from cams.config import geotiff  # noqa: E402
@@ -54,6 +54,11 @@ def relief() -> np.ndarray:
     )
     z = generate_mars((ROWS, COLS), RES, mars, seed=7).elevation + 312.0
     return z.astype(np.float32).astype(np.float64)
+
+
+def from_origin(west: float, north: float, xsize: float, ysize: float) -> Affine:
+    """A north-up transform (rasterio's ``from_origin``, without its deprecated ``*``)."""
+    return Affine(xsize, 0.0, west, 0.0, -ysize, north)
 
 
 def write_tif(
