@@ -120,12 +120,8 @@ class Watch:
         states = self.states[robot]
         moved = max((i for i, s in enumerate(states) if s.v or s.wheels != [0.0, 0.0]), default=-1)
         rest = states[moved + 1 :]
-        for s in rest:
-            assert s.omega == 0.0 and (s.pose, s.tick, s.t) == (
-                rest[0].pose,
-                rest[0].tick,
-                rest[0].t,
-            )
+        where = [(s.omega, s.pose, s.tick, s.t) for s in rest]
+        assert where == where[:1] * len(where), where  # at rest, where it stopped, time still
         if heard and rest:
             rest = [s for s in rest if s.received > rest[0].received]
         return len(rest) >= HELD
@@ -144,18 +140,16 @@ def watch():
         w.bus.close()
 
 
-def operator(*args):
-    """A real ``cams`` operator verb in a process of its own: (exit code, what it printed)."""
-    done = subprocess.run(
-        [*CAMS, *args], capture_output=True, text=True, timeout=120, cwd=ROOT, env=os.environ
-    )
-    return done.returncode, done.stdout + done.stderr
-
-
 def sent(*args):
-    code, printed = operator(*args, "--join-timeout", "60")
-    assert code == 0, printed
-    assert f"sent control/{args[0]}" in printed, printed
+    """A real ``cams`` operator verb, in a process of its own: it says it sent the command."""
+    done = subprocess.run(
+        [*CAMS, *args, "--join-timeout", "60"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0 and f"sent control/{args[0]}" in done.stdout, done
 
 
 def log_says(processes, robot, text, limit=120.0):
@@ -172,9 +166,9 @@ def test_pause_lost_link_release_rejoin_and_stop_on_the_field_clock(tmp_path, pr
     """One mission, every hold: a pause stops both robots where they are until resume; a
     frozen mission control (SIGSTOP: it routes, so nobody hears anybody) makes each hold
     within lost_link_timeout and stay held once the link is back, until released (one,
-    then all); a robot killed and started afresh goes on from its last state, no teleport;
-    one ended by SIGTERM leaves with its wheels at zero, and goes on again when restarted.
-    The mission succeeds."""
+    then all); a robot killed (SIGKILL) and one ended (SIGTERM: it leaves with its wheels
+    at zero) each go on from their last state when started afresh, with no teleport. The
+    mission succeeds."""
     mission = tmp_path / "link.toml"
     mission.write_text(MISSION)
     ep, out = free_endpoint(), tmp_path / "run"
@@ -221,28 +215,35 @@ def test_pause_lost_link_release_rejoin_and_stop_on_the_field_clock(tmp_path, pr
     sent("release", "--all", *by_run)
     w.until(lambda: w.moving("r1"), "r1 released")
 
-    # -- r2 killed, r1 ended by SIGTERM (its body at rest first, and said so); each
-    # started afresh goes on from its last state: the next quantum, no teleport
-    for r, how in (("r2", signal.SIGKILL), ("r1", signal.SIGTERM)):
-        before = w.last(r)
-        assert before.v > 0.1
-        robots[r].send_signal(how)
-        assert robots[r].wait(60) == (-how if how == signal.SIGKILL else 128 + how)
-        w.until(lambda r=r: w.alive.get(r) is False, f"{r}'s token gone")
-        if how == signal.SIGTERM:  # its last word may come after its token's loss
-            w.until(lambda r=r: w.last(r).wheels == [0.0, 0.0], f"{r}'s last state")
-            last = w.last(r)
-            assert (last.v, last.omega) == (0.0, 0.0), last
-            assert last.pose == pytest.approx(before.pose, abs=0.2)
+    # -- r2 killed and r1 ended by SIGTERM (its body at rest first, and said so); each
+    # started afresh goes on from its last state: the next quantum, where it stood
+    w.until(lambda: not w.bus.pending(), "what came so far")
+    assert all(w.moving(r) for r in ROBOTS)
+    robots["r2"].send_signal(signal.SIGKILL)
+    robots["r1"].send_signal(signal.SIGTERM)
+    assert robots["r2"].wait(60) == -signal.SIGKILL
+    assert robots["r1"].wait(60) == 128 + signal.SIGTERM
+    w.until(  # r1's last word may come after its token's loss
+        lambda: not any(w.alive.get(r, True) for r in ROBOTS) and w.last("r1").wheels == [0, 0],
+        "both tokens gone, r1's last state",
+    )
+    moved, stopped = w.states["r1"][-2:]  # its last quantum, then its last word
+    assert (stopped.v, stopped.omega) == (0.0, 0.0) and moved.v > 0.1, (moved, stopped)
+    assert (stopped.tick, stopped.pose) == (
+        moved.tick,
+        moved.pose,
+    )  # where its last quantum left it
+    for r in ROBOTS:
         robots[r] = processes.start(
             f"{r}.again", "robot", "--mission", str(mission), "--id", r, "--connect", ep
         )
 
-        def under_way(r=r):
-            resumed = [e.detail["tick"] for e in w.events[r] if e.event == "resumed"]
-            return resumed and any(s.tick > resumed[0] and s.v > 0.1 for s in w.states[r])
+    def under_way(r):
+        resumed = [e.detail["tick"] for e in w.events[r] if e.event == "resumed"]
+        return resumed and any(s.tick > resumed[0] and s.v > 0.1 for s in w.states[r])
 
-        w.until(under_way, f"{r} back under way")
+    w.until(lambda: all(under_way(r) for r in ROBOTS), "both back under way")
+    for r in ROBOTS:
         resumed = next(e for e in w.events[r] if e.event == "resumed").detail
         old = [s for s in w.states[r] if s.tick <= resumed["tick"]]
         first = next(s for s in w.states[r] if s.tick > resumed["tick"])
