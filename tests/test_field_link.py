@@ -336,6 +336,9 @@ def test_a_robot_that_hears_nobody_holds_until_released_or_the_link_is_back(info
     assert not link.holds()
     link.heard -= 2.5  # 2.5 wall s of silence
     assert not link.holds(quiet=False)  # unread input: it could not listen, not unheard
+    link.looked -= 1.5  # nor did it listen for 1.5 s (a freeze): silence counts from now
+    assert not link.holds()
+    link.heard -= 2.5
     assert link.holds()
     assert said == [("link_lost", {"silent": pytest.approx(2.5, abs=0.1)})]
     link.hear(from_robot("state", "r1"))  # its own state, delivered back to it

@@ -50,9 +50,11 @@ class Link:
     def __init__(self, robot_id: str, info: MissionInfo, emit: Callable[..., Any]):
         self.robot_id = robot_id
         self.timeout = info.lost_link_timeout
+        self.every = min(1.0, self.timeout / 4)  # wall s: the robot asks at least this often
         self.resume = info.lost_link == "resume"
         self.emit = emit  # the node's event queue
         self.heard = time.monotonic()  # when another process was last heard
+        self.looked = self.heard  # when the robot last asked (it listens between asks)
         self.watching = False  # the watch runs with the field clock
         self.paused = False
         self.told = False  # paused by the operator: a beat ends it only once one said PAUSED
@@ -67,10 +69,16 @@ class Link:
     def holds(self, quiet: bool = True) -> bool:
         """Whether the robot is to stand: paused, or held for a link lost (noticed here).
 
-        ``quiet``: nothing waits to be read. A robot that could not listen (a long step,
-        a freeze) has not heard what came meanwhile: its silence is not yet known.
+        Silence counts only while the robot listens: ``quiet`` says nothing waits to be
+        read, and a robot that did not ask for half the timeout (it asks every
+        :attr:`every`; a long step, a freeze, SIGSTOP) starts counting again, since what
+        came meanwhile may not be read yet.
         """
-        silent = time.monotonic() - self.heard
+        now = time.monotonic()
+        if now - self.looked > self.timeout / 2:
+            self.heard = max(self.heard, now)
+        self.looked = now
+        silent = now - self.heard
         if quiet and self.watching and not self.lost and silent > self.timeout:
             self.lost = self.held = True
             log.warning("link lost: nothing heard for %.1f s; holding", silent)

@@ -209,7 +209,7 @@ class RobotProcess(RobotNode):
             if field is not None and driving and self.driver.fresh():  # a real body's odometry
                 self.track(field.now())
                 continue
-            wait = 1.0 if field is None else min(max(field.wait(), 0.0), 1.0)
+            wait = 1.0 if field is None else min(max(field.wait(), 0.0), self.link.every)
             got = yield from self._receive(wait, odometry=driving)
             if got is None:
                 if field is None and time.monotonic() - joined > self.join_timeout:
