@@ -232,6 +232,18 @@ def test_charger_claims_rank_by_claim_time_then_id_and_slots_go_to_the_first():
     assert "r4" not in book.claims
 
 
+def test_a_chargers_queue_serves_the_lowest_charge_first_and_never_bumps_a_holder():
+    book = ChargerBook("r1", {"dock": 1}, stale=3.0)
+    book.claim("dock", 1.0, charge=0.5)
+    assert book.my_slot(1.0) == 0  # r1 holds the slot, and announces it
+    book.hear("r2", 2.0, "dock", None, charge=0.4)
+    book.hear("r3", 3.0, "dock", None, charge=0.05)  # later, but nearly flat
+    book.hear("r4", 3.0, "dock", None, charge=0.05)
+    assert book.queue("dock", 3.0) == ["r1", "r3", "r4", "r2"]
+    book.claim(None, 4.0)  # r1 charged: the nearly flat one is next
+    assert book.assignment("dock", 4.0) == {"r3": 0}
+
+
 def test_slots_of_a_charger_stand_apart_on_a_ring():
     spacing = slot_spacing([0.4, 1.0], [0.5, 0.5])
     assert spacing == pytest.approx(2.0 + 0.5 + 0.5)

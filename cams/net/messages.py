@@ -194,6 +194,7 @@ class Activity(Message):
     immobile: bool = False  # it cannot move (stalled, in contact, its body stopped): go round
     charger: Id | None = None  # the charger it claims: heads for, waits at or charges at
     slot: Count | None = None  # its slot there, once it holds one
+    charge: Fraction | None = None  # its state of charge at t (None: it has no battery)
     n: Count = 0  # the sender's team messages with this one (cams.runtime.inbox); 0: none
 
 

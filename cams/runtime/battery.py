@@ -28,6 +28,7 @@ from typing import Any
 from cams.config.chargers import RECHARGE, slot_points, slot_spacing
 from cams.config.params import task_points
 from cams.config.registry import load_behavior
+from cams.net.messages import Activity
 from cams.runtime.faults import parse_fault
 from cams.team.behavior import Behavior, Status
 from cams.team.charging import (
@@ -72,6 +73,9 @@ class NodeBattery:
         defaults = mission.file.alliance
         self.motivation = RechargeSet(defaults.theta, defaults.delta_fast, self.spec)
         self.policy = recharge_policy()
+        idle = model.power.idle_power
+        span = (self.spec.recharge_to - self.spec.reserve) * self.charge.capacity
+        self.full_charge = span / (self.spec.charge_power * 1000.0 - idle)  # s from reserve up
         self.behavior: Behavior = load_behavior(RECHARGE)()
         self.behavior.setup(node)
         self.recharging = False
@@ -167,8 +171,13 @@ class NodeBattery:
         return total
 
     def home(self, point: Any) -> float:
-        """Joules from ``point`` to the nearest charger it can reach (inf if none)."""
-        return min((j for j, _ in self._to_chargers(point)), default=math.inf)
+        """Joules from ``point`` to the nearest charger it can reach (inf if none).
+
+        The way there with idle power over it, and idle power over one full charge's
+        wait, for a slot a teammate may hold when it comes.
+        """
+        wait = self.node.model.power.idle_power * self.full_charge
+        return min((j for j, _ in self._to_chargers(point)), default=math.inf) + wait
 
     def _to_chargers(self, point: Any) -> list[tuple[float, str]]:
         """(joules, charger) of each charger reachable from ``point``: the way and idle power."""
@@ -183,6 +192,8 @@ class NodeBattery:
     def select(self, now: float, active: str | None) -> None:
         """After ALLIANCE's update: the recharge set's motivation; start it at theta."""
         ready, self._ready = self._ready, {}
+        if self.charge.depleted:
+            return  # flat: nothing more to choose
         free = [ok for j, ok in ready.items() if not self.node.alliance.claimants(j, now)]
         self.stranded = bool(free) and not any(free)  # no task it could take now fits
         if self.recharging:
@@ -208,32 +219,37 @@ class NodeBattery:
                 self._said_low = True
                 self.node.emit("no_charger", charge=self.charge.level)
             return False
-        self.book.claim(charger, now)
+        self.book.claim(charger, now, self.charge.level)
         self.recharging, self._looked = True, now
         self.node.emit("recharge", charger=charger, charge=self.charge.level)
         self.behavior.start(None, 0.0)  # type: ignore[arg-type]
         return True
 
     def _choose(self, now: float) -> str | None:
-        """A charger with a free slot, the cheapest to reach; else the shortest queue."""
-        here = self.node.pose
-        options = [
-            (0 if (free := self.book.free(cid, now)) > 0 else 1, -free, joules, cid)
-            for joules, cid in self._to_chargers(here)
-        ]
-        return min(options)[3] if options else None
+        """The charger cheapest to reach and wait at: the way, and idle power over the queue.
+
+        The queue ahead is the teammates that claim it beyond its free slots, each a
+        full charge; chargers it can reach on what it has left come first.
+        """
+        idle, have = self.node.model.power.idle_power, self.charge.joules
+        options = []
+        for joules, cid in self._to_chargers(self.node.pose):
+            ahead = max(0, -self.book.free(cid, now) + 1)  # 0 while a slot is free
+            wait = ahead * self.full_charge / self.chargers[cid].slots
+            options.append((joules > have, joules + idle * wait, cid))
+        return min(options)[2] if options else None
 
     def step(self, h: float) -> None:
         """One control step of the recharge behaviour."""
         now = self.node.time
         mine = self.book.mine
         if mine is not None:
-            self.book.claim(mine, now)  # still claimed: heard as of now
+            self.book.claim(mine, now, self.charge.level)  # still claimed, as of now
         if mine is not None and self.book.my_slot(now) is None and now - self._looked >= RECHOOSE:
             self._looked = now
             better = self._choose(now)
             if better is not None and better != mine and self.book.free(better, now) > 0:
-                self.book.claim(better, now)
+                self.book.claim(better, now, self.charge.level)
                 self.node.emit("recharge", charger=better, charge=self.charge.level)
         result = self.behavior.step(h)
         if result.status is not Status.RUNNING:
@@ -296,9 +312,9 @@ class NodeBattery:
         return self.policy == THRESHOLD or not self.stranded
 
     # -- the bus -------------------------------------------------------------------------
-    def hear(self, robot: str, t: float, charger: str | None, slot: int | None) -> None:
-        """A teammate's activity: its charger claim."""
-        self.book.hear(robot, t, charger, slot)
+    def hear(self, a: Activity) -> None:
+        """A teammate's activity: its charger claim and charge."""
+        self.book.hear(a.robot, a.t, a.charger, a.slot, 1.0 if a.charge is None else a.charge)
 
     def lost(self, robot: str) -> None:
         """A teammate is gone, and its claim."""
@@ -309,7 +325,7 @@ class NodeBattery:
         mine = self.book.mine
         slot = self.book.my_slot(self.node.time) if mine is not None else None
         self._said = (mine, slot)
-        return dict(charger=mine, slot=slot)
+        return dict(charger=mine, slot=slot, charge=self.charge.level)
 
     def news(self) -> bool:
         """Whether its claim changed since the last activity (then it broadcasts at once)."""

@@ -256,7 +256,7 @@ class RobotNode(Reports, RobotIdentity):
         elif isinstance(msg, Activity) and msg.robot != self._id:
             self.holders.hear(msg)
             if self.battery is not None:
-                self.battery.hear(msg.robot, msg.t, msg.charger, msg.slot)
+                self.battery.hear(msg)
             self.traffic.hear(msg)
             self.estimates.saw(msg)  # before ALLIANCE hears of a claim it may estimate
             finished = self._own_finishes(msg)

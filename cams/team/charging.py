@@ -27,12 +27,14 @@ fits, or while it waits for claimed tasks (``delta_slow``) once ``need`` exceeds
 ``delta_slow / delta_fast``.
 
 Chargers are claimed like tasks (:class:`ChargerBook`): a robot that heads for a
-charger names it in its activity broadcasts (``Activity.charger``). A charger's
-claimants rank by when their claim began, then robot id (the rule ALLIANCE
-settles simultaneous claims by); the first ``slots`` hold its slots and the
-rest queue. A holder keeps the slot it announced (``Activity.slot``); a new
-holder takes the lowest free one. Everyone ranks from the same broadcasts, so in
-lockstep time two robots never head for the same slot.
+charger names it in its activity broadcasts (``Activity.charger``, with its
+``charge``). A charger's claimants rank: first those that hold a slot already
+(announced in ``Activity.slot``; they keep it), then the others by charge, the
+lowest first (a robot nearly flat does not wait behind one with plenty), then
+by when their claim began, then robot id (the rule ALLIANCE settles
+simultaneous claims by). The first ``slots`` hold its slots and the rest queue;
+a new holder takes the lowest free slot. Everyone ranks from the same
+broadcasts, so in lockstep time two robots never head for the same slot.
 """
 
 from __future__ import annotations
@@ -102,6 +104,7 @@ class _Claim:
     since: float  # when the continuous claim began
     heard: float  # its last activity
     slot: int | None  # the slot it announced, if it holds one
+    charge: float = 1.0  # its state of charge, as last heard
 
 
 class ChargerBook:
@@ -117,8 +120,10 @@ class ChargerBook:
         self.robot_id, self.slots, self.stale = robot_id, dict(slots), stale
         self.claims: dict[str, _Claim] = {}
 
-    def hear(self, robot: str, t: float, charger: str | None, slot: int | None) -> None:
-        """A teammate's activity at ``t``: the charger it names (None: none)."""
+    def hear(
+        self, robot: str, t: float, charger: str | None, slot: int | None, charge: float = 1.0
+    ) -> None:
+        """A teammate's activity at ``t``: the charger it names (None: none), its charge."""
         if robot == self.robot_id:
             return
         old = self.claims.get(robot)
@@ -128,22 +133,22 @@ class ChargerBook:
             self.claims.pop(robot, None)
             return
         since = old.since if old is not None and old.charger == charger else t
-        self.claims[robot] = _Claim(charger, since, t, slot)
+        self.claims[robot] = _Claim(charger, since, t, slot, charge)
 
     def lost(self, robot: str) -> None:
         """A teammate is gone: its claim with it."""
         if robot != self.robot_id:
             self.claims.pop(robot, None)
 
-    def claim(self, charger: str | None, now: float) -> None:
-        """This robot claims ``charger`` from ``now`` (None: lets its claim go)."""
+    def claim(self, charger: str | None, now: float, charge: float = 1.0) -> None:
+        """This robot claims ``charger`` from ``now`` at ``charge`` (None: lets its claim go)."""
         old = self.claims.get(self.robot_id)
         if charger is None:
             self.claims.pop(self.robot_id, None)
         elif old is None or old.charger != charger:
-            self.claims[self.robot_id] = _Claim(charger, now, now, None)
+            self.claims[self.robot_id] = _Claim(charger, now, now, None, charge)
         else:
-            old.heard = now
+            old.heard, old.charge = now, charge
 
     @property
     def mine(self) -> str | None:
@@ -152,13 +157,15 @@ class ChargerBook:
         return own.charger if own is not None else None
 
     def queue(self, charger: str, now: float) -> list[str]:
-        """The live claimants of ``charger``, best first: earlier claim, then lower id."""
+        """The live claimants of ``charger``, best first (see the module docstring)."""
+        slots = self.slots[charger]
         live = [
-            (c.since, r)
+            (0, 0.0, c.since, r) if c.slot is not None and 0 <= c.slot < slots
+            else (1, c.charge, c.since, r)
             for r, c in self.claims.items()
             if c.charger == charger and (r == self.robot_id or now - c.heard <= self.stale)
-        ]
-        return [r for _, r in sorted(live)]
+        ]  # fmt: skip
+        return [key[-1] for key in sorted(live)]
 
     def assignment(self, charger: str, now: float) -> dict[str, int]:
         """Slot of each claimant that holds one (the first ``slots`` of the queue).
