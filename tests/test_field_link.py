@@ -15,13 +15,14 @@ import subprocess
 import time
 
 import pytest
-from conftest import CAMS, ROOT, summary
+from conftest import CAMS, ROOT, summary, tick_until
 
 from cams.cli import EXIT_FAILED, EXIT_INVALID, main
 from cams.config.mission import load_mission
 from cams.net.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
 from cams.net.messages import Control
 from cams.runtime.link import PAUSED, Link
+from cams.runtime.robot_process import RobotProcess
 
 #: Two robots on lanes 6 m apart, each driving 54 m east at 5 x real time; each may run
 #: one task only (r2's behaviour is return_to_base: PP to its goal), so no takeover muddles
@@ -282,6 +283,33 @@ def test_operator_verb_with_nobody_listening_exits_1_saying_where(tmp_path, caps
     err = capsys.readouterr().err
     assert err.startswith(f"cams pause: could not join {ep} within 0.5 s: "), err
     assert "\n" not in err.rstrip("\n")
+
+
+# ---------------------------------------------------------------- ending, in process
+@pytest.mark.parametrize("ended", [None, "control/end: succeeded"])
+def test_a_node_that_ends_stops_its_body_and_says_so_unless_control_ended_it(tmp_path, ended):
+    """close(): zero velocity and the driver closed first; a node control did not end
+    publishes its last state, wheels at zero, where its last tick left it."""
+    path = tmp_path / "link.toml"
+    path.write_text(MISSION)
+    bus = Bus(Keys("link"), BusConfig(mode="peer", listen=(free_endpoint(),)))
+    put, states = bus.put, []
+    bus.put = lambda key, message: (states.append(message), put(key, message))
+    node = RobotProcess(load_mission(path), "r1", bus)
+    try:
+        assert tick_until(node, lambda: node.driver.odometry().v > 0.5, 100) < 100
+        moving = states[-1]
+        node.ended = ended
+        node.close()
+    finally:
+        bus.close()
+    assert node.driver.odometry().v == 0.0 and node.driver._wheels == (0.0, 0.0)
+    if ended:
+        assert states[-1] is moving  # control has gone: nothing more to say
+        return
+    last = states[-1]
+    assert (last.v, last.omega, last.wheels) == (0.0, 0.0, [0.0, 0.0]) and moving.v > 0.5
+    assert (last.tick, last.pose) == (moving.tick, moving.pose)
 
 
 # ---------------------------------------------------------------- the holds, by hand

@@ -300,10 +300,12 @@ class RobotProcess(RobotNode):
         self._closed = True
         try:
             if goodbye:
-                self._halt()
-                if self.ended is None:
-                    self._say_standing()
-                self.driver.close()
+                try:
+                    self._halt()
+                    if self.ended is None:
+                        self._say_standing()
+                finally:
+                    self.driver.close()
         finally:
             self.bus.close()
 
