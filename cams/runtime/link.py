@@ -65,6 +65,7 @@ class Link:
     def watch(self) -> None:
         """Watch the link from now (the robot's field clock starts)."""
         self.watching, self.heard = True, time.monotonic()
+        self.looked = self.heard
 
     def holds(self, quiet: bool = True) -> bool:
         """Whether the robot is to stand: paused, or held for a link lost (noticed here).
