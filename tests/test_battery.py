@@ -410,3 +410,49 @@ def test_the_battery_fault_names_a_charge():
     assert (fault.robot, fault.kind, fault.arg) == ("r1", "battery", 0.02)
     with pytest.raises(ValueError, match="CHARGE"):
         parse_fault("r1@20:battery:1.5")
+
+
+def test_a_ros2_sim_base_reports_its_batterys_charge_and_charges_docked_at_a_slot(tmp_path):
+    """cams ros2-sim serves the model's [battery] as BatteryState: drained, and docked, charged."""
+    from cams.runtime.ros2_sim import HALT, SimBase, SimConfig
+
+    text = MISSION.replace("start = [2.0, 2.0, 0.0]", "start = [3.0, 3.0, 0.0]\ncharge = 0.5")
+    mission = load_mission(mission_file(tmp_path, text))
+    base = SimBase(mission, SimConfig(robot="r1", namespace="r1"), now=0.0)
+    assert base.battery(0).percentage == pytest.approx(0.5)
+    base.command = HALT
+    for k in range(1, 101):
+        base.advance(k * 0.1)  # 10 s halted at the charger's slot: 300 W in, 15 W idle out
+    assert base.battery(0).percentage == pytest.approx(0.5 + (3000.0 - 150.0) / 8000.0)
+    assert base.battery(0).capacity == pytest.approx(8000.0 / 3600.0 / 24.0)  # Ah at 24 V
+
+
+def test_a_real_bodys_charge_is_what_its_driver_reports(tmp_path):
+    """driver = "ros2": the charge is BatteryState.percentage (Driver.battery), not the drain."""
+    from cams.runtime.battery import NodeBattery
+
+    mission = load_mission(mission_file(tmp_path))
+    reading = {"level": 0.8}
+    driver = SimpleNamespace(
+        steppable=False,
+        battery=lambda: reading["level"],
+        odometry=lambda: SimpleNamespace(energy=1e6),  # a drain this large would empty it
+    )
+    node = SimpleNamespace(
+        id="r1",
+        mission=mission,
+        model=mission.model_of("r1"),
+        spec=mission.robot("r1"),
+        driver=driver,
+        alliance=SimpleNamespace(sets={}),
+        ended=None,
+        time=0.0,
+    )
+    battery = NodeBattery(node)
+    battery.tick(0.1)
+    assert battery.charge.level == 0.8 and not battery.charge.depleted
+    battery.plugged = "dock/0"
+    reading["level"] = 0.85
+    battery.tick(0.1)
+    assert battery.charge.level == 0.85 and battery.charge.charging_time == pytest.approx(0.1)
+    assert battery.state() == dict(charge=0.85, charges=0, charging_time=0.1, depleted=False)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from cams.config.chargers import slot_points, slot_spacing
 from cams.config.mission import Mission
 from cams.net.bus import BusConfig, BusRefused
 from cams.net.ros2 import (
@@ -43,9 +44,10 @@ from cams.net.ros2 import (
     robot_namespace,
     type_hash,
 )
+from cams.world.battery import Charge
 from cams.world.kinematics import wheel_speeds
 from cams.world.sim import Body
-from cams.world.site import site_maps
+from cams.world.site import Incline, site_maps
 from cams.world.terrain import CellLookup
 
 log = logging.getLogger("cams.ros2_sim")
@@ -108,6 +110,9 @@ class SimBase:
         self.body = Body(self.model, self.start, seed=seed * 1009 + index)  # as cams robot's
         maps = site_maps(mission, self.model, include_hidden=True)
         self.roughness, self.cells = maps.roughness, CellLookup(maps.terrain)
+        self.slope = Incline(maps.terrain)
+        self.charge, self.docks = _battery(mission, config.robot)  # a [battery]: the model's
+        self.drawn = 0.0  # J the body had drawn when the charge was last updated
         self.noise = np.random.default_rng([seed, index, 1])
         self.codec = Codec(config.distro)
         self.command, self.commanded, self.t = HALT, -math.inf, now
@@ -141,13 +146,30 @@ class SimBase:
             self.command = HALT
         if self.command == HALT:
             self.body.hold(dt)
+            self._recharge(dt)
             return
         lim = self.model.limits
         v = min(max(self.command.v, -lim.v_max), lim.v_max)
         omega = min(max(self.command.omega, -lim.omega_max), lim.omega_max)
         x, y, _ = self.body.pose
         phi = float(self.roughness[self.cells.cell(x, y)])
-        self.body.step(*wheel_speeds(v, omega, self.model), dt, roughness=phi)
+        slope = self.slope(x, y, self.body.pose[2])
+        self.body.step(*wheel_speeds(v, omega, self.model), dt, roughness=phi, slope=slope)
+        self._recharge(0.0)
+
+    def _recharge(self, dt: float) -> None:
+        """A [battery]'s charge: what the body drew taken out, a dock's power put in at rest.
+
+        A base standing (halted) within its footprint of a charger slot is docked.
+        """
+        if self.charge is None:
+            return
+        self.charge.draw(self.body.energy - self.drawn)
+        self.drawn = self.body.energy
+        x, y, _ = self.body.pose
+        reach = self.model.geometry.footprint_radius
+        if dt > 0.0 and any(math.dist((x, y), p) <= reach for p in self.docks):
+            self.charge.put(dt)
 
     def odometry(self, stamp_ns: int) -> Odom:
         """The pose relative to the start pose (the odom frame), velocity in the body frame."""
@@ -171,10 +193,29 @@ class SimBase:
         )
 
     def battery(self, stamp_ns: int) -> Battery:
-        """The state of charge: the energy the body drew against ``battery_wh``."""
-        left = max(0.0, 1.0 - self.body.energy / (self.config.battery_wh * WH))
-        capacity = self.config.battery_wh / VOLTS
+        """The state of charge: the robot's [battery], else the energy drawn of ``battery_wh``."""
+        if self.charge is not None:
+            wh = self.charge.capacity / WH
+            left = self.charge.level
+        else:
+            wh = self.config.battery_wh
+            left = max(0.0, 1.0 - self.body.energy / (wh * WH))
+        capacity = wh / VOLTS
         return Battery(stamp_ns, VOLTS, left, capacity * left, capacity, True)
+
+
+def _battery(mission: Mission, robot: str) -> tuple[Charge | None, list[tuple[float, float]]]:
+    """The robot's charge at the start and the mission's charger slots (none without a battery)."""
+    battery = mission.model_of(robot).battery
+    if battery is None:
+        return None, []
+    start = mission.robot(robot).charge
+    models = [m for m in (mission.model_of(r.id) for r in mission.robots) if m.battery]
+    spacing = slot_spacing(
+        [m.geometry.footprint_radius for m in models], [m.safety.separation for m in models]
+    )
+    docks = [p for c in mission.file.chargers for p in slot_points(c, spacing)]
+    return Charge(battery, 1.0 if start is None else start), docks
 
 
 def serve(mission: Mission, config: SimConfig, bus: BusConfig) -> None:
