@@ -427,17 +427,11 @@ def test_a_ros2_sim_base_reports_its_batterys_charge_and_charges_docked_at_a_slo
     assert base.battery(0).capacity == pytest.approx(8000.0 / 3600.0 / 24.0)  # Ah at 24 V
 
 
-def test_a_real_bodys_charge_is_what_its_driver_reports(tmp_path):
-    """driver = "ros2": the charge is BatteryState.percentage (Driver.battery), not the drain."""
+def battery_of(tmp_path, driver):
+    """A NodeBattery on a stand-in node (no bus): the mission's r1 with ``driver``."""
     from cams.runtime.battery import NodeBattery
 
     mission = load_mission(mission_file(tmp_path))
-    reading = {"level": 0.8}
-    driver = SimpleNamespace(
-        steppable=False,
-        battery=lambda: reading["level"],
-        odometry=lambda: SimpleNamespace(energy=1e6),  # a drain this large would empty it
-    )
     node = SimpleNamespace(
         id="r1",
         mission=mission,
@@ -448,7 +442,18 @@ def test_a_real_bodys_charge_is_what_its_driver_reports(tmp_path):
         ended=None,
         time=0.0,
     )
-    battery = NodeBattery(node)
+    return NodeBattery(node)
+
+
+def test_a_real_bodys_charge_is_what_its_driver_reports(tmp_path):
+    """driver = "ros2": the charge is BatteryState.percentage (Driver.battery), not the drain."""
+    reading = {"level": 0.8}
+    driver = SimpleNamespace(
+        steppable=False,
+        battery=lambda: reading["level"],
+        odometry=lambda: SimpleNamespace(energy=1e6),  # a drain this large would empty it
+    )
+    battery = battery_of(tmp_path, driver)
     battery.tick(0.1)
     assert battery.charge.level == 0.8 and not battery.charge.depleted
     battery.plugged = "dock/0"
@@ -456,3 +461,18 @@ def test_a_real_bodys_charge_is_what_its_driver_reports(tmp_path):
     battery.tick(0.1)
     assert battery.charge.level == 0.85 and battery.charge.charging_time == pytest.approx(0.1)
     assert battery.state() == dict(charge=0.85, charges=0, charging_time=0.1, depleted=False)
+
+
+def test_a_restarted_node_takes_up_its_charge_and_pays_no_energy_twice(tmp_path):
+    drawn = {"energy": 0.0}
+    driver = SimpleNamespace(
+        steppable=True, battery=lambda: None, odometry=lambda: SimpleNamespace(**drawn)
+    )
+    battery = battery_of(tmp_path, driver)
+    drawn["energy"] = 5000.0  # the driver resumed at the energy drawn before the restart
+    battery.resume(state(40.0, 0.4, charges=2, charging_time=30.0))
+    battery.tick(0.1)
+    assert battery.charge.level == pytest.approx(0.4) and battery.charge.charges == 2
+    drawn["energy"] = 5080.0
+    battery.tick(0.1)
+    assert battery.charge.level == pytest.approx(0.4 - 80.0 / 8000.0)

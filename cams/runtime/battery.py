@@ -28,7 +28,7 @@ from typing import Any
 from cams.config.chargers import RECHARGE, slot_points, slot_spacing
 from cams.config.params import task_points
 from cams.config.registry import load_behavior
-from cams.net.messages import Activity
+from cams.net.messages import Activity, State
 from cams.runtime.faults import parse_fault
 from cams.team.behavior import Behavior, Status
 from cams.team.charging import (
@@ -119,6 +119,15 @@ class NodeBattery:
             x, y, _ = node.driver.where()
             node.emit("depleted", at=[x, y], charges=charge.charges)
             node.ended = "depleted: the battery is flat"
+
+    def resume(self, s: State) -> None:
+        """A restarted node takes up its charge and counters from its last known state."""
+        c = self.charge
+        if s.charge is not None:
+            c.set(s.charge)
+            c.lowest = s.charge
+        c.charges, c.charging_time, c.depleted = s.charges, s.charging_time, s.depleted
+        self._drawn = self.node.driver.odometry().energy  # drawn before: already paid
 
     def told(self, reason: str) -> None:
         """A ``control/fault`` ``ROBOT@S:battery:CHARGE`` for this robot sets its charge."""

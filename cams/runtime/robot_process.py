@@ -355,6 +355,8 @@ class RobotProcess(RobotNode):
         s = admit.state
         if s is not None and fresh:  # a restart: the body where it was, counters as they were
             self.driver.resume(tuple(s.pose), s.distance, s.energy, s.t)  # type: ignore[arg-type]
+            if self.battery is not None:
+                self.battery.resume(s)  # its charge as it was, from the energy drawn by then
             self.replans, self.takeovers, self.team_sent = s.replans, s.takeovers, s.team_sent
             self._time, self._ack = s.t, s
             self.emit("resumed", tick=s.tick, pose=s.pose, distance=s.distance, energy=s.energy)
