@@ -208,7 +208,7 @@ class SceneWriter:
             self._progress(msg)
         elif isinstance(msg, Obstacles):
             self._obstacles(msg)
-        elif isinstance(msg, Control):
+        elif isinstance(msg, Control) and ident != "beat":  # a heartbeat is no command
             text = f"control {ident or '?'}: {msg.reason}" if msg.reason else f"control {ident}"
             self._log_line(msg.t, LogLevel.Info, msg.sender, text)
 
