@@ -183,4 +183,5 @@ def test_a_third_party_driver_installed_by_entry_point_drives_a_mission(tmp_path
     assert math.dist(told["pose"][:2], GOAL[:2]) < 0.2  # PP brought the cart to the goal
     s = summary(out)
     assert s["result"] == "succeeded"
-    assert s["robots"]["c1"]["distance"] == pytest.approx(told["distance"], rel=0.05)
+    c1 = next(r for r in s["robots"] if r["id"] == "c1")
+    assert c1["distance"] == pytest.approx(told["distance"], rel=0.05)  # its odometry, reported
