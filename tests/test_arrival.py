@@ -56,6 +56,10 @@ behaviors = ["path_planner"]
 id = "go"
 behavior = "path_planner"
 goal = [20.0, 15.0, 0.0]
+
+[[chargers]]  # for the models on a battery
+id = "dock"
+at = [3.0, 3.0]
 """
 )
 
