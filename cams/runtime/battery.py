@@ -39,6 +39,7 @@ from cams.team.charging import (
     recharge_policy,
 )
 from cams.team.estimate import travel
+from cams.team.reach import full_charge
 from cams.world.battery import Charge
 
 RECHECK = 2.0  # simulated s an energy estimate of a task is kept
@@ -73,9 +74,7 @@ class NodeBattery:
         defaults = mission.file.alliance
         self.motivation = RechargeSet(defaults.theta, defaults.delta_fast, self.spec)
         self.policy = recharge_policy()
-        idle = model.power.idle_power
-        span = (self.spec.recharge_to - self.spec.reserve) * self.charge.capacity
-        self.full_charge = span / (self.spec.charge_power * 1000.0 - idle)  # s from reserve up
+        self.full_charge = full_charge(model)  # s from reserve to recharge_to
         self.behavior: Behavior = load_behavior(RECHARGE)()
         self.behavior.setup(node)
         self.recharging = False

@@ -24,15 +24,26 @@ from cams.world.battery import KILO
 from cams.world.terrain import terrain_from_mission
 
 
+def full_charge(model: Any) -> float:
+    """Seconds a charger takes from ``reserve`` to ``recharge_to`` (less idle power)."""
+    b = model.battery
+    span = (b.recharge_to - b.reserve) * b.capacity * KILO
+    return float(span / (b.charge_power * KILO - model.power.idle_power))
+
+
 def home_energy(robot: Any, point: Any, mission: Mission) -> float:
-    """Joules from ``point`` to the nearest charger ``robot`` reaches: the way and idle power."""
+    """Joules from ``point`` to the nearest charger ``robot`` reaches, waiting there included.
+
+    The way with idle power over it, and idle power over one full charge's wait
+    (a slot a teammate may hold when it comes), as the robot node reckons it.
+    """
     model = robot.model
     best = math.inf
     for c in mission.file.chargers:
         leg = travel(robot, model, point, c.at)
         if leg.reached:
             best = min(best, leg.joules + model.power.idle_power * leg.seconds)
-    return best
+    return best + model.power.idle_power * full_charge(model)
 
 
 def task_energy(robot: Any, task: TaskSpec, pose: Any, mission: Mission) -> float:
