@@ -22,6 +22,8 @@ TASK_KEYS = {
     "finished",
     "holders",
     "handovers",
+    "state",
+    "reason",
 }
 ROBOT_KEYS = {
     "id",

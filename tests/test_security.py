@@ -149,7 +149,8 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
         "cams/fleet/view",
     ]
     assert sorted(writes["publish:operator"]) == [
-        f"cams/fleet/control/{c}" for c in ("abort", "fault", "pause", "release", "resume")
+        f"cams/fleet/control/{c}"
+        for c in ("abort", "cancel", "fault", "pause", "release", "resume", "stop")
     ]
     conf = json.loads((sec_dir / "zenoh" / "r1.json5").read_text())
     assert conf["transport"]["link"]["tls"]["enable_mtls"] is True
@@ -255,6 +256,8 @@ def test_with_a_robots_credentials_only_its_own_keys_get_through(
         (keys.control("abort"), Control(sender="operator", t=0.0, reason="forged abort")),
         (keys.clock(), Clock(tick=2, t=0.2, dt=0.1, sent={})),
         (keys.control("fault"), Control(sender="operator", t=0.0, reason="r2@0:stall")),
+        (keys.control("stop"), Control(sender="operator", t=0.0, reason="forged all-stop")),
+        (keys.control("cancel"), Control(sender="operator", t=0.0, reason="", task="job1")),
         (keys.admit("r2"), Admit(robot="r2", tick=5, t=0.5, state=None, progress={})),
     ]
     own = [(keys.progress("r1", "job1"), done("r1", "job1"))]  # its key, not its task

@@ -1,9 +1,10 @@
-"""The operator's verbs: ``cams pause``, ``cams resume``, ``cams release``.
+"""The operator's verbs: ``cams pause|resume|stop|release``, ``cams task cancel``.
 
 Each joins a running mission's bus as the operator (with ``--secure``, the
 ``operator`` identity: the access-control list lets only it say these), waits
 until whoever is to act on the command holds its liveliness token (so the router
-routes the command to it), puts one ``control/<verb>`` and leaves. Which mission:
+routes the command to it), puts one ``control/<verb>`` and leaves (``cams task cancel``:
+``control/cancel``). Which mission:
 ``--mission FILE``, or ``--run RUN_DIR``, whose ``meta.json`` names the mission
 file and the endpoints mission control was on. A verb is one :func:`verb` call,
 so every one takes the same options and ends the same way: 0 sent, 1 nobody to
@@ -53,21 +54,35 @@ def add_operator_verbs(sub: argparse._SubParsersAction) -> None:
         "end a pause: the robots drive on",
         lambda args, mission: [CONTROL_ID],
     )
-    p = verb(
-        sub,
-        "release",
-        'let a robot held for a lost link drive on ([mission] lost_link = "hold")',
-        lambda args, mission: [args.robot] if args.robot else [r.id for r in mission.robots],
+    for name, what in (
+        ("stop", "all-stop: the robot stops within one tick and holds until cams release"),
+        ("release", "let a robot stopped, or held for a lost link, drive on"),
+    ):
+        p = verb(sub, name, what, _robots)
+        which = p.add_mutually_exclusive_group(required=True)
+        which.add_argument("robot", nargs="?", metavar="ROBOT", help="the robot's id")
+        which.add_argument("--all", action="store_true", help="every robot of the mission")
+    tasks = command(sub, "task", help="change a running mission's tasks").add_subparsers(
+        dest="action", required=True, metavar="ACTION"
     )
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("robot", nargs="?", metavar="ROBOT", help="the robot's id")
-    which.add_argument("--all", action="store_true", help="every robot of the mission")
+    p = verb(
+        tasks,
+        "cancel",
+        "cancel a task: its holder stops it, nobody takes it up, its dependents fail",
+        lambda args, mission: [CONTROL_ID],
+    )
+    p.add_argument("task", metavar="ID", help="the task's id")
+
+
+def _robots(args: argparse.Namespace, mission: Mission) -> list[str]:
+    """The robot a command names, or every robot of the mission."""
+    return [args.robot] if args.robot else [r.id for r in mission.robots]
 
 
 def verb(
     sub: argparse._SubParsersAction, name: str, what: str, whom: Whom
 ) -> argparse.ArgumentParser:
-    """Add ``cams NAME``: say ``control/NAME`` once ``whom`` is on the bus."""
+    """Add the verb ``NAME``: say ``control/NAME`` once ``whom`` is on the bus."""
     p = command(
         sub,
         name,
@@ -87,13 +102,12 @@ def verb(
     p.add_argument("--reason", default="", metavar="TEXT", help="why (recorded with it)")
     join_timeout_option(p, JOIN_TIMEOUT, "reach the bus and see whom the command is for")
     bus_options(p, "client")
-    p.set_defaults(handler=lambda args: tell(args, whom))
+    p.set_defaults(handler=lambda args: tell(args, whom, name, p.prog))
     return p
 
 
-def tell(args: argparse.Namespace, whom: Whom) -> int:
-    """Join as the operator, wait for any of ``whom``'s tokens, put ``control/<verb>``."""
-    prog = f"cams {args.command}"
+def tell(args: argparse.Namespace, whom: Whom, name: str, prog: str) -> int:
+    """Join as the operator, wait for any of ``whom``'s tokens, put ``control/<name>``."""
     mission = _mission(args, prog)
     if mission is None:
         return EXIT_INVALID
@@ -104,6 +118,11 @@ def tell(args: argparse.Namespace, whom: Whom) -> int:
             f"{prog}: mission {mission.id} has no robot {robot!r} (its robots: {robots})",
             file=sys.stderr,
         )
+        return EXIT_INVALID
+    task = getattr(args, "task", None)
+    if task is not None and task not in {t.id for t in mission.tasks}:
+        tasks = ", ".join(t.id for t in mission.tasks)
+        print(f"{prog}: task: expected one of {tasks}, found {task!r}", file=sys.stderr)
         return EXIT_INVALID
     try:
         config = bus_config(args, mission, OPERATOR_ID)
@@ -129,9 +148,9 @@ def tell(args: argparse.Namespace, whom: Whom) -> int:
                 file=sys.stderr,
             )
             return EXIT_FAILED
-        message = Control(sender=OPERATOR_ID, t=0.0, reason=args.reason, robot=robot)
-        bus.put(bus.keys.control(args.command), message)
-    print(f"{prog}: sent control/{args.command}" + (f" for {robot}" if robot else ""))
+        message = Control(sender=OPERATOR_ID, t=0.0, reason=args.reason, robot=robot, task=task)
+        bus.put(bus.keys.control(name), message)
+    print(f"{prog}: sent control/{name}" + (f" for {robot or task}" if robot or task else ""))
     return EXIT_OK
 
 

@@ -5,7 +5,8 @@ access-control list generated from the mission (:func:`acl`): robot X may
 publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
 control only ``clock``, ``view``, ``control/start|end|contact|beat``,
 every robot's ``admit`` and ``event`` (``robot_failed``, ``collision``) and ``alive/control``,
-the ``operator`` only ``control/pause|resume|abort|fault|release``; everyone may subscribe.
+the ``operator`` only ``control/pause|resume|abort|fault|release|stop|cancel``; everyone
+may subscribe.
 Everything else is denied. Progress travels under the holder's own key space
 (``robot/<id>/progress/<task>``, schema version 2) so that this list can say it.
 """
@@ -21,7 +22,7 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID, SecurityDir
 #: The control commands each non-robot identity may publish.
 COMMANDS = {
     CONTROL_ID: ("start", "end", "contact", "beat"),
-    OPERATOR_ID: ("pause", "resume", "abort", "fault", "release"),
+    OPERATOR_ID: ("pause", "resume", "abort", "fault", "release", "stop", "cancel"),
 }
 _READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 

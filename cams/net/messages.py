@@ -259,7 +259,8 @@ class Control(Message):
     sender: Id
     t: NonNegative
     reason: Text
-    robot: Id | None = None  # the robot a command is for (release); None: every robot
+    robot: Id | None = None  # the robot a command is for (release, stop); None: every robot
+    task: Id | None = None  # the task a command is for (cancel)
 
 
 class Admit(Message):

@@ -17,6 +17,10 @@ from cams.config.mission import Mission
 from cams.motion.segments import wrap_angle
 from cams.net.messages import Activity, Progress, State
 
+#: A task's states in the summary (``state``): waiting on dependencies, free to start, held
+#: by a robot, and its three ends: finished, canceled by the operator, failed with a reason.
+QUEUED, READY, UNDERWAY = "queued", "ready", "underway"
+COMPLETED, CANCELED, FAILED = "completed", "canceled", "failed"
 HISTORY = 4  # activities kept per robot: enough to judge a progress sent just before a change
 # id of a message -> (the message, the finishes its ``done`` credits to its sender): a host
 # hands all its robots one decoded message, so the list is made once, not once per robot
@@ -135,6 +139,8 @@ class TaskLedger:
 
     def __init__(self, mission: Mission):
         self.tasks = {t.id: TaskEntry(t.id, t.behavior) for t in mission.tasks}
+        self.depends = {t.id: tuple(t.depends_on) for t in mission.tasks}
+        self.ended: dict[str, tuple[str, str]] = {}  # task → (CANCELED or FAILED, why)
         self.holders = Holders(mission)
         self._first: dict[str, dict[str, float]] = {}  # task → robot → first report time
         self._reports: dict[tuple[str, str], set[float]] = {}  # (task, robot) → report times
@@ -235,11 +241,58 @@ class TaskLedger:
         """Whether every task is finished."""
         return all(e.done for e in self.tasks.values())
 
+    def cancel(self, task: str | None, why: str) -> str | None:
+        """The operator's cancel: the task ends ``canceled``; why it cannot, or None.
+
+        Every task depending on it, directly or not, ends ``failed`` with the reason.
+        """
+        entry = self.tasks.get(task or "")
+        if task is None or entry is None:
+            return f"control/cancel: task: expected a task of the mission, found {task!r}"
+        if (state := self.state(task)) in (COMPLETED, CANCELED, FAILED):
+            return f"control/cancel: task {task!r} is {state} already"
+        self.ended[task] = (CANCELED, why or "canceled by the operator")
+        failing = [task]
+        while failing:
+            gone = failing.pop()
+            for tid, deps in self.depends.items():
+                if gone in deps and self.state(tid) not in (COMPLETED, CANCELED, FAILED):
+                    self.ended[tid] = (FAILED, f"depends on {gone}, {self.ended[gone][0]}")
+                    failing.append(tid)
+        return None
+
+    def settled(self) -> bool:
+        """Whether every task has ended: completed, canceled or failed."""
+        return all(e.done or e.id in self.ended for e in self.tasks.values())
+
+    def ends(self) -> tuple[bool, str]:
+        """Once :meth:`settled`: whether no task failed, and how the tasks ended."""
+        counts = [self.state(t) for t in self.tasks]
+        said = ", ".join(f"{counts.count(s)} {s}" for s in (COMPLETED, CANCELED, FAILED))
+        failed = [f"{t} ({why})" for t, (s, why) in sorted(self.ended.items()) if s == FAILED]
+        return not failed, f"every task ended: {said}" + "".join(f"; {f}" for f in failed)
+
+    def state(self, task: str) -> str:
+        """A task's state now (:data:`QUEUED` ... :data:`FAILED`)."""
+        entry = self.tasks[task]
+        if entry.id in self.ended:  # a finish reported after the cancel came too late
+            return self.ended[entry.id][0]
+        if entry.done:
+            return COMPLETED
+        if any(on[0] == task for on in self._on.values()):
+            return UNDERWAY
+        return QUEUED if any(not self.tasks[d].done for d in self.depends[task]) else READY
+
     def summary(self) -> list[dict[str, Any]]:
-        """The ``tasks`` list of summary.json."""
+        """The ``tasks`` list of summary.json: each task's entry, ``state`` and ``reason``."""
         for e in self.tasks.values():
             self._settle(e)
-        return [e.__dict__ | {"holders": list(e.holders)} for e in self.tasks.values()]
+        return [
+            e.__dict__
+            | {"holders": list(e.holders), "state": self.state(e.id)}
+            | {"reason": self.ended.get(e.id, ("", ""))[1]}
+            for e in self.tasks.values()
+        ]
 
 
 @dataclass

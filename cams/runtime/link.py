@@ -1,7 +1,7 @@
-"""What holds a robot on the field clock: a pause, and a lost link.
+"""What holds a robot: a pause and a lost link (on the field clock), and an all-stop.
 
 On the field clock (``[mission] clock = "wall"``) no clock of mission control's
-paces the robots, so nothing stops them by withholding a tick. Two things hold one:
+paces the robots, so nothing stops them by withholding a tick. Three things hold one:
 
 * **A pause.** The operator's ``control/pause`` stops every robot until its
   ``control/resume``. Mission control hears it and says so in each heartbeat
@@ -18,6 +18,14 @@ paces the robots, so nothing stops them by withholding a tick. Two things hold o
   robot, ``robot`` nil) with ``[mission] lost_link = "hold"``, or by itself once
   the link is back with ``"resume"`` (``released``, detail ``by``, no task: ALLIANCE's
   ``released`` of a task always names one).
+* **An all-stop.** The operator's ``control/stop`` naming the robot (or every robot,
+  ``robot`` nil) holds it (``stopped``, detail ``by``) until the same ``control/release``
+  that ends a lost-link hold. It holds in the lockstep too
+  (:meth:`cams.runtime.robot_process.RobotProcess.tick`): there the clock goes on, and
+  the robot acknowledges each tick standing, its behaviour not stepped and its ALLIANCE
+  not updated. It keeps its claim and broadcasts it as usual; teammates see a robot
+  making no progress, as of any slow one, so a stop longer than their patience
+  (``[alliance] tau`` and the estimates) lets one take its task over by ALLIANCE's rule.
 
 Held, a robot sends its driver zero velocity at once and at every tick period,
 reports where it stands, and its field clock stands still
@@ -61,6 +69,7 @@ class Link:
         self.begun = False  # a beat of a mission at t = 0: a start now, not one long made
         self.lost = False  # nobody heard for the timeout
         self.held = False  # held for a lost link, until released
+        self.stopped = False  # the operator's all-stop, until released
 
     def watch(self) -> None:
         """Watch the link from now (the robot's field clock starts)."""
@@ -84,7 +93,7 @@ class Link:
             self.lost = self.held = True
             log.warning("link lost: nothing heard for %.1f s; holding", silent)
             self.emit("link_lost", silent=round(silent, 3))
-        return self.paused or self.held
+        return self.paused or self.held or self.stopped
 
     def hear(self, inbound: Inbound) -> None:
         """Take note of a message: one from another process proves the link."""
@@ -110,11 +119,20 @@ class Link:
         elif inbound.ident in ("pause", "resume") and sender == OPERATOR_ID:
             self.told = inbound.ident == "pause"
             self._pause(self.told, "the operator")
-        elif inbound.ident == "release" and getattr(msg, "robot", None) in (None, self.robot_id):
-            if self.held:
-                self._release("operator")
-            else:
-                log.info("released by the operator, but not held")
+        elif inbound.ident in ("stop", "release") and sender == OPERATOR_ID:
+            if getattr(msg, "robot", None) in (None, self.robot_id):
+                self._order(inbound.ident, getattr(msg, "reason", ""))
+
+    def _order(self, command: str, reason: str) -> None:
+        """The operator's ``stop`` or ``release`` for this robot."""
+        if command == "stop" and not self.stopped:
+            self.stopped = True
+            log.warning("stopped by the operator: holding until released")
+            self.emit("stopped", task=None, by="operator", reason=reason)
+        elif command == "release" and (self.held or self.stopped):
+            self._release("operator")
+        elif command == "release":
+            log.info("released by the operator, but not held")
 
     def _from_others(self, inbound: Inbound) -> bool:
         """Whether ``inbound`` came from another process (a token's loss comes from none)."""
@@ -129,5 +147,6 @@ class Link:
 
     def _release(self, by: str) -> None:
         self.held = False
-        log.warning("released by %s: driving on", by)
+        self.stopped = self.stopped and by != "operator"  # only the operator ends a stop
+        log.warning("released by %s: %s", by, "still stopped" if self.stopped else "driving on")
         self.emit("released", task=None, by=by)  # no task: not ALLIANCE's ``released``

@@ -19,8 +19,9 @@ came to overlap get a ``collision`` event each and are stopped (``control/contac
 ``reason`` the two ids), unless ``CAMS_TRAFFIC=ghost`` (:mod:`cams.config.traffic`).
 
 Everything on the bus is recorded (:mod:`cams.net.record`). Progress messages keep
-the task ledger; the mission succeeds when every task is done, times out at the
-time limit, and fails on abort, when tasks are stranded
+the task ledger, and so does the operator's ``control/cancel``; the mission succeeds when
+every task is done or canceled (fails when one failed for a cancel: its dependents), times
+out at the time limit, and fails on abort, when tasks are stranded
 (:mod:`cams.runtime.stranded`), or when no robot came back within
 ``rejoin_grace`` wall seconds of the last one leaving.
 
@@ -208,6 +209,8 @@ class MissionControl(FieldControl):
                 self.paused = False
             elif inbound.ident == "abort":
                 self.aborted = msg.reason or f"aborted by {msg.sender}"
+            elif inbound.ident == "cancel" and (why := self.ledger.cancel(msg.task, msg.reason)):
+                self.bus.refuse(inbound.key, why)  # already ended, or no task of the mission
 
     def view(self) -> View:
         """What control knows now, for watchers: each robot's newest state, each task's entry."""
@@ -373,6 +376,9 @@ class MissionControl(FieldControl):
             return FAILED, self.aborted
         if self.ledger.all_done():
             return SUCCEEDED, f"all {len(self.ledger.tasks)} tasks done at t={self.t:.1f} s"
+        if self.ledger.settled():  # the others canceled by the operator, or failed for it
+            ok, why = self.ledger.ends()
+            return (SUCCEEDED if ok else FAILED), f"{why} (t={self.t:.1f} s)"
         if self.t >= self.mission.file.mission.time_limit - 1e-9:
             return TIMEOUT, f"time limit {self.mission.file.mission.time_limit:g} s reached"
         if (why := stranded(self.mission, self.robots, self.ledger, self.t)) is not None:

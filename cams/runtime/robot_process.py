@@ -16,9 +16,11 @@ On the field clock (``[mission] clock = "wall"``) the robot steps its own quanta
 (:mod:`cams.runtime.field_clock`) from ``control/start`` on, taking in every
 teammate message due by then and waiting for none; losing control does not stop
 it, and ``control_timeout`` still bounds how long it goes on without control. A
-pause, or a link lost (:mod:`cams.runtime.link`), holds it: it stands, and its
-clock with it. A fresh process of a robot mission control knew is admitted with
-its last state (``robot/<id>/admit``) and goes on from there, as in the lockstep.
+pause, a link lost or the operator's all-stop (:mod:`cams.runtime.link`) holds it: it
+stands, and its clock with it. Stopped in the lockstep it acknowledges each tick
+standing; a task the operator cancels is failed for good (:meth:`RobotProcess.cancel`).
+A fresh process of a robot mission control knew is admitted with its last state
+(``robot/<id>/admit``) and goes on from there, as in the lockstep.
 
 However the node ends but by a kill (control/end, SIGTERM, SIGINT, an exception),
 its body comes to rest first (:meth:`RobotProcess.close`).
@@ -35,7 +37,7 @@ from typing import Any, NoReturn, TypeVar
 import msgspec
 
 from cams.config.mission import Mission
-from cams.net.bus import Bus, BusConfig, Inbound, Keys
+from cams.net.bus import OPERATOR_ID, Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Admit, Clock
 from cams.net.senders import SenderCheck
 from cams.planning import warm_up
@@ -215,7 +217,6 @@ class RobotProcess(RobotNode):
                 if field is None and time.monotonic() - joined > self.join_timeout:
                     return f"no mission control start within {self.join_timeout:g} s"
             elif not isinstance(got.message, Clock):  # the field clock is the robot's own
-                self.link.hear(got)
                 self.handle(got)
         return self.ended
 
@@ -257,6 +258,43 @@ class RobotProcess(RobotNode):
             self._halt()
             self._say_standing()
         return True
+
+    def handle(self, inbound: Inbound) -> None:
+        """Take in one bus message; the link (:mod:`cams.runtime.link`) and a cancel first."""
+        self.link.hear(inbound)
+        msg = inbound.message
+        if inbound.ident == "cancel" and getattr(msg, "sender", None) == OPERATOR_ID:
+            self.cancel(getattr(msg, "task", None))
+        super().handle(inbound)
+
+    def cancel(self, task: str | None) -> None:
+        """The operator canceled ``task``: nobody is to run it, and nothing waits on it.
+
+        It counts as failed here, so its sensory feedback is false for good: the holder
+        lets go at its next ALLIANCE update (its behaviour's ``stop``, zero velocity),
+        nobody takes it up, and no task depending on it becomes ready (``canceled``).
+        """
+        if task not in self.tasks or task in self.done or task in self.failed:
+            return
+        self.failed.add(task)
+        log.warning("task %s canceled by the operator", task)
+        self.emit("canceled", task=task, by="operator", holding=task == self.active)
+
+    def tick(self, clock: Clock) -> None:
+        """Step one quantum; stopped by the operator, stand through it and acknowledge it.
+
+        Stopped, the behaviour is not stepped and ALLIANCE not updated: the robot keeps
+        its claim and broadcasts as usual (:mod:`cams.runtime.link`).
+        """
+        if not self.link.stopped:
+            super().tick(clock)
+            return
+        self._time = clock.t - clock.dt
+        self._halt()
+        if self.driver.steppable:
+            self.driver.hold(clock.dt)  # braked through the quantum
+        self._time = clock.t
+        self._publish(clock)
 
     def _halt(self) -> None:
         """Zero velocity now, braked where it stands (a steppable body's time stands still)."""

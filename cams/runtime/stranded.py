@@ -20,7 +20,7 @@ def stranded(
     grace = mission.file.mission.stranded_grace
     lost: dict[str, tuple[float, str]] = {}  # task -> (when, robot) its last capable one left
     for task in mission.tasks:
-        if ledger.tasks[task.id].done:
+        if ledger.tasks[task.id].done or task.id in ledger.ended:
             continue
         capable = [robots[r.id] for r in mission.robots if task.behavior in r.behaviors]
         if any(r.member for r in capable):
