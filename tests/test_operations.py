@@ -176,12 +176,12 @@ def operator(*args, endpoint):
 
 
 @pytest.mark.slow
-def test_stop_all_release_and_cancel_in_the_lockstep(tmp_path, ops, launch):
+def test_stop_all_release_and_cancel_in_the_lockstep(tmp_path, ops, launch, capsys):
     """Both robots drive to their tasks; ``cams stop --all``: each at zero velocity from its
     first tick after the stop, standing, until ``cams release --all``: both drive on. Then
-    ``cams task cancel far``: its holder is at zero velocity from the next tick, nobody
-    takes it up, ``after`` (which depends on it) fails, and the mission ends once ``near``
-    is done, long before its time limit."""
+    ``cams task cancel far``: accepted (a second is refused), its holder is at zero
+    velocity from the next tick, nobody takes it up, ``after`` (which depends on it)
+    fails, and the mission ends once ``near`` is done, long before its time limit."""
     out = tmp_path / "run"
     run = launch(ops, out, "--quiet")
     ep = run.endpoint
@@ -202,7 +202,12 @@ def test_stop_all_release_and_cancel_in_the_lockstep(tmp_path, ops, launch):
 
         w.until(lambda: any(s.task == "far" for r in ROBOTS for s in w.states[r][-1:]), "far")
         holder = next(r for r in ROBOTS if w.states[r][-1].task == "far")
-        operator("task", "cancel", "far", "--mission", str(ops), endpoint=ep)
+        operator("task", "cancel", "far", "--mission", str(ops), endpoint=ep)  # accepted
+        again = ["task", "cancel", "far", "--mission", str(ops), "--connect", ep]
+        assert main(again) == EXIT_INVALID  # mission control's reply: refused, nothing changed
+        assert capsys.readouterr().err == (
+            "cams task cancel: refused: control/cancel: task 'far' is canceled already\n"
+        )
         w.until(lambda: w.event(holder, "canceled"), "the holder hears the cancel")
         canceled = w.event(holder, "canceled")
         assert canceled.task == "far" and canceled.detail["holding"] is True

@@ -143,6 +143,7 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
         "cams/fleet/control/beat",
         "cams/fleet/control/contact",
         "cams/fleet/control/end",
+        "cams/fleet/control/reply",
         "cams/fleet/control/start",
         "cams/fleet/robot/*/admit",
         "cams/fleet/robot/*/event",
@@ -257,6 +258,7 @@ def test_with_a_robots_credentials_only_its_own_keys_get_through(
         (keys.clock(), Clock(tick=2, t=0.2, dt=0.1, sent={})),
         (keys.control("fault"), Control(sender="operator", t=0.0, reason="r2@0:stall")),
         (keys.control("stop"), Control(sender="operator", t=0.0, reason="forged all-stop")),
+        (keys.control("reply"), Control(sender="control", t=0.0, reason="accepted", task="job1")),
         (keys.control("cancel"), Control(sender="operator", t=0.0, reason="", task="job1")),
         (keys.admit("r2"), Admit(robot="r2", tick=5, t=0.5, state=None, progress={})),
     ]

@@ -33,6 +33,7 @@ from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusRefused, Keys
 from cams.net.messages import Control
 from cams.net.record import read_meta
+from cams.runtime.orders import ACCEPTED
 
 JOIN_TIMEOUT = 30.0  # wall seconds to reach the bus and see whom a command is for
 
@@ -70,6 +71,7 @@ def add_operator_verbs(sub: argparse._SubParsersAction) -> None:
         "cancel",
         "cancel a task: its holder stops it, nobody takes it up, its dependents fail",
         lambda args, mission: [CONTROL_ID],
+        answered=True,
     )
     p.add_argument("task", metavar="ID", help="the task's id")
 
@@ -80,9 +82,13 @@ def _robots(args: argparse.Namespace, mission: Mission) -> list[str]:
 
 
 def verb(
-    sub: argparse._SubParsersAction, name: str, what: str, whom: Whom
+    sub: argparse._SubParsersAction, name: str, what: str, whom: Whom, answered: bool = False
 ) -> argparse.ArgumentParser:
-    """Add the verb ``NAME``: say ``control/NAME`` once ``whom`` is on the bus."""
+    """Add the verb ``NAME``: say ``control/NAME`` once ``whom`` is on the bus.
+
+    With ``answered``, mission control answers it on ``control/reply``
+    (:mod:`cams.runtime.orders`): exit 0 accepted, 2 refused, 1 no answer.
+    """
     p = command(
         sub,
         name,
@@ -102,11 +108,11 @@ def verb(
     p.add_argument("--reason", default="", metavar="TEXT", help="why (recorded with it)")
     join_timeout_option(p, JOIN_TIMEOUT, "reach the bus and see whom the command is for")
     bus_options(p, "client")
-    p.set_defaults(handler=lambda args: tell(args, whom, name, p.prog))
+    p.set_defaults(handler=lambda args: tell(args, whom, name, p.prog, answered))
     return p
 
 
-def tell(args: argparse.Namespace, whom: Whom, name: str, prog: str) -> int:
+def tell(args: argparse.Namespace, whom: Whom, name: str, prog: str, answered: bool) -> int:
     """Join as the operator, wait for any of ``whom``'s tokens, put ``control/<name>``."""
     mission = _mission(args, prog)
     if mission is None:
@@ -148,10 +154,32 @@ def tell(args: argparse.Namespace, whom: Whom, name: str, prog: str) -> int:
                 file=sys.stderr,
             )
             return EXIT_FAILED
+        if answered:
+            bus.subscribe(bus.keys.control("reply"))
         message = Control(sender=OPERATOR_ID, t=0.0, reason=args.reason, robot=robot, task=task)
         bus.put(bus.keys.control(name), message)
+        if answered:
+            return _answer(bus, prog, name, task, args.join_timeout)
     print(f"{prog}: sent control/{name}" + (f" for {robot or task}" if robot or task else ""))
     return EXIT_OK
+
+
+def _answer(bus: Bus, prog: str, name: str, task: str | None, timeout: float) -> int:
+    """Mission control's reply to a command about ``task``: 0 accepted, 2 refused, 1 none."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        got = bus.poll(left)
+        if got is None or got.kind != "control" or got.ident != "reply":
+            continue
+        if got.message.task != task:
+            continue
+        if got.message.reason == ACCEPTED:
+            print(f"{prog}: sent control/{name} for {task}: accepted")
+            return EXIT_OK
+        print(f"{prog}: refused: {got.message.reason}", file=sys.stderr)
+        return EXIT_INVALID
+    print(f"{prog}: sent control/{name}; no answer within {timeout:g} s", file=sys.stderr)
+    return EXIT_FAILED
 
 
 def _mission(args: argparse.Namespace, prog: str) -> Mission | None:

@@ -3,7 +3,7 @@
 Mission control is the zenoh router every robot connects to, so it enforces the
 access-control list generated from the mission (:func:`acl`): robot X may
 publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
-control only ``clock``, ``view``, ``control/start|end|contact|beat``,
+control only ``clock``, ``view``, ``control/start|end|contact|beat|reply``,
 every robot's ``admit`` and ``event`` (``robot_failed``, ``collision``) and ``alive/control``,
 the ``operator`` only ``control/pause|resume|abort|fault|release|stop|cancel``; everyone
 may subscribe.
@@ -21,7 +21,7 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID, SecurityDir
 
 #: The control commands each non-robot identity may publish.
 COMMANDS = {
-    CONTROL_ID: ("start", "end", "contact", "beat"),
+    CONTROL_ID: ("start", "end", "contact", "beat", "reply"),
     OPERATOR_ID: ("pause", "resume", "abort", "fault", "release", "stop", "cancel"),
 }
 _READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]

@@ -56,6 +56,7 @@ from cams.runtime.contact import Contacts
 from cams.runtime.field_control import FieldControl
 from cams.runtime.inbox import Numbering
 from cams.runtime.ledger import RobotEntry, TaskLedger
+from cams.runtime.orders import Orders
 from cams.runtime.resume import rebuild
 from cams.runtime.sanity import Sense
 from cams.runtime.stranded import stranded
@@ -70,7 +71,7 @@ REJOINING = "rejoining"  # the event a robot outside the lockstep sends to be re
 INTERRUPTED = "interrupted (Ctrl-C)"  # the reason of a run ended by SIGINT
 
 
-class MissionControl(FieldControl):
+class MissionControl(FieldControl, Orders):
     """Runs one mission's clock over a bus and records it to ``run_dir``."""
 
     def __init__(
@@ -203,14 +204,7 @@ class MissionControl(FieldControl):
                 "t=%.2f %s: %s %s %s", msg.t, msg.robot, msg.event, msg.task or "", msg.detail or ""
             )
         elif inbound.kind == "control" and msg.sender != CONTROL_ID:
-            if inbound.ident == "pause":
-                self.paused = True
-            elif inbound.ident == "resume":
-                self.paused = False
-            elif inbound.ident == "abort":
-                self.aborted = msg.reason or f"aborted by {msg.sender}"
-            elif inbound.ident == "cancel" and (why := self.ledger.cancel(msg.task, msg.reason)):
-                self.bus.refuse(inbound.key, why)  # already ended, or no task of the mission
+            self._obey(inbound)  # pause, resume, abort, cancel (cams.runtime.orders)
 
     def view(self) -> View:
         """What control knows now, for watchers: each robot's newest state, each task's entry."""
