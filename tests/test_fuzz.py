@@ -270,7 +270,7 @@ def _decode_case(kind: str, payload: bytes) -> None:
         value = getattr(message, name)
         if isinstance(value, float):
             assert math.isfinite(value)
-        if name in ("robot", "sender") or (name == "task" and value is not None):
+        if name in ("robot", "sender", "task") and value is not None:  # Control's are optional
             assert re.fullmatch(r"[A-Za-z0-9_-]{1,64}", value)
 
 
