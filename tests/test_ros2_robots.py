@@ -33,15 +33,9 @@ MISSION = (ROOT / "missions" / "ros2-quickstart.toml").read_text()
 
 
 def small_mission(directory: Path) -> Path:
-    """ros2-quickstart with short surveys and eager robots: about 15 s of wall time each."""
-    text = (
-        MISSION.replace('id = "ros2-quickstart"', 'id = "ros2-small"')
-        .replace("delta_fast = 2.0", "delta_fast = 20.0")
-        .replace("points = [[16.0, 5.0], [19.0, 9.0]]", "points = [[11.0, 4.0], [12.0, 7.0]]")
-        .replace("points = [[6.0, 16.0], [10.0, 19.0]]", "points = [[5.0, 15.0], [8.0, 18.0]]")
-    )
-    path = directory / "ros2-small.toml"
-    path.write_text(text)
+    """ros2-quickstart as shipped, under a path of the test's own (its processes are ours)."""
+    path = directory / "ros2-quickstart.toml"
+    path.write_text(MISSION)
     return path
 
 
