@@ -280,6 +280,12 @@ def test_terrain_file_checks(tmp_path):
     assert load_mission(write(tmp_path, text)).extent == (0.0, 0.0, 29.5, 19.5)
 
 
+def test_a_terrain_file_name_too_long_for_the_file_system_is_one_problem(tmp_path):
+    name = "x" * 300 + ".npy"  # more than a file name may be (255 bytes): OSError, not "missing"
+    text = BASE.replace('generator = "flat"\nsize = [40, 60]', f'file = "{name}"')
+    assert_problem(problems_of(tmp_path, text), "terrain.file", "cannot open", "too long")
+
+
 def test_npz_resolution_comes_from_file(tmp_path):
     np.savez(tmp_path / "ground.npz", elevation=np.zeros((21, 11)), resolution=2.0)
     text = BASE.replace(
