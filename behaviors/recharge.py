@@ -5,8 +5,9 @@ behaviour set (no mission task names it). Its robot node's battery
 (``robot.battery``, :class:`cams.runtime.battery.NodeBattery`) holds the
 charger claim: while the robot queues for a slot it waits beside the charger,
 out of the slots' way, and once the claim gives it a slot it drives there and
-charges until the battery says it is done. Losing the slot (a teammate's earlier
-claim heard late, on the field clock) sends it back to wait.
+charges until the battery says it is done; then it lets the slot go and drives
+off it, beside the charger, so that no robot parks on a slot. Losing the slot (a
+teammate's earlier claim heard late, on the field clock) sends it back to wait.
 """
 
 from __future__ import annotations
@@ -65,9 +66,11 @@ class Recharge(Behavior):
             robot.drive(*nav.step(robot.time, robot.pose, dt))
             return StepResult(Status.RUNNING, progress)
         robot.drive(0.0, 0.0)
+        if goal[0] == "leave":  # charged, and off its slot
+            return StepResult(Status.SUCCESS, progress)
         if goal[0] == "slot":
             battery.plug()
-            if battery.done():
+            if battery.done() and not battery.charged():  # off to a task that fits
                 return StepResult(Status.SUCCESS, progress)
         return StepResult(Status.RUNNING, progress)
 

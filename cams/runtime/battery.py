@@ -13,8 +13,10 @@ calls, in this order:
 2. :meth:`NodeBattery.fits` inside ALLIANCE's sensory feedback — a task set is
    ready only if ``Behavior.energy`` of the task from here plus the energy from
    the task's end to the nearest charger fits in the charge above ``reserve``
-   (re-estimated every :data:`RECHECK` s). A held task that no longer fits is
-   released, its progress kept for whoever takes it.
+   (re-estimated every :data:`RECHECK` s; to take a task, the time L-ALLIANCE
+   learnt tasks take beyond their estimates counts as standing at idle power). A
+   held task that no longer fits is released, its progress kept for whoever
+   takes it; charged, a robot drives off its slot unless a task takes it away.
 3. :meth:`NodeBattery.select` — the ``recharge`` set's motivation
    (:mod:`cams.team.charging`); at theta it claims a charger and runs the stock
    ``recharge`` behaviour (``behaviors/recharge.py``) until charged.
@@ -46,6 +48,8 @@ RECHECK = 2.0  # simulated s an energy estimate of a task is kept
 RECHOOSE = 1.0  # simulated s between a queued robot's looks for a free charger
 FULL = 1.0 - 1e-9
 HELD_SLACK = 0.5  # share of the reserve a held task may run into before it is let go
+BAND = 0.25  # after a charge, the recharge set waits for the charge to fall this share of
+# the way from recharge_to to the reserve
 
 
 class NodeBattery:
@@ -80,14 +84,15 @@ class NodeBattery:
         self.recharging = False
         self.plugged: str | None = None  # "charger/slot" while it charges
         self._drawn = node.driver.odometry().energy  # J the body had drawn at the last tick
-        self._needs: dict[str, tuple[float, float]] = {}  # task → (when estimated, joules)
+        self._needs: dict[tuple[str, bool], tuple[float, float]] = {}  # → (when, joules)
         self._ready: dict[str, bool] = {}  # this tick's ready sets → fit by energy
-        self.stranded = False
+        self.stranded = self.fitting = False
         self._said: tuple[str | None, int | None] = (None, None)
         self._looked = -math.inf
         self._said_low = False
         self._topped = False  # charged, and not below recharge_to since
         self._wait: tuple[str, tuple[float, float]] | None = None  # charger, where to queue
+        self._leave: tuple[str, tuple[float, float]] | None = None  # charged: where to drive off
 
     @classmethod
     def of(cls, node: Any) -> NodeBattery | None:
@@ -154,47 +159,84 @@ class NodeBattery:
             self._ready[task_id] = False  # charging anyway: no estimate needed yet
             return False
         else:
-            held = task_id == self.node.active  # half the reserve absorbs an estimate's wobble
-            slack = HELD_SLACK * self.spec.reserve * self.charge.capacity if held else 0.0
-            ok = self.need(task_id) <= self.charge.spare + slack
+            # half the reserve absorbs an estimate's wobble: of a held task, or just charged for
+            held = task_id == self.node.active
+            loose = held or self._topped
+            slack = HELD_SLACK * self.spec.reserve * self.charge.capacity if loose else 0.0
+            ok = self.need(task_id, learnt=not held) <= self.charge.spare + slack
         if not ok and task_id == self.node.active:  # it lets its task go, progress kept
-            need = self._needs[task_id][1] if task_id in self._needs else 0.0
+            need = self._needs[task_id, False][1] if (task_id, False) in self._needs else 0.0
             self.node.emit("energy_short", need=need, spare=self.charge.spare)
         self._ready[task_id] = ok
         return ok and not self.recharging
 
-    def need(self, task_id: str) -> float:
-        """Joules to finish the task from here and reach the nearest charger from its end."""
+    def need(self, task_id: str, learnt: bool = True) -> float:
+        """Joules to finish the task from here and reach the nearest charger from its end.
+
+        The task's ``Behavior.energy`` and :meth:`home` from its end. With
+        ``learnt`` (a task it may take, not one it holds) also the time L-ALLIANCE
+        has learnt such tasks take beyond their estimates (the factor mean + 2
+        spread of actual / estimated, at least 1: waits for teammates, mostly) as
+        standing time at idle power, on the task and on the way home, but never so
+        much that a task that fits a full battery would not.
+        """
         now = self.node.time
-        known = self._needs.get(task_id)
+        known = self._needs.get((task_id, learnt))
         if known is not None and now - known[0] < RECHECK:
             return known[1]
         node = self.node
-        task = node.tasks[task_id]
-        joules = float(node.behaviors[task_id].energy(task, node.pose, node.model))
+        task, behavior, model = node.tasks[task_id], node.behaviors[task_id], node.model
         points = [p for _, p in task_points(task)]
         end = points[-1] if points else node.pose
-        total = joules + self.home(end)
-        self._needs[task_id] = (now, total)
+        way = min(self._ways(end), default=(math.inf, 0.0, ""))
+        total = float(behavior.energy(task, node.pose, model)) + way[0] + self._queue_wait()
+        factor = node.alliance.performance.factor(node.estimates.kind(node.id, task_id))
+        if learnt and factor > 1.0 and math.isfinite(total):
+            seconds = max(float(behavior.estimate(task, node.pose, model)), 0.0) + way[1]
+            standing = model.power.idle_power * seconds  # J per unit of the factor
+            full = (1.0 - self.spec.reserve) * self.charge.capacity
+            if standing > 0.0:
+                factor = min(factor, max(1.0, 1.0 + (full - total) / standing))
+                total += (factor - 1.0) * standing
+        self._needs[task_id, learnt] = (now, total)
         return total
 
     def home(self, point: Any) -> float:
         """Joules from ``point`` to the nearest charger it can reach (inf if none).
 
-        The way there with idle power over it, and idle power over one full charge's
-        wait, for a slot a teammate may hold when it comes.
+        The way there with idle power over it, and idle power over one full
+        charge's wait (:meth:`_queue_wait`).
         """
-        wait = self.node.model.power.idle_power * self.full_charge
-        return min((j for j, _ in self._to_chargers(point)), default=math.inf) + wait
+        return min((j for j, _, _ in self._ways(point)), default=math.inf) + self._queue_wait()
 
-    def _to_chargers(self, point: Any) -> list[tuple[float, str]]:
-        """(joules, charger) of each charger reachable from ``point``: the way and idle power."""
-        out = []
+    def _queue_wait(self) -> float:
+        """Idle power over one full charge: the wait for a slot a teammate may hold."""
+        return self.node.model.power.idle_power * self.full_charge
+
+    def _ways(self, point: Any) -> list[tuple[float, float, str]]:
+        """(joules, seconds, charger) of the way from ``point`` to each charger it reaches.
+
+        The joules are the path's and idle power over its time.
+        """
+        out, idle = [], self.node.model.power.idle_power
         for cid, c in self.chargers.items():
+            if self._blocked(cid):
+                continue
             leg = travel(self.node, self.node.model, point, c.at)
             if leg.reached:
-                out.append((leg.joules + self.node.model.power.idle_power * leg.seconds, cid))
+                out.append((leg.joules + idle * leg.seconds, leg.seconds, cid))
         return out
+
+    def _blocked(self, charger: str) -> bool:
+        """Whether a lost teammate's body (one gone flat, say) stands on every slot of it."""
+        traffic = getattr(self.node, "traffic", None)
+        lost = [m for m in getattr(traffic, "mates", {}).values() if m.lost]
+        if not lost:
+            return False
+        r = self.node.model.geometry.footprint_radius
+        return all(
+            any(math.dist(p, m.pose) < r + m.radius for m in lost) for p in self.slots[charger]
+        )
 
     # -- the recharge set ----------------------------------------------------------------
     def select(self, now: float, active: str | None) -> None:
@@ -204,16 +246,17 @@ class NodeBattery:
             return  # flat: nothing more to choose
         free = [ok for j, ok in ready.items() if not self.node.alliance.claimants(j, now)]
         self.stranded = bool(free) and not any(free)  # no task it could take now fits
+        self.fitting = any(free)  # a task it could take now fits
         if self.recharging:
             return
         level, spec = self.charge.level, self.spec
         if self.policy == THRESHOLD:
             go = active is None and level < THRESHOLD_CHARGE
         else:
-            if level < spec.recharge_to:
-                self._topped = False  # drawn below recharge_to since: charging helps again
+            if level < spec.recharge_to - BAND * (spec.recharge_to - spec.reserve):
+                self._topped = False  # drawn well below recharge_to since: charging helps again
             stranded = active is None and self.stranded
-            feedback = level < spec.recharge_to or (stranded and not self._topped)
+            feedback = (level < spec.recharge_to or stranded) and not self._topped
             go = self.motivation.update(now, level, stranded, feedback, active is not None)
             go = go and active is None
         if go and not self._start(now):
@@ -241,7 +284,7 @@ class NodeBattery:
         """
         idle, have = self.node.model.power.idle_power, self.charge.joules
         options = []
-        for joules, cid in self._to_chargers(self.node.pose):
+        for joules, _, cid in self._ways(self.node.pose):
             ahead = max(0, -self.book.free(cid, now) + 1)  # 0 while a slot is free
             wait = ahead * self.full_charge / self.chargers[cid].slots
             options.append((joules > have, joules + idle * wait, cid))
@@ -265,19 +308,37 @@ class NodeBattery:
 
     def _finish(self, charged: bool) -> None:
         self.behavior.stop()
-        charger = self.book.mine
-        self.book.claim(None, self.node.time)
-        self.recharging, self.plugged = False, None
+        if self._leave is None:  # it never charged: it gives its claim up now
+            self.node.emit("recharge_failed", charger=self.book.mine, charge=self.charge.level)
+            self.book.claim(None, self.node.time)
+        self._topped = charged or self._leave is not None  # "stranded" alone: only below
+        self.recharging, self.plugged, self._leave = False, None, None  # recharge_to again
         self.motivation.reset()
         self._needs.clear()  # estimated on the old charge and place: estimate again
-        self._topped = charged  # "stranded" alone sends it again only once below recharge_to
-        kind = "charged" if charged else "recharge_failed"
-        self.node.emit(kind, charger=charger, charge=self.charge.level)
         self.node.drive(0.0, 0.0)
+
+    def charged(self) -> bool:
+        """Charged at its slot: the slot goes to the next robot; whether it must drive off it.
+
+        With a task that fits it leaves for that task; with none it drives off the
+        slot to beside the charger, so that no robot parks on a slot.
+        """
+        charger = self.book.mine
+        assert charger is not None
+        self.node.emit("charged", charger=charger, charge=self.charge.level)
+        self._leave = charger, self._waiting_point(charger)
+        self.book.claim(None, self.node.time)
+        self.plugged = None
+        return not self.fitting
 
     # -- what the recharge behaviour asks ------------------------------------------------
     def goal(self) -> tuple[str, tuple[float, float]] | None:
-        """Where to go now: ("slot", point) once it holds a slot, else ("wait", near it)."""
+        """Where to go now: ("slot", point) once it holds a slot, else ("wait", near it).
+
+        Charged, ("leave", a point beside the charger), so no robot parks on a slot.
+        """
+        if self._leave is not None:
+            return "leave", self._leave[1]
         mine = self.book.mine
         if mine is None:
             return None

@@ -13,11 +13,11 @@ that grows as the charge falls::
 robot holds no task and every task it could take now (ready, and claimed by no
 teammate) is refused for energy (its estimate and the way from its end to the
 nearest charger do not fit in the charge above ``reserve``), else 0. Sensory
-feedback is 1 while the charge is below ``recharge_to``, or while the robot is
-stranded and has not charged since it was last below ``recharge_to`` (so a
-robot that charged and still finds nothing that fits waits instead of
-charging again and again), and a charger can be reached;
-activity suppression zeroes ``m_R`` while a task set is active, and the task
+feedback is 1 while the charge is below ``recharge_to`` or the robot is
+stranded, unless it charged and its charge has not fallen a quarter of the way
+from ``recharge_to`` to ``reserve`` since (so that a robot that charged does not
+go again and again for a sip, nor while nothing fits yet), and a charger can be
+reached; activity suppression zeroes ``m_R`` while a task set is active, and the task
 sets' feedback is 0 while ``recharge`` is. The set activates when
 ``m_R >= theta`` and no task set is active; ``theta`` and ``delta_fast`` are the
 mission's ``[alliance]`` defaults. So an idle robot races its free tasks
