@@ -23,7 +23,7 @@ PLUGGED = 1.0  # footprint radii from its slot point within which a robot at res
 
 
 class Recharge(Behavior):
-    """Go to the slot (or wait beside the charger), then charge to the battery's target."""
+    """Implicit for a robot with a [battery], never a task's: to a charger slot, charge, off it."""
 
     name: ClassVar[str] = "recharge"
 
