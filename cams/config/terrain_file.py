@@ -47,10 +47,10 @@ def read_terrain_file(path: Path) -> TerrainFile:
     if path.suffix not in (".npy", ".npz"):
         raise TerrainFileError(f"expected a .npy or .npz file, found {path.name!r}")
     try:
-        found = path.is_file()
+        exists = path.is_file()
     except OSError as exc:  # a name longer than the file system allows, say
         raise TerrainFileError(f"cannot open {path.name[:60]!r}: {exc.strerror}") from None
-    if not found:
+    if not exists:
         raise TerrainFileError(f"file not found: {path}")
     with open(path, "rb") as fh:
         magic = fh.read(len(NPY_MAGIC))
