@@ -46,6 +46,7 @@ from cams.world.battery import Charge
 
 RECHECK = 2.0  # simulated s an energy estimate of a task is kept
 RECHOOSE = 1.0  # simulated s between a queued robot's looks for a free charger
+STUCK = 30.0  # simulated s no nearer its charger before it tries another
 FULL = 1.0 - 1e-9
 HELD_SLACK = 0.5  # share of the reserve a held task may run into before it is let go
 BAND = 0.25  # after a charge, the recharge set waits for the charge to fall this share of
@@ -93,6 +94,8 @@ class NodeBattery:
         self._topped = False  # charged, and not below recharge_to since
         self._wait: tuple[str, tuple[float, float]] | None = None  # charger, where to queue
         self._leave: tuple[str, tuple[float, float]] | None = None  # charged: where to drive off
+        self._best: tuple[float, float, Any] = (math.inf, 0.0, None)  # nearest to its goal, when
+        self._shun: dict[str, float] = {}  # charger → until when it passes it over
 
     @classmethod
     def of(cls, node: Any) -> NodeBattery | None:
@@ -287,8 +290,32 @@ class NodeBattery:
         for joules, _, cid in self._ways(self.node.pose):
             ahead = max(0, -self.book.free(cid, now) + 1)  # 0 while a slot is free
             wait = ahead * self.full_charge / self.chargers[cid].slots
-            options.append((joules > have, joules + idle * wait, cid))
-        return min(options)[2] if options else None
+            shunned = now < self._shun.get(cid, -math.inf)  # it could not get there lately
+            options.append((shunned, joules > have, joules + idle * wait, cid))
+        return min(options)[3] if options else None
+
+    def _unstick(self, now: float) -> None:
+        """On its way to a charger but no nearer for :data:`STUCK` s: try the next best one.
+
+        Robots jammed round a charger can hold each other up for minutes, on a
+        battery that may not last them; this one shuns the charger for a while.
+        """
+        goal, mine = self.goal(), self.book.mine
+        if goal is None or goal[0] == "leave" or mine is None or self.plugged:
+            self._best = (math.inf, now, None)
+            return
+        d = math.dist(self.node.pose[:2], goal[1])
+        if goal[1] != self._best[2]:  # a new goal: judged from here
+            self._best = (d, now, goal[1])
+        elif d < self._best[0] - 0.5 or d <= self.node.model.geometry.footprint_radius:
+            self._best = (min(d, self._best[0]), now, goal[1])
+        elif now - self._best[1] > STUCK:
+            self._shun[mine] = now + 4 * STUCK
+            other = self._choose(now)
+            self._best = (math.inf, now, None)
+            if other is not None and other != mine:
+                self.book.claim(other, now, self.charge.level)
+                self.node.emit("recharge", charger=other, charge=self.charge.level, stuck=mine)
 
     def step(self, h: float) -> None:
         """One control step of the recharge behaviour."""
@@ -296,6 +323,8 @@ class NodeBattery:
         mine = self.book.mine
         if mine is not None:
             self.book.claim(mine, now, self.charge.level)  # still claimed, as of now
+            self._unstick(now)
+            mine = self.book.mine
         if mine is not None and self.book.my_slot(now) is None and now - self._looked >= RECHOOSE:
             self._looked = now
             better = self._choose(now)
