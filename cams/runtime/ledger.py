@@ -15,7 +15,7 @@ from typing import Any
 
 from cams.config.mission import Mission
 from cams.motion.segments import wrap_angle
-from cams.net.messages import Activity, Progress, State
+from cams.net.messages import Activity, Event, Progress, State
 
 #: A task's states in the summary (``state``): waiting on dependencies, free to start, held
 #: by a robot, and its three ends: finished, canceled by the operator, failed with a reason.
@@ -38,12 +38,19 @@ class Holders:
     """
 
     def __init__(self, mission: Mission):
-        self.capable = {
-            r.id: {t.id for t in mission.tasks if t.behavior in r.behaviors} for r in mission.robots
-        }
+        self.capable: dict[str, set[str]] = {r.id: set() for r in mission.robots}
+        self.add(mission.tasks)
         self._heard: dict[str, deque[tuple[float, str | None]]] = {
             r: deque(maxlen=HISTORY) for r in self.capable
         }
+
+    def add(self, tasks: Iterable[TaskSpec]) -> None:
+        """Tasks of the mission (some added while it runs): who may run each."""
+        robots = {r: set(self._behaviors[r]) for r in self.capable} if tasks else {}
+        for t in tasks:
+            for r, behaviors in robots.items():
+                if t.behavior in behaviors:
+                    self.capable[r].add(t.id)
 
     def hear(self, a: Activity) -> None:
         """Note a robot's activity (one of the mission's robots: others are ignored)."""
@@ -316,6 +323,7 @@ class RobotEntry:
     min_separation: float | None = None  # m, surface to the nearest teammate (None: never one)
     collisions: int = 0  # contacts it was in
     min_charge: float | None = None  # lowest state of charge its states showed (None: no battery)
+    stopped: bool = False  # held by the operator's all-stop, as its events say
 
     def update(self, s: State) -> None:
         """Keep the newest state, the tick it acknowledges and the closest approach."""
@@ -328,6 +336,13 @@ class RobotEntry:
         if s.charge is not None:
             low = self.min_charge
             self.min_charge = s.charge if low is None else min(low, s.charge)
+
+    def heard(self, e: Event) -> None:
+        """Follow its all-stop: ``stopped`` holds it until the operator's ``released``."""
+        if e.event == "stopped":
+            self.stopped = True
+        elif e.event == "released" and (e.detail or {}).get("by") == "operator":
+            self.stopped = False
 
     def summary(self) -> dict[str, Any]:
         """The robot's entry in summary.json."""

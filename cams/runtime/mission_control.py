@@ -66,7 +66,7 @@ log = logging.getLogger("cams.control")
 SUCCEEDED, FAILED, TIMEOUT = "succeeded", "failed", "timeout"
 TEAM = ("activity", "progress", "obstacles")  # the messages State.team_sent counts
 REJOIN_GRACE = 30.0  # wall seconds to wait for a robot to come back when none is left
-VIEW_PERIOD = 0.25  # wall seconds between views for watchers (a terminal redraws at 4 Hz)
+VIEW_PERIOD = 0.1  # wall seconds between views for watchers (the console draws at 10 Hz)
 REJOINING = "rejoining"  # the event a robot outside the lockstep sends to be re-admitted
 INTERRUPTED = "interrupted (Ctrl-C)"  # the reason of a run ended by SIGINT
 
@@ -192,6 +192,8 @@ class MissionControl(FieldControl, Orders):
                     self.bus.refuse(inbound.key, why)
         elif inbound.kind == "event":
             robot = self.robots.get(msg.robot)
+            if robot is not None:
+                robot.heard(msg)  # an all-stop, or its release
             if msg.event == REJOINING and robot is not None and robot.alive and self.tick > 0:
                 detail = msg.detail or {}
                 if robot.member and detail.get("tick") == 0 and robot.acked > 0:
@@ -212,7 +214,9 @@ class MissionControl(FieldControl, Orders):
         return View(
             t=self.t,
             robots={
-                r.id: RobotView(task=r.last.task, v=r.last.v, t=r.last.t, charge=r.last.charge)
+                r.id: RobotView(  # task, v, t, charge, pose, stopped
+                    r.last.task, r.last.v, r.last.t, r.last.charge, r.last.pose, r.stopped
+                )
                 for r in self.robots.values()
                 if r.last is not None
             },
@@ -327,6 +331,7 @@ class MissionControl(FieldControl, Orders):
         info = self.mission.file.mission
         for r in self.robots.values():
             r.member = r.alive
+        self.recorder.write_meta(joined=time.time())  # all joined: the launcher's wait ends
         if self.resumed:
             at = f"t={self.t:g} s" if self.wall else f"tick {self.tick} (t={self.t:g} s)"
             self._say("resume", f"mission control restarted at {at}")
