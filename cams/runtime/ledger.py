@@ -38,19 +38,12 @@ class Holders:
     """
 
     def __init__(self, mission: Mission):
-        self.capable: dict[str, set[str]] = {r.id: set() for r in mission.robots}
-        self.add(mission.tasks)
+        self.capable = {
+            r.id: {t.id for t in mission.tasks if t.behavior in r.behaviors} for r in mission.robots
+        }
         self._heard: dict[str, deque[tuple[float, str | None]]] = {
             r: deque(maxlen=HISTORY) for r in self.capable
         }
-
-    def add(self, tasks: Iterable[TaskSpec]) -> None:
-        """Tasks of the mission (some added while it runs): who may run each."""
-        robots = {r: set(self._behaviors[r]) for r in self.capable} if tasks else {}
-        for t in tasks:
-            for r, behaviors in robots.items():
-                if t.behavior in behaviors:
-                    self.capable[r].add(t.id)
 
     def hear(self, a: Activity) -> None:
         """Note a robot's activity (one of the mission's robots: others are ignored)."""
