@@ -62,10 +62,13 @@ class Driver:
     Attributes:
         Params: the frozen dataclass of the driver's parameters (``[robots.driver]``).
         steppable: whether the body moves only when :meth:`advance` says (a simulator).
+        own_process: whether its robot runs in a process of its own under
+            ``cams run --robots-per-process auto`` (a driver that may block its host).
     """
 
     Params: ClassVar[type] = NoParams
     steppable: ClassVar[bool] = False
+    own_process: ClassVar[bool] = False
 
     def __init__(self, params: Any = None):
         self.params = self.Params() if params is None else params

@@ -280,6 +280,9 @@ class Behavior:
     Params: ClassVar[type] = NoParams
     #: Capability name → frozen dataclass of its table: what the robot must have.
     capabilities: ClassVar[dict[str, type]] = {}
+    #: Whether a robot with this behaviour runs in a process of its own under
+    #: ``cams run --robots-per-process auto`` (a plug-in that may block or crash its host).
+    own_process: ClassVar[bool] = False
 
     robot: RobotHandle
     #: The active task's typed parameters (set by ``start``).
