@@ -119,18 +119,18 @@ def test_poll_times_out_empty(pair):
         hub.raw(0)
 
 
-def test_readme_documents_every_key_and_payload_field():
+def test_the_bus_page_documents_every_key_and_payload_field():
     from pathlib import Path
 
     from msgspec.structs import fields
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (Path(__file__).resolve().parent.parent / "docs" / "bus.md").read_text()
     lines = text.splitlines()
     for cls in messages.TYPES.values():
         row = next((line for line in lines if line.startswith(f"| {cls.__name__} |")), None)
-        assert row is not None, f"README has no payload row for {cls.__name__}"
+        assert row is not None, f"docs/bus.md has no payload row for {cls.__name__}"
         for f in fields(cls):
-            assert f"`{f.name}`" in row, f"README row {cls.__name__} lacks field {f.name}"
+            assert f"`{f.name}`" in row, f"docs/bus.md row {cls.__name__} lacks field {f.name}"
     k = Keys("M")
     for key in (
         k.state("<id>"),
