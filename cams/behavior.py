@@ -7,6 +7,7 @@ the handle), :mod:`cams.config.params` (parameters, capabilities) and
 :mod:`cams.config.registry` (the entry-point registry). See docs/plugins.md.
 """
 
+from cams.config.hooks import CapableRobot, Problem
 from cams.config.params import POINT, SOURCE, NoParams
 from cams.config.registry import (
     ENTRY_POINT_GROUP,
@@ -20,11 +21,13 @@ from cams.team.behavior import Behavior, Navigation, Pose, RobotHandle, Status, 
 __all__ = [
     "ENTRY_POINT_GROUP",
     "Behavior",
+    "CapableRobot",
     "POINT",
     "SOURCE",
     "Navigation",
     "NoParams",
     "Pose",
+    "Problem",
     "RobotHandle",
     "Status",
     "StepResult",

@@ -25,6 +25,7 @@ from cams.config.chargers import Charger, check_chargers
 from cams.config.drivers import DEFAULT as DEFAULT_DRIVER
 from cams.config.drivers import check_clock, resolve_driver
 from cams.config.geotiff import is_geotiff
+from cams.config.hooks import check_hooks
 from cams.config.params import capabilities_of, load_capabilities
 from cams.config.registry import behavior_classes, driver_classes
 from cams.config.robot_model import RobotModel, available_models, load_robot_model
@@ -39,6 +40,7 @@ from cams.config.schema import (
 )
 from cams.config.tasks import (
     TaskSpec,
+    check_idle,
     check_tasks,
     check_unique,
     lift_misplaced_params,
@@ -149,6 +151,7 @@ class RobotSpec:
     charge: float | None = spec(
         None, min=0.0, max=1.0, doc="state of charge at the start (a [battery] model's; 1)"
     )
+    spare: bool = spec(False, doc="an idle spare: it may have no task it can do")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -261,6 +264,10 @@ def load_mission(path: str | Path) -> Mission:
     if tasks is not None:
         offered = {b for r in robots for b in r.behaviors} if robots is not None else None
         sections["tasks"] = check_tasks(tasks, offered, classes, problems, extent)
+        if robots is not None:
+            check_hooks(sections["tasks"], robots, models, capabilities, classes, problems)
+            if getattr(sections.get("mission"), "end", "all_done") != "open":  # open: may wait
+                check_idle(robots, tasks, problems)
     check_chargers(sections.get("chargers") or [], robots or [], models, extent, problems)
     checks.check_budgets(sections.get("mission"), terrain, shape, robots or [], models, problems)
     if "bus" in sections:

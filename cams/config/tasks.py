@@ -79,6 +79,24 @@ def check_unique(ids: list[str], what: str, problems: Problems, places: list[str
             seen[ident] = place
 
 
+def check_idle(robots: list[Any], tasks: list[TaskSpec], problems: Problems) -> None:
+    """A robot that can do none of the tasks is a problem, unless it is a ``spare``.
+
+    In a mission that ends when its tasks are done such a robot would only stand
+    by; a site that keeps idle spares says so with ``spare = true``.
+    """
+    wanted = sorted({t.behavior for t in tasks})
+    for i, robot in enumerate(robots):
+        if robot.spare or not robot.behaviors or set(robot.behaviors) & set(wanted):
+            continue
+        problems.add(
+            f"robots[{i}].behaviors",
+            f"robot {robot.id!r} can do none of the tasks (its behaviours: "
+            f"{', '.join(robot.behaviors)}; the tasks': {', '.join(wanted) or 'none'}): give "
+            "it a task it can do, or write 'spare = true' for an idle spare",
+        )
+
+
 def off_terrain(point: tuple[float, ...], extent: Extent | None, what: str) -> str:
     """The problem with a point outside the terrain, or "" when it is on it."""
     if extent is None:

@@ -20,10 +20,8 @@ host takes no signal of its own: every fault is told to it on ``control/fault``.
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
-import shutil
 import signal
 import subprocess
 import time
@@ -35,16 +33,18 @@ from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusConfig, BusRefused, Inbound, Keys
 from cams.net.credentials import issue, open_dir
 from cams.net.messages import Clock, Control, Event, State, decode
-from cams.net.record import SUMMARY, read_meta, read_recording
+from cams.net.record import read_recording
 from cams.runtime.faults import NODE_KINDS, Fault
 from cams.runtime.forkserver import Forked
 from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
+from cams.runtime.outcome import note_reason, report, run_meta, tail
 from cams.runtime.robot_faults import SIGNALS
 from cams.runtime.ros2_sim import ros2_sim_args
 from cams.team.learning import Performance
 
 GRACE = 10.0  # wall seconds a process gets to end by itself before SIGTERM, then SIGKILL
+TAIL = 12  # lines of a child's log shown when it ended before joining
 
 #: fault kind -> (signal when it strikes, signal when its DURATION is over, or None)
 STRIKES: dict[str, tuple[int, int | None]] = {
@@ -109,6 +109,26 @@ class Team:
             print(
                 f"cams run: {what}{name} {why}; its log: {self.logs / (name + '.log')}", flush=True
             )
+
+    def early_exit(self, run_dir: Path, reported: set[str], robots: list[str]) -> str | None:
+        """Why the run cannot begin: a child (not control) ended before the robots all joined.
+
+        Mission control notes in meta.json when every robot has joined; a child
+        gone before that would leave control waiting out its join timeout. The
+        answer names the child, its exit code and the last lines of its log.
+        """
+        gone = [n for n, p in self.procs.items() if n != "control" and p.poll() is not None]
+        if not gone or "joined" in run_meta(run_dir):
+            return None
+        name = gone[0]
+        reported.add(name)
+        what = "robot " if name in robots else ""
+        log = self.logs / f"{name}.log"
+        lines = "".join(f"\n    | {line}" for line in tail(log, TAIL))
+        return (
+            f"{what}{name} exited with code {self.procs[name].poll()} before joining; "
+            f"the last lines of its log {log}:{lines or ' (empty)'}"
+        )
 
     def close(self) -> None:
         """Make sure nothing is left running."""
@@ -242,6 +262,7 @@ def run(
             flush=True,
         )
         control = team.procs["control"]
+        robot_ids = [r.id for r in mission.robots]
         if wait_args:
             bus = _join(
                 BusConfig(
@@ -262,12 +283,17 @@ def run(
                 v.subscribe(bus)
             bus.token(bus.keys.alive(OPERATOR_ID))  # what control waits for
         reported: set[str] = set()
+        early: str | None = None  # a child that ended before joining: the run's end
         now = 0.0  # simulated time, as the clock (or on the field clock the robots) say
         while control.poll() is None:
+            if (early := team.early_exit(run_dir, reported, robot_ids)) is not None:
+                print(f"cams run: {early}", flush=True)
+                team.stop("control", signal.SIGINT)
+                break
             team.report_exits(
                 reported,
                 killed={f.robot for f in faults if f not in pending and f.kind == "kill"},
-                robots=[r.id for r in mission.robots],
+                robots=robot_ids,
             )
             if interrupted:
                 team.stop("control", signal.SIGINT)
@@ -319,6 +345,8 @@ def run(
         team.close()
         for s, handler in old.items():
             signal.signal(s, handler)
+    if early is not None:  # control ended as on Ctrl-C: the recorded reason is the child's
+        note_reason(run_dir, early.split(";")[0])
     print(report(run_dir, wall))
     if learn is not None:
         print(f"cams run: {learned(run_dir, mission, learn)}", flush=True)
@@ -399,76 +427,3 @@ def learned(run_dir: Path, mission: Mission, path: Path) -> str:
                 n += 1
     performance.save(path)
     return f"learnt {n} sample(s); {path} now holds {len(performance.ratios)} kind(s)"
-
-
-def report(run_dir: Path, wall: float) -> str:
-    """The readable summary of a finished run (or why there is none)."""
-    path = run_dir / SUMMARY
-    try:
-        meta = read_meta(run_dir)
-    except (OSError, ValueError):
-        meta = {}
-    truncated = meta.get("truncated") or _full_disk(run_dir)
-    if not path.is_file():
-        why = f" (the recording is truncated: {truncated})" if truncated else ""
-        return f"cams run: no summary was written{why}; see the logs in {run_dir / 'logs'}"
-    s = json.loads(path.read_text())
-    rate = s["sim_time"] / wall if wall > 0 else math.inf
-    lines = [
-        f"mission {s['mission']}: {s['result']} at t={s['sim_time']:.1f} s simulated "
-        f"({wall:.1f} s wall, {rate:.0f}x real time)",
-        f"  reason: {meta.get('reason', 'unknown')}",
-        "  tasks:",
-    ]
-    for t in s["tasks"]:
-        span = (
-            f"{t['started']:.1f}-{t['finished']:.1f} s"
-            if t["finished"] is not None
-            else f"started {t['started']:.1f} s"
-            if t["started"] is not None
-            else "not started"
-        )
-        state = "done" if t["done"] else f"{100 * t['progress']:.0f}%"
-        lines.append(
-            f"    {t['id']:<16} {t['behavior']:<14} {state:<5} "
-            f"by {t['done_by'] or '-':<10} {span:<18} held by {' -> '.join(t['holders'])}"
-        )
-    lines.append("  robots:")
-    for r in s["robots"]:
-        pose = (
-            "(" + ", ".join(f"{v:.1f}" for v in r["final_pose"]) + ")" if r["final_pose"] else "-"
-        )
-        clearance = f"{r['min_clearance']:.2f} m" if r["min_clearance"] is not None else "-"
-        apart = r.get("min_separation")
-        separation = f"{apart:.2f} m" if apart is not None else "-"
-        hits = f"  collisions {r['collisions']}" if r.get("collisions") else ""
-        if "min_charge" in r:  # a robot with a battery
-            hits += f"  min charge {100 * r['min_charge']:.0f}%  charges {r['charges']}"
-        state = "depleted" if r.get("depleted") else "alive" if r["alive"] else "DEAD"
-        lines.append(
-            f"    {r['id']:<10} {state:<5} "
-            f"{r['distance']:7.1f} m {r['energy'] / 1000:8.2f} kJ "
-            f"replans {r['replans']:<3} takeovers {r['takeovers']:<3} "
-            f"final pose {pose}  min clearance {clearance}  min separation {separation}{hits}"
-        )
-    if "collisions" in s:
-        lines.append(f"  collisions: {s['collisions']} (contacts between robots' bodies)")
-    m = s["messages"]
-    lines.append(
-        f"  messages: {m['sent']} sent, {m['received']} received, "
-        f"{m['dropped_malformed']} malformed dropped, "
-        f"{m.get('dropped_unauthorized', 0)} unauthorized dropped"
-    )
-    if truncated:
-        lines.append(f"  recording: TRUNCATED: {truncated}")
-    lines.append(f"  run directory: {run_dir}")
-    return "\n".join(lines)
-
-
-def _full_disk(run_dir: Path) -> str | None:
-    """Why the run directory's disk cannot take more (None if it still has room)."""
-    try:
-        free = shutil.disk_usage(run_dir).free
-    except OSError:
-        return None
-    return f"no space left on the disk of {run_dir} ({free} bytes free)" if free < 65536 else None

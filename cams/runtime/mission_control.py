@@ -331,6 +331,7 @@ class MissionControl(FieldControl, Orders):
         info = self.mission.file.mission
         for r in self.robots.values():
             r.member = r.alive
+        self.recorder.write_meta(joined=time.time())  # all joined: the launcher's wait ends
         if self.resumed:
             at = f"t={self.t:g} s" if self.wall else f"tick {self.tick} (t={self.t:g} s)"
             self._say("resume", f"mission control restarted at {at}")

@@ -65,10 +65,11 @@ from collections.abc import Container, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
+from cams.config.alliance import AllianceParams
 from cams.team.learning import Performance
 
 if TYPE_CHECKING:
-    from cams.config.mission import AllianceParams, Mission
+    from cams.config.mission import Mission
 
 #: Event kinds of :class:`AllianceEvent`, for the robot node's ``robot/<id>/event``.
 ACTIVATE, TAKEOVER, RELEASED, YIELD = "activate", "takeover", "released", "yield"
@@ -151,15 +152,14 @@ class Alliance:
         estimator: Estimator | None = None,
         performance: Performance | None = None,
     ):
-        if not sets:
-            raise ValueError(f"robot {robot_id!r}: ALLIANCE needs at least one behaviour set")
         self.robot_id = robot_id
         self.sets: dict[str, AllianceParams] = dict(sets)
         self.active: str | None = None
         self.active_since: float | None = None
         self.gave_up: set[str] = set()
         self._m = dict.fromkeys(self.sets, 0.0)
-        self._fastest = max(p.rho for p in self.sets.values())  # broadcast rate while idle
+        # broadcast rate while idle (a spare with no set: the default rate)
+        self._fastest = max((p.rho for p in self.sets.values()), default=AllianceParams().rho)
         self._teammates: dict[str, _Claim] = {}
         self._claimants: dict[str, list[str]] = {}  # task -> its claimants, in _teammates order
         self._first_heard: set[tuple[str, str]] = set()
@@ -186,7 +186,7 @@ class Alliance:
         robot = mission.robot(robot_id)
         params = mission.alliance[robot_id]
         sets = {t.id: params[t.behavior] for t in mission.tasks if t.behavior in robot.behaviors}
-        if not sets:
+        if not sets and not robot.spare:  # validation refuses it (cams.config.tasks.check_idle)
             raise ValueError(
                 f"mission {mission.id}: robot {robot_id!r} can do none of the tasks "
                 f"(its behaviours: {', '.join(robot.behaviors)})"

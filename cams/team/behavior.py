@@ -65,6 +65,7 @@ from cams.team.tally import add, tally
 from cams.world.energy import RollingEnergy, flat_energy
 
 if TYPE_CHECKING:
+    from cams.config.hooks import CapableRobot, Problem
     from cams.config.mission import Mission, TaskSpec
     from cams.config.robot_model import RobotModel
 
@@ -315,6 +316,18 @@ class Behavior:
     def capability(self, name: str) -> Any:
         """This robot's capability ``name``, typed by the dataclass in ``capabilities``."""
         return self.robot.mission.capabilities[self.robot.id][name]
+
+    def check(self, task: TaskSpec, robots: Sequence[CapableRobot]) -> list[Problem]:
+        """Validation's hook: what in ``task`` none of ``robots`` could ever do; none here.
+
+        ``robots`` are the mission's robots that list this behaviour and have its
+        capabilities (typed, :class:`cams.config.hooks.CapableRobot`). Each problem
+        is a key path inside the task and a message (``("params.depth", "5 m is
+        deeper than ...")``), reported with the file's other problems before
+        anything starts. Called on a fresh instance, with no robot handle: it may
+        read only ``task`` and ``robots``.
+        """
+        return []
 
     def step(self, dt: float) -> StepResult:
         """Advance by ``dt`` seconds of simulated time."""
