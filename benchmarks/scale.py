@@ -10,10 +10,14 @@ evenly among them. Targets (issue 16, 2 cores): 32 robots >= 10x
 real time for the whole run, 64 robots finish at >= 4x, <= 100 MB per robot,
 start-up of 32 robots <= 10 s, messages per tick linear in the robots.
 
-Each size runs once per ``--per-process`` value; the first (default 1: a process
-per robot) is the peer the others' speed-ups are compared with.
+Each size runs once per ``--per-process`` value; the first (default ``auto``,
+``cams run``'s own choice) is the peer the others' speed-ups are compared with.
+With several values, each mission's line "auto vs the best fixed layout" gives
+the default's whole-run speed against the fastest fixed one of the same run
+(target, issue 36: >= 1/1.1, i.e. within 1.1 x). ``--mission FILE`` (repeatable)
+runs those mission files instead of generated fleets.
 
-    python benchmarks/scale.py [--sizes 4,8,16,32,64] [--per-process 1,16]
+    python benchmarks/scale.py [--sizes 4,8,16,32,64] [--per-process auto,1,16] [--mission F]
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -96,11 +101,16 @@ def cpu_s(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def run(robots: int, per_process: int) -> dict[str, float | int | str]:
+def run(source: int | Path, per_process: str) -> dict[str, float | int | str]:
+    """One whole ``cams run --speed max`` of a generated fleet of ``source`` robots, or a file."""
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / f"fleet-{robots}.toml"
-        path.write_text(fleet_mission(robots))
+        if isinstance(source, Path):
+            path = source.resolve()
+        else:
+            path = Path(tmp) / f"fleet-{source}.toml"
+            path.write_text(fleet_mission(source))
         mission = load_mission(path)
+        robots = len(mission.robots)
         out = Path(tmp) / "run"
         t0 = time.time()
         proc = subprocess.Popen(
@@ -116,7 +126,7 @@ def run(robots: int, per_process: int) -> dict[str, float | int | str]:
                 "--out",
                 str(out),
                 "--robots-per-process",
-                str(per_process),
+                per_process,
             ],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,
@@ -146,6 +156,7 @@ def run(robots: int, per_process: int) -> dict[str, float | int | str]:
     loop = stamps["end"] - stamps["start"]
     ticks = summary["sim_time"] / mission.file.mission.tick
     return {
+        "mission": mission.id,
         "robots": robots,
         "per_process": per_process,
         "result": summary["result"],
@@ -168,39 +179,68 @@ def main() -> None:
     ap.add_argument("--sizes", default="4,8,16,32,64", help="robot counts, multiples of 4")
     ap.add_argument(
         "--per-process",
-        default="1",
-        help="robots per process to compare, the first being the peer (e.g. 1,16)",
+        default="auto",
+        help="layouts to compare (auto or robots per process), the first being the peer "
+        "(e.g. auto,1,16)",
+    )
+    ap.add_argument(
+        "--mission",
+        action="append",
+        type=Path,
+        default=[],
+        help="a mission file to run instead of the generated sizes (repeatable)",
+    )
+    ap.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="runs of each layout, taken in turn; the comparisons use each layout's median",
     )
     args = ap.parse_args()
-    sizes = [int(s) for s in args.sizes.split(",")]
-    ways = [int(s) for s in args.per_process.split(",")]
+    sources: list[int | Path] = list(args.mission) or [int(s) for s in args.sizes.split(",")]
+    ways = args.per_process.split(",")
     rows = []
-    for n in sizes:  # each row as soon as it is measured: a 64-robot run takes minutes
-        for way in ways:
-            rows.append(run(n, way))
-            if len(rows) == 1:
-                print(" | ".join(rows[0]), flush=True)
-            print(" | ".join(_cell(v) for v in rows[-1].values()), flush=True)
-            peer = rows[-1 - ways.index(way)]
-            if way != ways[0]:
-                print(
-                    f"{n} robots, {way} per process vs {ways[0]}: whole run x"
-                    f"{float(rows[-1]['whole_x']) / float(peer['whole_x']):.2f}, clock loop x"
-                    f"{float(rows[-1]['loop_x']) / float(peer['loop_x']):.2f}, CPU per tick x"
-                    f"{float(rows[-1]['cpu_ms_per_tick']) / float(peer['cpu_ms_per_tick']):.2f}, "
-                    "Pss per robot x"
-                    f"{float(rows[-1]['pss_robot_mb']) / float(peer['pss_robot_mb']):.2f}",
-                    flush=True,
-                )
+    for source in sources:  # each row as soon as it is measured: a 64-robot run takes minutes
+        mine: dict[str, list[dict]] = {way: [] for way in ways}
+        for _ in range(args.rounds):
+            for way in ways:
+                rows.append(run(source, way))
+                mine[way].append(rows[-1])
+                if len(rows) == 1:
+                    print(" | ".join(rows[0]), flush=True)
+                print(" | ".join(_cell(v) for v in rows[-1].values()), flush=True)
+        med = {way: {k: _median(runs, k) for k in RATIOS} for way, runs in mine.items()}
+        name = mine[ways[0]][0]["mission"]
+        for way in ways[1:]:
+            print(
+                f"{name}, {way} per process vs {ways[0]} (medians of {args.rounds}): "
+                + ", ".join(f"{k} x{med[way][k] / med[ways[0]][k]:.2f}" for k in RATIOS),
+                flush=True,
+            )
+        fixed = [way for way in ways if way != "auto"]
+        if "auto" in ways and fixed:
+            best = max(fixed, key=lambda way: med[way]["whole_x"])
+            print(
+                f"{name}: auto vs the best fixed layout ({best} per process): whole run "
+                f"x{med['auto']['whole_x'] / med[best]['whole_x']:.2f} (target >= 0.91)",
+                flush=True,
+            )
     singles = [r for r in rows if r["per_process"] == ways[0]]
     base = singles[0]
     for r in singles[1:]:
         print(
             f"{r['robots']} vs {base['robots']} robots: messages per tick x"
-            f"{r['msgs_per_tick'] / base['msgs_per_tick']:.2f} sent, x"
-            f"{r['received_per_tick'] / base['received_per_tick']:.2f} received, for robots x"
-            f"{r['robots'] / base['robots']:.0f}"
+            f"{float(r['msgs_per_tick']) / float(base['msgs_per_tick']):.2f} sent, x"
+            f"{float(r['received_per_tick']) / float(base['received_per_tick']):.2f} received, "
+            f"for robots x{float(r['robots']) / float(base['robots']):.0f}"
         )
+
+
+RATIOS = ("whole_x", "loop_x", "cpu_ms_per_tick", "pss_robot_mb")
+
+
+def _median(runs: list[dict], key: str) -> float:
+    return float(statistics.median(float(r[key]) for r in runs))
 
 
 def _cell(value: float | int | str) -> str:

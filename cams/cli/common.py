@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import sys
@@ -101,6 +102,22 @@ def wall_speed_refusal(mission: Mission, speed: float | None) -> str | None:
 def count(text: str) -> int:
     """A whole number >= 1."""
     return int(_number(text, int, lambda v: v >= 1, "a whole number >= 1"))
+
+
+def per_process(text: str) -> str:
+    """``--robots-per-process``: ``auto`` or a whole number >= 1."""
+    return text if text == "auto" else str(count(text))
+
+
+def json_object(text: str) -> dict:
+    """A JSON object given on the command line."""
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected a JSON object, found {text!r}: {exc}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, found {text!r}")
+    return value
 
 
 def seconds(text: str) -> float:

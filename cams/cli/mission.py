@@ -20,6 +20,7 @@ from cams.cli.common import (
     join_timeout_option,
     load,
     lockstep_options,
+    per_process,
     security_dir,
     speed,
     speed_options,
@@ -258,13 +259,15 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--robots-per-process",
-        type=count,
-        default=1,
-        metavar="N",
-        help="robots to a process: 1 = a 'cams robot' process each (default); N >= 2 = "
-        "'cams host' processes of N robots, each robot still with its own zenoh session "
-        "and liveliness token (fewer processes: less memory, each message decoded once "
-        "per host)",
+        type=per_process,
+        default="auto",
+        metavar="auto|N",
+        help="robots to a process: auto = chosen for the fleet and this machine's cores "
+        "(default; the first lines and meta.json say which: a process a robot for a small "
+        "team or the field clock, else a 'cams host' a core); 1 = a 'cams robot' process each; "
+        "N >= 2 = 'cams host' processes of N robots, each robot still with its own zenoh "
+        "session and liveliness token (fewer processes: less memory, each message decoded "
+        "once per host)",
     )
     p.add_argument(
         "--learn",

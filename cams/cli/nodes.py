@@ -17,6 +17,7 @@ from cams.cli.common import (
     bus_options,
     command,
     join_timeout_option,
+    json_object,
     load,
     lockstep_options,
     seconds,
@@ -77,6 +78,7 @@ def cmd_control(args: argparse.Namespace) -> int:
             join_timeout=args.join_timeout,
             rejoin_grace=args.rejoin_grace,
             wait_for=args.wait_for,
+            processes=args.processes,
             resume=bool(args.resume),
         )
     except CannotResume as exc:
@@ -128,6 +130,12 @@ def add_control(sub: argparse._SubParsersAction) -> None:
         metavar="ID",
         help="also wait for ID's alive token before the first tick (repeatable; "
         "cams run passes 'operator' when it strikes faults or shows the live view)",
+    )
+    p.add_argument(
+        "--processes",
+        type=json_object,
+        metavar="JSON",
+        help="the robots' processes, as cams run chose them, to record in meta.json",
     )
     speed_options(p)
     foxglove_option(p)

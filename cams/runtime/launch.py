@@ -20,6 +20,7 @@ host takes no signal of its own: every fault is told to it on ``control/fault``.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import signal
@@ -36,6 +37,8 @@ from cams.net.messages import Clock, Control, Event, State, decode
 from cams.net.record import read_recording
 from cams.runtime.faults import NODE_KINDS, Fault
 from cams.runtime.forkserver import Forked
+from cams.runtime.hosting import AUTO
+from cams.runtime.hosting import choose as hosting_for
 from cams.runtime.layout import Layout, check_faults, check_secure
 from cams.runtime.live import LiveView
 from cams.runtime.outcome import note_reason, report, run_meta, tail
@@ -151,7 +154,7 @@ def run(
     control_args: Sequence[str] = (),
     routers: int = 1,
     resume: bool = False,
-    robots_per_process: int = 1,
+    robots_per_process: int | str = AUTO,
     ros2_sim: bool = True,
 ) -> str:
     """Run ``mission`` with its robots' processes and print the summary.
@@ -171,15 +174,14 @@ def run(
     With ``resume``, ``run_dir`` holds the recording of a run whose control died:
     control rebuilds it (``cams control --resume``) and fresh robot processes are
     taken back with their last recorded states.
-    With ``robots_per_process`` N >= 2 the robots run N to a ``cams host`` process.
+    With ``robots_per_process`` N >= 2 the robots run N to a ``cams host`` process;
+    ``auto`` chooses for the fleet and the machine (:mod:`cams.runtime.hosting`).
     With ``ros2_sim``, every robot on the ``ros2`` driver gets a ``cams ros2-sim`` body,
     started before the robots; without, they drive whatever answers at their ``connect``.
     """
     check_faults(mission, faults, routers)  # ValueError before anything starts
-    if robots_per_process < 1:
-        raise ValueError(f"--robots-per-process expects a number >= 1, found {robots_per_process}")
-    hosts = _hosts(mission, robots_per_process)
-    host_of = {rid: name for name, ids in hosts.items() for rid in ids if name not in ids}
+    hosting = hosting_for(mission, robots_per_process)
+    hosts, host_of = hosting.processes, hosting.host_of
     check_secure(routers, secure is not None or throwaway)
     run_dir.mkdir(parents=True, exist_ok=True)
     if throwaway:
@@ -224,6 +226,8 @@ def run(
                 *common,
                 *control_args,
                 *wait_args,
+                "--processes",
+                json.dumps(hosting.meta()),
             ],
             env,
             signal.SIGINT,  # a launcher gone ends the mission as Ctrl-C would
@@ -254,9 +258,9 @@ def run(
                 env,
                 signal.SIGTERM,
             )
-        shared = f" in {len(hosts)} host process(es)" if host_of else ""
         print(
-            f"cams run: {mission.id}: control and {len(mission.robots)} robot(s){shared} on "
+            f"cams run: {mission.id}: control and {len(mission.robots)} robot(s) in "
+            f"{hosting.describe()} on "
             f"{layout.describe()}; {'resuming, ' if resume else ''}recording to {run_dir}"
             + (f"; identities from {secure}" if secure is not None else ""),
             flush=True,
@@ -356,16 +360,6 @@ def run(
 
 
 TOLD = NODE_KINDS  # kinds the node carries out itself (wheels, charge), on control/fault
-HOST = "host.{}"  # a shared host's process and log name; a '.' is never in a robot id
-
-
-def _hosts(mission: Mission, per_process: int) -> dict[str, list[str]]:
-    """Process name -> its robots: each robot its own (named by its id), or N to a host."""
-    ids = [r.id for r in mission.robots]
-    if per_process == 1:
-        return {rid: [rid] for rid in ids}
-    chunks = [ids[i : i + per_process] for i in range(0, len(ids), per_process)]
-    return {HOST.format(k + 1): chunk for k, chunk in enumerate(chunks)}
 
 
 def _join(config: BusConfig, keys: Keys, waiting: Callable[[], bool]) -> Bus | None:

@@ -85,6 +85,7 @@ class MissionControl(FieldControl, Orders):
         join_timeout: float = 60.0,
         rejoin_grace: float = REJOIN_GRACE,
         wait_for: Sequence[str] = (),
+        processes: dict[str, Any] | None = None,  # the launcher's layout, for meta.json
     ):
         self.mission = mission
         self.bus = bus
@@ -104,6 +105,7 @@ class MissionControl(FieldControl, Orders):
         self.heard = Numbering()  # which of each robot's team messages have come
         meta: dict[str, Any] = {"mission": mission.id, "mission_file": str(mission.path)}
         meta["endpoints"] = bus.config.endpoints()  # where an operator joins (cams release)
+        meta |= {"processes": processes} if processes else {}
         self.recorder = Recorder(self.run_dir, meta)
         self.t = 0.0
         self.tick = 0
@@ -460,29 +462,17 @@ def main(
     config: BusConfig,
     run_dir: Path,
     *,
-    speed: float | None = None,
-    ack_timeout: float = 10.0,
-    join_timeout: float = 60.0,
-    rejoin_grace: float = REJOIN_GRACE,
-    wait_for: Sequence[str] = (),
     resume: bool = False,
+    **options: Any,
 ) -> tuple[str, str]:
     """``cams control``: open the bus, run the mission; (result, reason).
 
-    With ``resume``, the mission is rebuilt from ``run_dir``'s recording first and goes
-    on from its last tick (:mod:`cams.runtime.resume`; CannotResume if it cannot).
+    ``options`` are :class:`MissionControl`'s keyword arguments. With ``resume``,
+    the mission is rebuilt from ``run_dir``'s recording first and goes on from its
+    last tick (:mod:`cams.runtime.resume`; CannotResume if it cannot).
     """
     with Bus(Keys(mission.id), config, SenderCheck(r.id for r in mission.robots)) as bus:
-        control = MissionControl(
-            mission,
-            bus,
-            run_dir,
-            speed=speed,
-            ack_timeout=ack_timeout,
-            join_timeout=join_timeout,
-            rejoin_grace=rejoin_grace,
-            wait_for=wait_for,
-        )
+        control = MissionControl(mission, bus, run_dir, **options)
         if resume:
             n = rebuild(control, run_dir)
             control.resumed = True
