@@ -1,9 +1,10 @@
-"""MkDocs hooks: the README is the site's home page, and pages still being written are tolerated.
+r"""MkDocs hooks: the README is the site's home page, and pages still being written are tolerated.
 
 The README links to the pages as ``docs/NAME.md`` (right on GitHub); on the site
 it is ``index.md`` beside them, so those links lose their ``docs/`` prefix here.
 A page named in the nav that does not exist yet gets a one-line stand-in instead
-of failing the strict build.
+of failing the strict build. GitHub wants a pipe in a table cell's code escaped
+(``a \| b``); Python-Markdown would show the backslash, so it goes on the site.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Any
 from mkdocs.structure.files import File, Files
 
 ROOT = Path(__file__).resolve().parent.parent
+CODE = re.compile(r"`[^`]*`")
 #: Pages other engineers are writing; until they exist, each is a stand-in.
 COMING = {
     "operations.md": "Live operations",
@@ -25,6 +27,14 @@ COMING = {
 def readme_for_site(text: str) -> str:
     """The README with its links into docs/ made relative to the site's home."""
     return re.sub(r"\]\(docs/([^)]*)\)", r"](\1)", text)
+
+
+def on_page_markdown(markdown: str, **_: Any) -> str:
+    """Table rows' code spans without GitHub's escaped pipes."""
+    return "\n".join(
+        CODE.sub(lambda m: m.group(0).replace("\\|", "|"), line) if line.startswith("|") else line
+        for line in markdown.split("\n")
+    )
 
 
 def on_files(files: Files, config: Any) -> Files:
