@@ -16,7 +16,9 @@ LAYERS = {
     "runtime": 5,
     "tools": 6,
 }
-TOP = 7  # cams/cli.py and cams/behavior.py (the plug-in API's stable path) sit above all
+#: cams/cli, cams/console (the browser console, beside the CLI that starts it) and
+#: cams/behavior.py (the plug-in API's stable path) sit above all
+TOP = 7
 MAX_LINES = 500
 
 
