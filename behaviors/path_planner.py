@@ -36,10 +36,10 @@ class PathPlanner(Behavior):
         self._goal = None
         self._resumed_at = progress
 
-    def stop(self) -> None:
+    def stop(self, reason: str = "done") -> None:
         """Give the leg up too: PP's reference ramps down, so no replan follows a dropped task."""
         self.robot.navigator.stop(self.robot.time)
-        super().stop()
+        super().stop(reason)
 
     def target(self) -> tuple[float, ...]:
         """Goal of the current leg; subclasses pick theirs."""

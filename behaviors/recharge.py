@@ -85,7 +85,7 @@ class Recharge(Behavior):
         near = math.dist(robot.pose[:2], point) <= PLUGGED * robot.model.geometry.footprint_radius
         return resting and near
 
-    def stop(self) -> None:
+    def stop(self, reason: str = "done") -> None:
         """Leave the robot standing, its reference ramped down."""
         self.robot.navigator.stop(self.robot.time)
-        super().stop()
+        super().stop(reason)

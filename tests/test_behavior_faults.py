@@ -8,10 +8,14 @@ from conftest import dwell_mission, plugin_env, summary
 
 from cams.config.mission import load_mission
 from cams.config.schema import ValidationError
-from cams.net.record import read_meta
+from cams.net.bus import Keys
+from cams.net.messages import decode
+from cams.net.record import read_meta, read_recording
 
 FAULTY = '''
-from cams.behavior import Behavior
+import time
+
+from cams.behavior import Behavior, Status, StepResult
 
 
 class BrokenSetup(Behavior):
@@ -21,6 +25,57 @@ class BrokenSetup(Behavior):
 
     def setup(self, robot):
         raise RuntimeError("broken_setup: no tool attached")
+
+
+class Raiser(Behavior):
+    """Raises in its third step."""
+
+    name = "raiser"
+
+    def start(self, task, progress):
+        super().start(task, progress)
+        self.steps = 0
+
+    def step(self, dt):
+        self.steps += 1
+        if self.steps == 3:
+            raise ValueError(f"raiser: bad reading on {self.robot.id}")
+        return StepResult(Status.RUNNING, 0.1)
+
+
+class Looper(Behavior):
+    """Its first step loops for 0.6 wall s (the mission's budget is 0.2 s), then it dwells."""
+
+    name = "looper"
+    looped = False
+    told = []
+
+    def step(self, dt):
+        if not Looper.looped:
+            Looper.looped = True
+            until = time.monotonic() + 0.6
+            while time.monotonic() < until:
+                pass
+        self.progress = min(1.0, self.progress + dt)
+        return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING, self.progress)
+
+    def stop(self, reason):
+        super().stop(reason)
+        self.robot.emit("looper_stopped", reason=reason)
+
+
+class OldStyle(Behavior):
+    """A behaviour from before stop reasons: ``stop()`` takes none, and still works."""
+
+    name = "old_style"
+
+    def step(self, dt):
+        self.progress = min(1.0, self.progress + dt)
+        return StepResult(Status.SUCCESS if self.progress >= 1.0 else Status.RUNNING, self.progress)
+
+    def stop(self):
+        super().stop()
+        self.robot.emit("old_style_stopped")
 '''
 
 
@@ -28,7 +83,15 @@ class BrokenSetup(Behavior):
 def faulty_env(tmp_path_factory, plugin_path):
     """Child environment with the dwell plug-in and the faulty behaviours."""
     root = tmp_path_factory.mktemp("faulty")
-    entries = {"broken_setup": "cams_test_faulty:BrokenSetup"}
+    entries = {
+        name: f"cams_test_faulty:{cls}"
+        for name, cls in [
+            ("broken_setup", "BrokenSetup"),
+            ("raiser", "Raiser"),
+            ("looper", "Looper"),
+            ("old_style", "OldStyle"),
+        ]
+    }
     return plugin_env(root, "cams_test_faulty", FAULTY, entries, plugin_path)
 
 
@@ -99,3 +162,59 @@ def test_a_spare_stands_by_while_the_team_works(tmp_path, launch, child_env):
     assert [(t["id"], t["done_by"]) for t in s["tasks"]] == [("job0", "r1")]
     spare = next(r for r in s["robots"] if r["id"] == "r2")
     assert spare["alive"] and spare["distance"] == 0.0
+
+
+def _faulty_mission(tmp_path):
+    """r2 takes a task whose step raises; r1 one whose first step overruns, and an old one."""
+    path = dwell_mission(tmp_path, time_limit=20.0)
+    text = path.read_text().replace('clock = "lockstep"', 'clock = "lockstep"\nstep_budget = 0.2')
+    r1, r2 = 'behaviors = ["dwell"]', 'behaviors = ["dwell"]'
+    head, rest = text.split('id = "r2"')
+    head = head.replace(r1, 'behaviors = ["dwell", "looper", "old_style"]')
+    rest = rest.replace(r2, 'behaviors = ["dwell", "raiser"]', 1)
+    tasks = "".join(
+        f'[[tasks]]\nid = "{t}"\nbehavior = "{t}"\n' for t in ("raiser", "looper", "old_style")
+    )
+    path.write_text(f'{head}id = "r2"{rest}\n{tasks}')
+    return path
+
+
+def _events(out, kind):
+    keys = Keys("dwell")
+    found = []
+    for rec in read_recording(out):
+        if rec.payload is not None and keys.kind_of(rec.key)[0] == "event":
+            ev = decode("event", rec.payload)
+            if ev.event == kind:
+                found.append(ev)
+    return found
+
+
+@pytest.mark.parametrize("hosted", [False, True], ids=["own-process", "hosted"])
+def test_a_raising_and_an_overlong_step_are_told(tmp_path, launch, faulty_env, hosted):
+    out = tmp_path / "run"
+    args = ["--quiet", "--robots-per-process", "2" if hosted else "1"]
+    run = launch(_faulty_mission(tmp_path), out, *args, env=faulty_env)
+    code = run.wait()
+    assert code == 1, run.output  # the raiser's task is never done: the time limit
+    robots = {r["id"]: r for r in summary(out)["robots"]}
+    assert all(r["alive"] for r in robots.values())  # the robot went on after the error
+    (error,) = robots["r2"]["behavior_errors"]
+    assert error["event"] == "behavior_error" and error["task"] == "raiser"
+    assert (error["behavior"], error["call"], error["error"]) == ("raiser", "step", "ValueError")
+    assert error["message"] == "raiser: bad reading on r2"
+    assert error["frame"].endswith("cams_test_faulty.py:28 in step"), error
+    (overrun,) = robots["r1"]["behavior_errors"]
+    assert (overrun["event"], overrun["task"], overrun["budget"]) == ("step_overrun", "looper", 0.2)
+    assert overrun["wall"] > 0.2 and "cams_test_faulty.py" in overrun["frame"], overrun
+    assert overrun["frame"].endswith(" in step"), overrun
+    # told on the console too, with the report
+    assert "  behaviour faults:" in run.output
+    assert (
+        "r2 t=" in run.output
+        and "raiser: ValueError: raiser: bad reading on r2 (in step)" in run.output
+    )
+    assert "looper: step over its 0.2 s budget" in run.output
+    # stop told why; an old stop() without a reason still called
+    assert [e.detail["reason"] for e in _events(out, "looper_stopped")] == ["done"]
+    assert [e.robot for e in _events(out, "old_style_stopped")] == ["r1"]

@@ -193,7 +193,7 @@ def test_a_hosted_robot_under_a_fault_is_dropped_and_taken_back_alone(
     assert energy == sorted(energy)
 
 
-def test_a_hosted_robot_whose_behaviour_raises_ends_alone(tmp_path, launch, crashy_env):
+def test_a_hosted_robot_whose_behaviour_raises_is_told_and_goes_on(tmp_path, launch, crashy_env):
     mission = mission_with(
         two_tasks(tmp_path, "hcrash", work=(6.0, 6.0)),
         behaviors={"r1": ["crashy"], "r2": ["crashy"]},
@@ -205,10 +205,15 @@ def test_a_hosted_robot_whose_behaviour_raises_ends_alone(tmp_path, launch, cras
     )
     assert run.wait() == 0, run.output
     s = summary(out)
-    assert {r["id"]: r["alive"] for r in s["robots"]} == {"r1": True, "r2": False}
+    assert {r["id"]: r["alive"] for r in s["robots"]} == {"r1": True, "r2": True}
     assert all(t["done"] and t["done_by"] == "r1" for t in s["tasks"]), s["tasks"]
+    errors = next(r for r in s["robots"] if r["id"] == "r2")["behavior_errors"]
+    assert errors and {(e["error"], e["message"]) for e in errors} == {
+        ("RuntimeError", "crashy: a bug on r2")
+    }
+    assert "RuntimeError: crashy: a bug on r2 (in step)" in run.output  # on the console
     log = (out / "logs" / "host.1.log").read_text()
-    assert "robot r2: failed: RuntimeError: crashy: a bug on r2" in log
+    assert "behaviour crashy raised in step: RuntimeError: crashy: a bug on r2" in log
     assert "robot r1: control/end: succeeded" in log
 
 

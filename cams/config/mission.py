@@ -75,6 +75,7 @@ class MissionInfo:
     )
     lost_link_timeout: float = spec(2.0, **POSITIVE, doc="wall s")
     stranded_grace: float = spec(30.0, **NON_NEGATIVE, doc="simulated s a task may lack a robot")
+    step_budget: float = spec(1.0, **POSITIVE, doc="wall s a behaviour's step may take (told)")
     description: str = spec("")
 
 

@@ -16,6 +16,7 @@ from typing import Any
 from cams.config.mission import Mission
 from cams.motion.segments import wrap_angle
 from cams.net.messages import Activity, Event, Progress, State
+from cams.runtime.lifecycle import FAULTS
 
 #: A task's states in the summary (``state``): waiting on dependencies, free to start, held
 #: by a robot, and its three ends: finished, canceled by the operator, failed with a reason.
@@ -317,6 +318,7 @@ class RobotEntry:
     collisions: int = 0  # contacts it was in
     min_charge: float | None = None  # lowest state of charge its states showed (None: no battery)
     stopped: bool = False  # held by the operator's all-stop, as its events say
+    faults: list[dict[str, Any]] = field(default_factory=list)  # behaviour faults, as told
 
     def update(self, s: State) -> None:
         """Keep the newest state, the tick it acknowledges and the closest approach."""
@@ -331,8 +333,10 @@ class RobotEntry:
             self.min_charge = s.charge if low is None else min(low, s.charge)
 
     def heard(self, e: Event) -> None:
-        """Follow its all-stop: ``stopped`` holds it until the operator's ``released``."""
-        if e.event == "stopped":
+        """Follow its all-stop (``stopped`` until the operator's ``released``); keep its faults."""
+        if e.event in FAULTS:  # a behaviour's exception or overlong step (cams.runtime.lifecycle)
+            self.faults.append({"t": e.t, "event": e.event, "task": e.task, **(e.detail or {})})
+        elif e.event == "stopped":
             self.stopped = True
         elif e.event == "released" and (e.detail or {}).get("by") == "operator":
             self.stopped = False
@@ -340,18 +344,22 @@ class RobotEntry:
     def summary(self) -> dict[str, Any]:
         """The robot's entry in summary.json."""
         s = self.last
-        return {
-            "id": self.id,
-            "alive": self.alive if self.alive_at_end is None else self.alive_at_end,
-            "distance": s.distance if s else 0.0,
-            "energy": s.energy if s else 0.0,
-            "replans": s.replans if s else 0,
-            "takeovers": s.takeovers if s else 0,
-            "final_pose": [*s.pose[:2], wrap_angle(s.pose[2])] if s else None,  # θ in (−π, π]
-            "min_clearance": self.min_clearance if math.isfinite(self.min_clearance) else None,
-            "min_separation": self.min_separation,
-            "collisions": self.collisions,
-        } | (self._battery() if s is not None and s.charge is not None else {})
+        return (
+            {
+                "id": self.id,
+                "alive": self.alive if self.alive_at_end is None else self.alive_at_end,
+                "distance": s.distance if s else 0.0,
+                "energy": s.energy if s else 0.0,
+                "replans": s.replans if s else 0,
+                "takeovers": s.takeovers if s else 0,
+                "final_pose": [*s.pose[:2], wrap_angle(s.pose[2])] if s else None,  # θ in (−π, π]
+                "min_clearance": self.min_clearance if math.isfinite(self.min_clearance) else None,
+                "min_separation": self.min_separation,
+                "collisions": self.collisions,
+            }
+            | (self._battery() if s is not None and s.charge is not None else {})
+            | ({"behavior_errors": self.faults} if self.faults else {})
+        )
 
     def _battery(self) -> dict[str, Any]:
         """A robot with a battery: its lowest charge, charges, time on chargers, whether flat."""

@@ -69,6 +69,19 @@ def report(run_dir: Path, wall: float) -> str:
             f"replans {r['replans']:<3} takeovers {r['takeovers']:<3} "
             f"final pose {pose}  min clearance {clearance}  min separation {separation}{hits}"
         )
+    faults = [(r["id"], f) for r in s["robots"] for f in r.get("behavior_errors", ())]
+    if faults:
+        lines.append("  behaviour faults:")
+    for rid, f in faults:
+        what = (
+            f"{f.get('error')}: {f.get('message')} (in {f.get('call')})"
+            if f["event"] == "behavior_error"
+            else f"step over its {f.get('budget')} s budget ({f.get('wall')} s wall)"
+        )
+        lines.append(
+            f"    {rid} t={f['t']:.1f} s {f.get('task') or '-'} {f.get('behavior')}: {what}"
+            f" at {f.get('frame') or '?'}"
+        )
     if "collisions" in s:
         lines.append(f"  collisions: {s['collisions']} (contacts between robots' bodies)")
     m = s["messages"]

@@ -57,6 +57,7 @@ from cams.runtime.estimates import TeamEstimator
 from cams.runtime.faults import wheels_told
 from cams.runtime.inbox import TeamInbox
 from cams.runtime.ledger import Holders
+from cams.runtime.lifecycle import CANCELED, DONE, FAILED, PREEMPTED, Lifecycle
 from cams.runtime.rejoin import Lockstep
 from cams.runtime.reports import Reports
 from cams.runtime.sanity import Sense
@@ -108,6 +109,7 @@ class RobotNode(Reports, RobotIdentity):
         self.known = self.prior.forbidden.copy()  # prior map plus obstacles learnt so far
         self._navigator = Navigator(self._model, self._belief(), mission.file.planner)
         self.behaviors: dict[str, Behavior] = {}
+        self.lifecycle = Lifecycle(self, mission.file.mission.step_budget)  # faults told
         self.estimates = TeamEstimator(self)  # reads the behaviours and tasks when asked
         self.alliance = Alliance.from_mission(mission, robot_id, self.estimates, performance)
         self.tasks: dict[str, TaskSpec] = {
@@ -394,13 +396,18 @@ class RobotNode(Reports, RobotIdentity):
                 )
             )
         if active != self.active:
-            if self.active is not None:
-                self.behaviors[self.active].stop()
+            if (was := self.active) is not None:  # failed while held: the operator's cancel
+                self.lifecycle.stop(
+                    self.behaviors[was], was, CANCELED if was in self.failed else PREEMPTED
+                )
             self.active = active
             self._published_progress = None
-            if active is not None:
-                self.behaviors[active].start(self.tasks[active], self.task_progress(active))
-            else:
+            if active is not None and not self.lifecycle.start(
+                self.behaviors[active], self.tasks[active], self.task_progress(active)
+            ):
+                self.failed.add(active)  # its start raised: told, and a teammate's to take
+                self.active = None
+            if self.active is None:
                 self.drive(0.0, 0.0)
         if self.battery is not None:
             self.battery.select(now, active)
@@ -413,12 +420,14 @@ class RobotNode(Reports, RobotIdentity):
             self._blocked = None
             result = StepResult(Status.FAILURE, self.task_progress(task))
         else:
-            result = self.behaviors[task].step(h)
+            result = self.lifecycle.step(self.behaviors[task], task, h)
         progress = min(max(result.progress, 0.0), 1.0)
         self.alliance.record_progress(task, progress)
         if result.status is Status.RUNNING:
             return
-        self.behaviors[task].stop()
+        self.lifecycle.stop(
+            self.behaviors[task], task, DONE if result.status is Status.SUCCESS else FAILED
+        )
         if result.status is Status.SUCCESS:
             self.done.add(task)
             self.finishes[task] = (self._id, self._time + h)

@@ -337,6 +337,7 @@ class RobotProcess(RobotNode):
             return
         self._closed = True
         try:
+            self.lifecycle.shutdown()  # the active behaviour told why it stops
             if goodbye:
                 try:
                     self._halt()

@@ -32,10 +32,13 @@ active at a time. Its lifecycle, in the order a robot node calls it:
     its own (lambda) from it, and picks among ready sets by it. Must not move
     the robot or change the behaviour's state. The default (below) suits
     behaviours that drive to their task's places and work ``work`` seconds.
-``stop()``
-    When ALLIANCE deactivates the set (acquiescence, give-up, another set won,
-    feedback gone) or after ``SUCCESS``/``FAILURE``. Leave the robot standing
-    (``robot.drive(0, 0)``); ``step`` is not called again until a new ``start``.
+``stop(reason)``
+    When ALLIANCE deactivates the set (``preempted``: acquiescence, give-up,
+    another set won, feedback gone; ``canceled`` by the operator), after
+    ``SUCCESS``/``FAILURE`` (``done``/``failed``) or when the robot ends
+    (``shutdown``). Leave the robot standing (``robot.drive(0, 0)``); ``step`` is
+    not called again until a new ``start``. A raising call or an overlong step is
+    told as an event (:mod:`cams.runtime.lifecycle`).
 
 What a behaviour brings of its own configuration (:mod:`cams.config.params`):
 ``requires``/``accepts`` pick the task's location keys (``site``, ``goal``),
@@ -366,6 +369,12 @@ class Behavior:
             seconds = self.estimate(task, pose, model)
         return legs[0] + model.power.idle_power * max(seconds, 0.0)
 
-    def stop(self) -> None:
-        """Stop working on the task; the robot must be left standing."""
+    def stop(self, reason: str = "done") -> None:
+        """Stop working on the task; the robot must be left standing.
+
+        ``reason`` says why: ``done`` (SUCCESS), ``failed`` (FAILURE, or a fault of
+        the behaviour's), ``preempted`` (ALLIANCE switched), ``canceled`` (the
+        operator) or ``shutdown`` (the robot ends). A behaviour whose ``stop``
+        takes no parameter is called without one.
+        """
         self.robot.drive(0.0, 0.0)
