@@ -102,7 +102,8 @@ def _section(parser: argparse.ArgumentParser, summary: str, depth: int) -> list[
             continue
         lines += [f"**{_text(group.title or '')}**", "", "| argument | meaning |", "| --- | --- |"]
         for a in rows:
-            lines.append(f"| `{_invocation(a)}` | {_text(_help(a, parser.prog))} |")
+            code = _invocation(a).replace("|", "\\|")  # GitHub's table cells need it escaped
+            lines.append(f"| `{code}` | {_text(_help(a, parser.prog))} |")
         lines.append("")
     for sub_summary, sub in _subcommands(parser):
         lines += _section(sub, sub_summary, depth + 1)
