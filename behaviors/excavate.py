@@ -6,10 +6,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Pose, Status, StepResult, spec
-from cams.config.mission import TaskSpec
-from cams.config.robot_model import RobotModel
-from cams.team.estimate import travel_time
+from cams.behavior import Pose, RobotModel, Status, StepResult, TaskSpec, spec, travel_time
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,9 +69,9 @@ class Excavate(PathPlanner):
     def step(self, dt: float) -> StepResult:
         """Drive to the site, then dig standing still."""
         if not self._digging:
-            if self._goal is None and not self.head_to(self.target()):
+            if self.leg is None and not self.go_to(self.target()):
                 return self.failure()
-            self._digging = self.travel(dt)
+            self._digging = self.follow(dt)
             if not self._digging:
                 return StepResult(Status.RUNNING, self.progress)
         self.robot.drive(0.0, 0.0)

@@ -7,10 +7,18 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import POINT, SOURCE, Pose, Status, StepResult, spec
-from cams.config.mission import TaskSpec
-from cams.config.robot_model import RobotModel
-from cams.team.estimate import travel, travel_time
+from cams.behavior import (
+    POINT,
+    SOURCE,
+    Pose,
+    RobotModel,
+    Status,
+    StepResult,
+    TaskSpec,
+    spec,
+    travel_energy,
+    travel_time,
+)
 
 _EPS = 1e-9
 
@@ -79,9 +87,9 @@ class Haul(PathPlanner):
         trips = math.ceil(task.work * (1.0 - self.robot.task_progress(task.id)) / capacity)
         if trips <= 0:
             return 0.0
-        there = travel(self.robot, model, task.site, dump).joules
-        back = travel(self.robot, model, dump, task.site).joules
-        legs = travel(self.robot, model, pose, task.site).joules + trips * there
+        there = travel_energy(self.robot, model, task.site, dump)
+        back = travel_energy(self.robot, model, dump, task.site)
+        legs = travel_energy(self.robot, model, pose, task.site) + trips * there
         seconds = self.estimate(task, pose, model)
         return legs + (trips - 1) * back + model.power.idle_power * seconds
 
@@ -114,20 +122,21 @@ class Haul(PathPlanner):
         if task.work <= 0:
             self.progress = 1.0
             return StepResult(Status.SUCCESS, 1.0)
-        if self._goal is None and not self.head_to(self.target()):
+        if self.leg is None and not self.go_to(self.target()):
             return self.failure()
-        if self.travel(dt):
-            self._goal = None
+        if self.follow(dt):
             if self._load > 0:  # at the dump
                 self.progress = min(1.0, self.progress + self._load / task.work)
                 self._load = 0.0
                 self.robot.emit("unloaded", task=task.id, progress=self.progress)
+                self.leg = None
             else:  # at the site: take what has been dug, up to capacity
                 capacity = self.capability("bucket").capacity
                 self._load = min(capacity, max(0.0, self.available(task)))
-                if self._load <= _EPS:  # nothing dug yet: stand and wait at the site
+                if self._load <= _EPS:  # nothing dug yet: the leg kept, it stands and waits
                     self._load = 0.0
-                    self._goal = self.robot.navigator.goal  # arrived stays true: it waits here
+                else:
+                    self.leg = None
         if self.progress >= 1.0 - _EPS:
             self.progress = 1.0
             return StepResult(Status.SUCCESS, 1.0)

@@ -15,9 +15,7 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar
 
-from cams.behavior import Behavior, Pose, Status, StepResult
-from cams.config.mission import TaskSpec
-from cams.config.robot_model import RobotModel
+from cams.behavior import Behavior, Pose, RobotModel, Status, StepResult, TaskSpec
 
 PLUGGED = 1.0  # footprint radii from its slot point within which a robot at rest charges
 
@@ -87,5 +85,5 @@ class Recharge(Behavior):
 
     def stop(self, reason: str = "done") -> None:
         """Leave the robot standing, its reference ramped down."""
-        self.robot.navigator.stop(self.robot.time)
+        self.stop_leg()
         super().stop(reason)

@@ -5,10 +5,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import Pose
-from cams.config.mission import TaskSpec
-from cams.config.robot_model import RobotModel
-from cams.team.estimate import travel_time
+from cams.behavior import Pose, RobotModel, TaskSpec, travel_time
 
 
 class ReturnToBase(PathPlanner):

@@ -7,10 +7,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from behaviors.path_planner import PathPlanner
-from cams.behavior import POINT, Pose, Status, StepResult, spec
-from cams.config.mission import TaskSpec
-from cams.config.robot_model import RobotModel
-from cams.team.estimate import tour_time
+from cams.behavior import POINT, Pose, RobotModel, Status, StepResult, TaskSpec, spec, tour_time
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -34,7 +31,7 @@ class Survey(PathPlanner):
     def start(self, task: TaskSpec, progress: float) -> None:
         """Skip the points the team has already visited."""
         super().start(task, progress)
-        self._next = math.floor(progress * len(self._points()) + 1e-9)
+        self.next = math.floor(progress * len(self.points()) + 1e-9)
 
     def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
         """Travel along the planned legs through the points not yet visited."""
@@ -42,26 +39,27 @@ class Survey(PathPlanner):
         left = math.floor(self.robot.task_progress(task.id) * len(points) + 1e-9)
         return tour_time(self.robot, model, pose, points[left:])
 
-    def _points(self) -> list[tuple[float, ...]]:
+    def points(self) -> list[tuple[float, ...]]:
+        """The points to visit, in order."""
         points: list[tuple[float, ...]] = self.params.points
         return points
 
     def target(self) -> tuple[float, ...]:
         """The next point to visit."""
-        return self._points()[self._next]
+        return self.points()[self.next]
 
     def step(self, dt: float) -> StepResult:
         """Drive to the next point; count it on arrival."""
-        n = len(self._points())
-        if self._next < n:
-            if self._goal is None and not self.head_to(self.target()):
+        n = len(self.points())
+        if self.next < n:
+            if self.leg is None and not self.go_to(self.target()):
                 return self.failure()
-            if self.travel(dt):
-                self._next += 1
-                self._goal = None
-            share = 0.0 if self._goal is None else 0.99 * self.leg_share()
-            self.progress = max(self.progress, (self._next + share) / n)
-        if self._next >= n:
+            if self.follow(dt):
+                self.next += 1
+                self.leg = None
+            share = 0.0 if self.leg is None else 0.99 * self.leg_share()
+            self.progress = max(self.progress, (self.next + share) / n)
+        if self.next >= n:
             self.progress = 1.0
             return StepResult(Status.SUCCESS, 1.0)
         return StepResult(Status.RUNNING, self.progress)

@@ -66,8 +66,15 @@ class Robot:
         self.progress: dict[str, float] = {}
         self.events: list[tuple[str, dict]] = []
 
+    teammates: dict = {}  # alone
+    site_map = None  # these robots' behaviours read no map
+
     def drive(self, wheel_left, wheel_right):
         self.wheels = (wheel_left, wheel_right)
+
+    def velocity(self, v, omega):
+        r, d = self.model.geometry.wheel_radius, self.model.geometry.track_width
+        self.drive((2 * v - d * omega) / (2 * r), (2 * v + d * omega) / (2 * r))
 
     def task_progress(self, task_id):
         return self.progress.get(task_id, 0.0)

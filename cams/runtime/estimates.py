@@ -18,6 +18,7 @@ from typing import Any
 
 from cams.net.messages import Activity
 from cams.team.behavior import Pose
+from cams.team.views import Teammate
 
 POSES_KEPT = 64  # poses kept per teammate: claims are estimated within a few ticks
 
@@ -35,6 +36,7 @@ class TeamEstimator:
         self.mission = node.mission
         self.robot_id = node.id
         self.poses: dict[str, deque[tuple[float, Pose]]] = {}
+        self.latest: dict[str, Teammate] = {}  # each teammate's newest activity, as heard
         self._kinds: dict[tuple[str, str], str] = {}
 
     def prepare(self) -> None:
@@ -51,7 +53,17 @@ class TeamEstimator:
                     self.estimate(robot.id, task.id, 0.0)
 
     def saw(self, activity: Activity) -> None:
-        """Keep a teammate's pose at its activity's time."""
+        """Keep a teammate's pose at its activity's time, and its claim (the behaviours' view)."""
+        last = self.latest.get(activity.robot)
+        if last is None or activity.t >= last.t:
+            pose = activity.pose
+            self.latest[activity.robot] = Teammate(
+                activity.robot,
+                activity.t,
+                None if pose is None else (float(pose[0]), float(pose[1]), float(pose[2])),
+                activity.task,
+                float(activity.progress),
+            )
         if activity.pose is None:
             return
         x, y, theta = activity.pose
@@ -60,6 +72,10 @@ class TeamEstimator:
         if seen is None:
             seen = self.poses[activity.robot] = deque(maxlen=POSES_KEPT)
         seen.append((activity.t, pose))
+
+    def teammates(self) -> dict[str, Teammate]:
+        """Each teammate's newest claim and pose (a copy: the behaviours' read-only view)."""
+        return dict(self.latest)
 
     def pose_at(self, robot: str, t: float) -> Pose:
         """``robot``'s pose at ``t``: its latest activity's at or before ``t``, else its start."""

@@ -64,8 +64,11 @@ import numpy as np
 
 from cams.config.params import NoParams, task_points
 from cams.motion.traffic import MARGIN, ring_points
+from cams.team.legs import Legs
 from cams.team.tally import add, tally
+from cams.team.views import MapView, Teammate
 from cams.world.energy import RollingEnergy, flat_energy
+from cams.world.kinematics import wheel_speeds
 
 if TYPE_CHECKING:
     from cams.config.hooks import CapableRobot, Problem
@@ -157,6 +160,22 @@ class RobotIdentity:
         if battery is not None:
             battery.charge.draw(joules)
 
+    def velocity(self, v: float, omega: float) -> None:
+        """Command the body's speed (m/s) and turn rate (rad/s), as wheel rates for ``drive``."""
+        self.drive(*wheel_speeds(v, omega, self._model))  # type: ignore[attr-defined]
+
+    @property
+    def site_map(self) -> MapView:
+        """This robot's own map, read-only: what its PP plans on now."""
+        prior = getattr(self, "prior", None)  # the map before any obstacle was learnt
+        return MapView(self.navigator.site, self._model, self._mission.file.planner, prior)
+
+    @property
+    def teammates(self) -> dict[str, Teammate]:
+        """Each teammate's latest claim and pose as heard (a robot node's; alone, none)."""
+        estimates = getattr(self, "estimates", None)  # cams.runtime.estimates.TeamEstimator
+        return estimates.teammates() if estimates is not None else {}
+
     def _taken(self, points: np.ndarray) -> np.ndarray:
         """Which of ``points`` a teammate's body covers (the node knows; alone, none)."""
         return np.zeros(len(points), dtype=bool)
@@ -228,6 +247,17 @@ class RobotHandle(Protocol):
     def drive(self, wheel_left: float, wheel_right: float) -> None:
         """Command wheel angular speeds (rad/s), held until the next call."""
 
+    def velocity(self, v: float, omega: float) -> None:
+        """Command speed (m/s) and turn rate (rad/s) instead, held until the next command."""
+
+    @property
+    def site_map(self) -> MapView:
+        """This robot's own map, read-only (:class:`cams.team.views.MapView`)."""
+
+    @property
+    def teammates(self) -> dict[str, Teammate]:
+        """Teammates' latest claims and poses as heard (:class:`cams.team.views.Teammate`)."""
+
     def task_progress(self, task_id: str) -> float:
         """Best-known progress 0..1 of any mission task: own work and teammates' broadcasts."""
 
@@ -270,8 +300,11 @@ class SensoryFeedback(Mapping[str, bool]):
         return len(self._sets)
 
 
-class Behavior:
-    """Base class of every behaviour plug-in; override the lifecycle methods."""
+class Behavior(Legs):
+    """Base class of every behaviour plug-in; override the lifecycle methods.
+
+    It drives PP legs too (:class:`cams.team.legs.Legs`): ``go_to``, ``follow``, ``leg``.
+    """
 
     #: The entry-point name missions use; set by subclasses for messages.
     name: ClassVar[str] = ""
@@ -302,10 +335,11 @@ class Behavior:
         return progress(task.id) < 1.0 and all(progress(dep) >= 1.0 for dep in task.depends_on)
 
     def start(self, task: TaskSpec, progress: float) -> None:
-        """Begin (or resume, at ``progress``) work on ``task``."""
+        """Begin (or resume, at ``progress``) work on ``task``; no leg planned yet."""
         self.task = task
         self.params = task.params
         self.progress = progress
+        self.leg = None
 
     def spend(self, joules: float) -> None:
         """Report energy the behaviour draws itself (a drill, a bucket): the battery pays it.

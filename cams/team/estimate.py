@@ -104,6 +104,17 @@ def travel_time(
     return leg.seconds
 
 
+def travel_energy(
+    robot: RobotHandle, model: RobotModel, start: Sequence[float], goal: Sequence[float]
+) -> float:
+    """Joules for a robot of ``model`` to drive from ``start`` to ``goal``: its terrain energy.
+
+    The planner's P(φ, k) along the path it would plan on ``robot``'s own map
+    (:func:`travel`); idle power over the time is not in it.
+    """
+    return travel(robot, model, start, goal).joules
+
+
 def tour_time(
     robot: RobotHandle, model: RobotModel, start: Sequence[float], stops: Sequence[Sequence[float]]
 ) -> float:
