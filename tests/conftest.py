@@ -373,7 +373,7 @@ class Launch:
             self.output += first
             first = self.proc.stdout.readline()
         assert "recording to" in first, self.output + first
-        self.endpoint = first.split(" on ")[1].split(";")[0]
+        self.endpoint = first.rsplit(" on ", 1)[1].split(";")[0]
         self.output += first
 
     def wait(self, timeout=240):

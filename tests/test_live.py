@@ -162,7 +162,8 @@ def test_the_view_takes_controls_newest_view_through_a_ring(tmp_path, plugin_pat
         hub.close()
 
 
-def test_a_view_naming_robots_or_tasks_the_mission_lacks_adds_no_rows(tmp_path, plugin_path):
+def test_a_view_naming_robots_the_mission_lacks_adds_no_rows(tmp_path, plugin_path):
+    """A task the file lacks is one added at run time (cams task add): it gets a row."""
     mission = load_mission(dwell_mission(tmp_path))
     live = LiveView(mission, io.StringIO(), tty=False)
     live.feed(
@@ -171,9 +172,11 @@ def test_a_view_naming_robots_or_tasks_the_mission_lacks_adds_no_rows(tmp_path, 
             known(4.0, {"r1": (0.3, "job0"), "ghost": (9.0, None)}, {"nope": (0.5, "ghost")}),
         )
     )
-    assert list(live.robots) == ["r1", "r2"] and list(live.tasks) == [t.id for t in mission.tasks]
+    assert list(live.robots) == ["r1", "r2"]
+    assert list(live.tasks) == [t.id for t in mission.tasks] + ["nope"]
     assert live.robots["r1"].speed == 0.3 and live.sim_time == 4.0
-    assert "ghost" not in "\n".join(live.lines()) and "nope" not in "\n".join(live.lines())
+    assert "robot ghost" not in "\n".join(live.lines())
+    assert "task  nope                 (added)          50%" in "\n".join(live.lines())
 
 
 def test_a_fleet_that_does_not_fit_folds_to_a_line_per_behaviour(

@@ -128,10 +128,9 @@ def test_a_cancel_ends_the_task_fails_its_dependents_and_settles_the_mission(ops
     )
 
 
-def test_the_cli_refuses_an_unknown_task_or_robot_before_sending(ops, capsys):
-    assert main(["task", "cancel", "nine", "--mission", str(ops)]) == EXIT_INVALID
-    err = capsys.readouterr().err
-    assert err == "cams task cancel: task: expected one of far, near, after, found 'nine'\n"
+def test_the_cli_refuses_an_unknown_robot_before_sending(ops, capsys):
+    """An unknown robot is refused here; an unknown task by mission control (tasks may have
+    been added at run time: tests/test_dispatch.py)."""
     assert main(["stop", "r9", "--mission", str(ops)]) == EXIT_INVALID
     assert "cams stop: mission ops has no robot 'r9'" in capsys.readouterr().err
     for args in (["stop"], ["task"], ["task", "cancel"]):

@@ -31,6 +31,7 @@ from cams.runtime.ledger import TaskLedger
 
 WORK = (4.0, 2.0)
 SPEED = 10.0
+ADD = '[[tasks]]\nid = "forged"\nbehavior = "dwell"\nsite = [2.0, 2.0]\n'  # cams task add's
 #: r2 less impatient: r1 claims job0 first and r2 then takes job1, with no tie at one instant
 PATIENT_R2 = {"r2": "[robots.alliance.dwell]\ndelta_fast = 1.0\n"}
 
@@ -145,13 +146,17 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
         "cams/fleet/control/end",
         "cams/fleet/control/reply",
         "cams/fleet/control/start",
+        "cams/fleet/control/tasks",
         "cams/fleet/robot/*/admit",
         "cams/fleet/robot/*/event",
         "cams/fleet/view",
     ]
     assert sorted(writes["publish:operator"]) == [
         f"cams/fleet/control/{c}"
-        for c in ("abort", "cancel", "fault", "pause", "release", "resume", "stop")
+        for c in sorted(
+            ("abort", "cancel", "fault", "pause", "release", "resume", "stop")
+            + ("add", "forfeit", "priority", "finish")
+        )
     ]
     conf = json.loads((sec_dir / "zenoh" / "r1.json5").read_text())
     assert conf["transport"]["link"]["tls"]["enable_mtls"] is True
@@ -260,6 +265,11 @@ def test_with_a_robots_credentials_only_its_own_keys_get_through(
         (keys.control("stop"), Control(sender="operator", t=0.0, reason="forged all-stop")),
         (keys.control("reply"), Control(sender="control", t=0.0, reason="accepted", task="job1")),
         (keys.control("cancel"), Control(sender="operator", t=0.0, reason="", task="job1")),
+        (keys.control("add"), Control(sender="operator", t=0.0, reason="", tasks=ADD)),
+        (keys.control("forfeit"), Control(sender="operator", t=0.0, reason="", task="job1")),
+        (keys.control("priority"), Control(sender="operator", t=0, reason="", priority=9)),
+        (keys.control("finish"), Control(sender="operator", t=0.0, reason="forged end")),
+        (keys.control("tasks"), Control(sender="control", t=0.0, reason="add", tasks=ADD)),
         (keys.admit("r2"), Admit(robot="r2", tick=5, t=0.5, state=None, progress={})),
     ]
     own = [(keys.progress("r1", "job1"), done("r1", "job1"))]  # its key, not its task

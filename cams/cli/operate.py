@@ -1,21 +1,23 @@
-"""The operator's verbs: ``cams pause|resume|stop|release``, ``cams task cancel``.
+"""The operator's verbs: ``cams pause|resume|stop|release|task ...``, ``cams mission end``.
 
-Each joins a running mission's bus as the operator (with ``--secure``, the
-``operator`` identity: the access-control list lets only it say these), waits
-until whoever is to act on the command holds its liveliness token (so the router
-routes the command to it), puts one ``control/<verb>`` and leaves (``cams task cancel``:
-``control/cancel``). Which mission:
-``--mission FILE``, or ``--run RUN_DIR``, whose ``meta.json`` names the mission
-file and the endpoints mission control was on. A verb is one :func:`verb` call,
-so every one takes the same options and ends the same way: 0 sent, 1 nobody to
-hear it within ``--join-timeout``, 2 bad arguments (one line saying which).
+Each joins a running mission's bus as the operator and calls one of the plain
+functions of :mod:`cams.runtime.commands` (which a console calls too). Which
+mission: ``--mission FILE``, or ``--run RUN_DIR``, whose ``meta.json`` names the
+mission file and the endpoints mission control was on. A verb is one :func:`verb`
+call, so every one takes the same options and ends the same way:
+
+* said (pause, resume, stop, release): 0 sent, 1 nobody to hear it within ``--join-timeout``;
+* answered by mission control (``cams task cancel|add|forfeit|priority``, ``cams mission
+  end``): 0 accepted, 2 refused (its reason on stderr), 1 no answer;
+* ``cams task list``: mission control's view of every task; 1 when none came;
+
+and 2 for bad arguments (one line saying which).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -31,11 +33,13 @@ from cams.cli.common import (
 )
 from cams.config.mission import Mission
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusRefused, Keys
-from cams.net.messages import Control
+from cams.net.messages import View
 from cams.net.record import read_meta
-from cams.runtime.orders import ACCEPTED
+from cams.runtime.commands import order, say, view
 
 JOIN_TIMEOUT = 30.0  # wall seconds to reach the bus and see whom a command is for
+TASKS_BYTES = 1_000_000  # the largest ``cams task add --file`` (Control.tasks)
+SAY, ORDER, LIST = "say", "order", "list"  # how a verb ends: sent, answered, shown
 
 #: Whom a verb waits for on the bus: ids, any of whose tokens will do.
 Whom = Callable[[argparse.Namespace, Mission], Sequence[str]]
@@ -43,37 +47,40 @@ Whom = Callable[[argparse.Namespace, Mission], Sequence[str]]
 
 def add_operator_verbs(sub: argparse._SubParsersAction) -> None:
     """Add every operator verb to the sub-commands."""
-    verb(
-        sub,
-        "pause",
-        "pause the mission: every robot stops and holds until cams resume",
-        lambda args, mission: [CONTROL_ID],
-    )
-    verb(
-        sub,
-        "resume",
-        "end a pause: the robots drive on",
-        lambda args, mission: [CONTROL_ID],
-    )
+    verb(sub, "pause", "pause the mission: every robot stops and holds until cams resume")
+    verb(sub, "resume", "end a pause: the robots drive on")
     for name, what in (
         ("stop", "all-stop: the robot stops within one tick and holds until cams release"),
         ("release", "let a robot stopped, or held for a lost link, drive on"),
     ):
-        p = verb(sub, name, what, _robots)
+        p = verb(sub, name, what, whom=_robots)
         which = p.add_mutually_exclusive_group(required=True)
         which.add_argument("robot", nargs="?", metavar="ROBOT", help="the robot's id")
         which.add_argument("--all", action="store_true", help="every robot of the mission")
     tasks = command(sub, "task", help="change a running mission's tasks").add_subparsers(
         dest="action", required=True, metavar="ACTION"
     )
-    p = verb(
+    for name, what in (
+        ("cancel", "cancel a task: its holder stops it, nobody takes it up, its dependents fail"),
+        ("forfeit", "the holder lets its task go; a teammate takes it over, resuming it"),
+        ("priority", "set a task's priority (higher first)"),
+    ):
+        p = verb(tasks, name, what, ends=ORDER)
+        p.add_argument("task", metavar="ID", help="the task's id")
+        if name == "priority":
+            p.add_argument("priority", type=int, metavar="N", help="its priority (0: default)")
+    p = verb(tasks, "add", "dispatch tasks ([[tasks]] tables) into the running mission", ends=ORDER)
+    p.add_argument("--file", required=True, type=Path, metavar="TASK.toml", help="the tasks")
+    verb(
         tasks,
-        "cancel",
-        "cancel a task: its holder stops it, nobody takes it up, its dependents fail",
-        lambda args, mission: [CONTROL_ID],
-        answered=True,
+        "list",
+        "every task's state, progress and holder, as mission control has it",
+        ends=LIST,
     )
-    p.add_argument("task", metavar="ID", help="the task's id")
+    missions = command(sub, "mission", help="end a running open mission").add_subparsers(
+        dest="action", required=True, metavar="ACTION"
+    )
+    verb(missions, "end", 'end an open mission ([mission] end = "open")', ends=ORDER, key="finish")
 
 
 def _robots(args: argparse.Namespace, mission: Mission) -> list[str]:
@@ -82,19 +89,26 @@ def _robots(args: argparse.Namespace, mission: Mission) -> list[str]:
 
 
 def verb(
-    sub: argparse._SubParsersAction, name: str, what: str, whom: Whom, answered: bool = False
+    sub: argparse._SubParsersAction,
+    name: str,
+    what: str,
+    whom: Whom = lambda args, mission: [CONTROL_ID],
+    ends: str = SAY,
+    key: str | None = None,
 ) -> argparse.ArgumentParser:
-    """Add the verb ``NAME``: say ``control/NAME`` once ``whom`` is on the bus.
+    """Add the verb ``NAME``: say ``control/KEY`` (``KEY``: ``NAME``) once ``whom`` is there.
 
-    With ``answered``, mission control answers it on ``control/reply``
-    (:mod:`cams.runtime.orders`): exit 0 accepted, 2 refused, 1 no answer.
+    ``ends``: :data:`SAY` (nobody answers), :data:`ORDER` (mission control answers on
+    ``control/reply``) or :data:`LIST` (nothing said: mission control's view shown).
     """
+    key = key or name
+    does = "reads mission control's view" if ends == LIST else f"sends control/{key}"
     p = command(
         sub,
         name,
         help=what,
         description=f"{what[0].upper()}{what[1:]}. Joins the mission's bus as the operator, "
-        "waits until whoever acts on it is there, sends control/" + name + " and leaves.",
+        f"waits until whoever acts on it is there, {does} and leaves.",
     )
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--mission", metavar="FILE", help="mission file (TOML)")
@@ -105,15 +119,16 @@ def verb(
         help="a run directory: its meta.json names the mission file and the endpoints "
         "mission control was on (used unless --listen or --connect is given)",
     )
-    p.add_argument("--reason", default="", metavar="TEXT", help="why (recorded with it)")
+    if ends != LIST:
+        p.add_argument("--reason", default="", metavar="TEXT", help="why (recorded with it)")
     join_timeout_option(p, JOIN_TIMEOUT, "reach the bus and see whom the command is for")
     bus_options(p, "client")
-    p.set_defaults(handler=lambda args: tell(args, whom, name, p.prog, answered))
+    p.set_defaults(handler=lambda args: tell(args, whom, key, p.prog, ends))
     return p
 
 
-def tell(args: argparse.Namespace, whom: Whom, name: str, prog: str, answered: bool) -> int:
-    """Join as the operator, wait for any of ``whom``'s tokens, put ``control/<name>``."""
+def tell(args: argparse.Namespace, whom: Whom, key: str, prog: str, ends: str) -> int:
+    """Join as the operator and carry out one verb (see :func:`verb`)."""
     mission = _mission(args, prog)
     if mission is None:
         return EXIT_INVALID
@@ -125,61 +140,78 @@ def tell(args: argparse.Namespace, whom: Whom, name: str, prog: str, answered: b
             file=sys.stderr,
         )
         return EXIT_INVALID
-    task = getattr(args, "task", None)
-    if task is not None and task not in {t.id for t in mission.tasks}:
-        tasks = ", ".join(t.id for t in mission.tasks)
-        print(f"{prog}: task: expected one of {tasks}, found {task!r}", file=sys.stderr)
+    text = None
+    if getattr(args, "file", None) is not None and (text := _tasks_file(args.file, prog)) is None:
         return EXIT_INVALID
     try:
-        config = bus_config(args, mission, OPERATOR_ID)
-        bus = Bus(Keys(mission.id), config)
+        bus = Bus(Keys(mission.id), bus_config(args, mission, OPERATOR_ID))
     except ValueError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_INVALID
     except BusRefused as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    wanted = set(whom(args, mission))
     with bus:
-        bus.watch_liveliness(bus.keys.alive())  # those present now included
-        deadline = time.monotonic() + args.join_timeout
-        while (left := deadline - time.monotonic()) > 0:
-            got = bus.poll(left)
-            if got is not None and got.kind == "alive" and got.alive and got.ident in wanted:
-                break
-        else:
-            print(
-                f"{prog}: {' or '.join(sorted(wanted))} not on the bus within "
-                f"{args.join_timeout:g} s; nothing sent",
-                file=sys.stderr,
-            )
-            return EXIT_FAILED
-        if answered:
-            bus.subscribe(bus.keys.control("reply"))
-        message = Control(sender=OPERATOR_ID, t=0.0, reason=args.reason, robot=robot, task=task)
-        bus.put(bus.keys.control(name), message)
-        if answered:
-            return _answer(bus, prog, name, task, args.join_timeout)
-    print(f"{prog}: sent control/{name}" + (f" for {robot or task}" if robot or task else ""))
-    return EXIT_OK
-
-
-def _answer(bus: Bus, prog: str, name: str, task: str | None, timeout: float) -> int:
-    """Mission control's reply to a command about ``task``: 0 accepted, 2 refused, 1 none."""
-    deadline = time.monotonic() + timeout
-    while (left := deadline - time.monotonic()) > 0:
-        got = bus.poll(left)
-        if got is None or got.kind != "control" or got.ident != "reply":
-            continue
-        if got.message.task != task:
-            continue
-        if got.message.reason == ACCEPTED:
-            print(f"{prog}: sent control/{name} for {task}: accepted")
+        if ends == LIST:
+            return _show(view(bus, args.join_timeout), prog, args.join_timeout)
+        if ends == SAY:
+            wanted = whom(args, mission)
+            if not say(
+                bus, key, wanted, robot=robot, reason=args.reason, timeout=args.join_timeout
+            ):
+                print(
+                    f"{prog}: {' or '.join(sorted(wanted))} not on the bus within "
+                    f"{args.join_timeout:g} s; nothing sent",
+                    file=sys.stderr,
+                )
+                return EXIT_FAILED
+            print(f"{prog}: sent control/{key}" + (f" for {robot}" if robot else ""))
             return EXIT_OK
-        print(f"{prog}: refused: {got.message.reason}", file=sys.stderr)
-        return EXIT_INVALID
-    print(f"{prog}: sent control/{name}; no answer within {timeout:g} s", file=sys.stderr)
-    return EXIT_FAILED
+        task = getattr(args, "task", None)
+        priority = getattr(args, "priority", None)
+        reply = order(
+            bus,
+            key,
+            task=task,
+            tasks=text,
+            priority=priority,
+            reason=args.reason,
+            timeout=args.join_timeout,
+        )
+    if reply.accepted:
+        print(f"{prog}: sent control/{key}" + (f" for {task}" if task else "") + ": accepted")
+        return EXIT_OK
+    print(
+        f"{prog}: " + ("refused: " if reply.accepted is False else "") + reply.reason,
+        file=sys.stderr,
+    )
+    return EXIT_INVALID if reply.accepted is False else EXIT_FAILED
+
+
+def _tasks_file(path: Path, prog: str) -> str | None:
+    """The text of ``cams task add --file``, or None after saying why it cannot be read."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(TASKS_BYTES + 1)
+        if len(raw) > TASKS_BYTES:
+            raise ValueError(f"expected at most {TASKS_BYTES} bytes, found more")
+        return raw.decode("utf-8")
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError is a ValueError
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        print(f"{prog}: --file {path}: cannot read the tasks: {why}", file=sys.stderr)
+        return None
+
+
+def _show(seen: View | None, prog: str, timeout: float) -> int:
+    """``cams task list``: one line a task, from mission control's view."""
+    if seen is None:
+        print(f"{prog}: no view from mission control within {timeout:g} s", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"t={seen.t:.1f} s")
+    print(f"{'task':<20} {'state':<10} {'priority':>8} {'progress':>8}  holder")
+    for tid, t in seen.tasks.items():
+        print(f"{tid:<20} {t.state:<10} {t.priority:>8} {t.progress:>8.3f}  {t.holder or '-'}")
+    return EXIT_OK
 
 
 def _mission(args: argparse.Namespace, prog: str) -> Mission | None:

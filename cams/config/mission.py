@@ -76,6 +76,11 @@ class MissionInfo:
     lost_link_timeout: float = spec(2.0, **POSITIVE, doc="wall s")
     stranded_grace: float = spec(30.0, **NON_NEGATIVE, doc="simulated s a task may lack a robot")
     step_budget: float = spec(1.0, **POSITIVE, doc="wall s a behaviour's step may take (told)")
+    end: str = spec(
+        "all_done",
+        choices=("all_done", "open"),
+        doc="all_done: ends when every task has; open: runs until cams mission end",
+    )
     description: str = spec("")
 
 
@@ -197,6 +202,9 @@ class Mission:
     #: Robot id → capability name → its table, typed where a behaviour declares it.
     capabilities: dict[str, dict[str, Any]] = field(default_factory=dict, repr=False)
     warnings: tuple[str, ...] = ()  # e.g. a zone wholly off the terrain
+    #: The file's tables as read: tasks added at run time are validated with them
+    #: (:func:`cams.config.dispatch.with_tasks`).
+    table: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def id(self) -> str:
@@ -237,6 +245,12 @@ def load_mission(path: str | Path) -> Mission:
     table = read_toml(path, problems)
     if table is None:  # read_toml recorded why
         raise ValidationError(problems.lines)
+    return validate_table(path, table, problems)
+
+
+def validate_table(path: Path, read: dict[str, Any], problems: Problems) -> Mission:
+    """The mission of the tables ``read`` from ``path``; ValidationError with every problem."""
+    table = read
     classes = behavior_classes()
     if "tasks" in table:
         table = {**table, "tasks": lift_misplaced_params(table["tasks"], classes, problems)}
@@ -284,6 +298,7 @@ def load_mission(path: str | Path) -> Mission:
         extent=extent,
         capabilities=capabilities,
         warnings=tuple(problems.warnings),
+        table=read,
     )
 
 

@@ -141,6 +141,11 @@ def read_toml(path: Path, problems: Problems) -> dict[str, Any] | None:
     except UnicodeDecodeError as exc:
         problems.add("", f"expected UTF-8 text, found byte 0x{raw[exc.start]:02x} at {exc.start}")
         return None
+    return parse_toml(text, problems)
+
+
+def parse_toml(text: str, problems: Problems) -> dict[str, Any] | None:
+    """TOML text as tables, with :func:`read_toml`'s limits; None after recording why."""
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

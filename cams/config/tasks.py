@@ -1,10 +1,10 @@
 """Mission tasks (``[[tasks]]``): the core keys every task has, and their validation.
 
 The core table is what every task has: ``id``, ``behavior``, ``work``,
-``depends_on``, and the locations ``site``/``goal`` where its behaviour says so
-(``requires``/``accepts``). Everything else belongs to the behaviour: its
-``Params`` (:mod:`cams.config.params`), given under the task's ``params`` table
-and handed to the behaviour typed.
+``depends_on``, ``priority``, ``not_before``, and the locations ``site``/``goal``
+where its behaviour says so (``requires``/``accepts``). Everything else belongs to
+the behaviour: its ``Params`` (:mod:`cams.config.params`), given under the task's
+``params`` table and handed to the behaviour typed.
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ class TaskSpec:
     goal: tuple[float, ...] | None = spec(None, length=3, doc="x, y, theta to reach")
     work: float = spec(1.0, min=0.0, doc="amount of work, behaviour's units")
     depends_on: list[str] = spec(factory=list)
+    priority: int = spec(0, doc="higher first: taken up sooner, and first on the same robot")
+    not_before: float = spec(0.0, min=0.0, doc="earliest start, mission seconds")
     params: Any = spec(factory=dict, doc="the behaviour's own parameters ([tasks.params])")
 
 

@@ -3,10 +3,10 @@
 Mission control is the zenoh router every robot connects to, so it enforces the
 access-control list generated from the mission (:func:`acl`): robot X may
 publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
-control only ``clock``, ``view``, ``control/start|end|contact|beat|reply``,
+control only ``clock``, ``view``, ``control/start|end|contact|beat|reply|tasks``,
 every robot's ``admit`` and ``event`` (``robot_failed``, ``collision``) and ``alive/control``,
-the ``operator`` only ``control/pause|resume|abort|fault|release|stop|cancel``; everyone
-may subscribe.
+the ``operator`` only ``control/pause|resume|abort|fault|release|stop|cancel`` and
+``control/add|forfeit|priority|finish``; everyone may subscribe.
 Everything else is denied. Progress travels under the holder's own key space
 (``robot/<id>/progress/<task>``, schema version 2) so that this list can say it.
 """
@@ -21,8 +21,9 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID, SecurityDir
 
 #: The control commands each non-robot identity may publish.
 COMMANDS = {
-    CONTROL_ID: ("start", "end", "contact", "beat", "reply"),
-    OPERATOR_ID: ("pause", "resume", "abort", "fault", "release", "stop", "cancel"),
+    CONTROL_ID: ("start", "end", "contact", "beat", "reply", "tasks"),
+    OPERATOR_ID: ("pause", "resume", "abort", "fault", "release", "stop", "cancel")
+    + ("add", "forfeit", "priority", "finish"),
 }
 _READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 

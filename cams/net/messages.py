@@ -50,6 +50,10 @@ ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}\Z"
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 MAX_TEXT = 1024  # characters of any other string (event kinds, reasons, detail values)
 Text = Annotated[str, msgspec.Meta(max_length=MAX_TEXT)]
+#: ``cams task add``'s ``[[tasks]]`` tables, TOML text: a mission file's worth at most.
+TasksText = Annotated[str, msgspec.Meta(min_length=1, max_length=1_000_000)]
+#: A task's priority: higher first (:mod:`cams.team.priority`).
+Priority = Annotated[int, msgspec.Meta(ge=-1000, le=1000)]
 MAX_COUNT = 2**63 - 1
 Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_COUNT)]
 MAX_ROBOTS = 1024  # entries of Clock.sent and Activity.motivation
@@ -260,7 +264,10 @@ class Control(Message):
     t: NonNegative
     reason: Text
     robot: Id | None = None  # the robot a command is for (release, stop); None: every robot
-    task: Id | None = None  # the task a command is for (cancel)
+    task: Id | None = None  # the task a command is for (cancel, forfeit, priority)
+    tasks: TasksText | None = None  # tasks to add (cams task add; control/tasks: accepted)
+    priority: Priority | None = None  # a task's new priority (cams task priority)
+    ref: Id | None = None  # the operator's name for a command; its reply names it again
 
 
 class Admit(Message):
@@ -277,6 +284,7 @@ class Admit(Message):
     t: NonNegative
     state: State | None
     progress: Annotated[dict[Id, Fraction], _at_most(MAX_TASKS)]
+    added: Annotated[list[TasksText], _at_most(MAX_TASKS)] = []  # cams task add's, in order
 
 
 class RobotView(msgspec.Struct, forbid_unknown_fields=True):
@@ -296,6 +304,8 @@ class TaskView(msgspec.Struct, forbid_unknown_fields=True):
     progress: Fraction
     holder: Id | None
     done: bool
+    state: Text = ""  # queued, ready, underway, completed, canceled or failed (the ledger's)
+    priority: Priority = 0
 
 
 class View(Message):

@@ -6,11 +6,12 @@ the id in a ``robot/<id>/...`` key must be a robot of the mission and equal the
 payload's ``robot``; a progress key's task must equal the payload's ``task``;
 ``control/start``, ``control/end``, ``control/contact`` (two bodies touched: both
 stop), ``control/beat`` (the field clock's heartbeat, which says whether the team is
-paused) and ``control/reply`` (its answer to a cancel) count only from mission control,
-and ``control/fault`` (which can end a robot of a shared host), ``control/release`` (a
-robot held for a lost link or stopped drives on), ``control/stop`` (all-stop) and
-``control/cancel`` (a task canceled) only from the operator. What fails is dropped and
-counted (``messages.dropped_unauthorized``).
+paused), ``control/reply`` (its answer to an operator's command) and ``control/tasks``
+(tasks it accepted to add) count only from mission control, and ``control/fault``
+(which can end a robot of a shared host), ``control/release`` (a robot held for a lost
+link or stopped drives on), ``control/stop`` (all-stop) and the operator's commands on
+tasks and the mission (:data:`OPERATOR_ONLY`) only from the operator. What fails is
+dropped and counted (``messages.dropped_unauthorized``).
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID
 from cams.net.messages import Control, Message
 
 #: Commands only mission control gives (the clock has no sender: the wire decides).
-CONTROL_ONLY = ("start", "end", "contact", "beat", "reply")
-#: What only the operator tells (cams run --fault, cams release, cams stop, cams task cancel).
-OPERATOR_ONLY = ("fault", "release", "stop", "cancel")
+CONTROL_ONLY = ("start", "end", "contact", "beat", "reply", "tasks")
+#: What only the operator tells (cams run --fault, cams release, cams stop, cams task
+#: cancel|add|forfeit|priority, cams mission end).
+OPERATOR_ONLY = ("fault", "release", "stop", "cancel", "add", "forfeit", "priority", "finish")
 
 
 class SenderCheck:

@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from cams.config.mission import Mission
+from cams.config.mission import Mission, TaskSpec
 from cams.motion.segments import wrap_angle
 from cams.net.messages import Activity, Event, Progress, State
 from cams.runtime.lifecycle import FAULTS
@@ -39,12 +39,19 @@ class Holders:
     """
 
     def __init__(self, mission: Mission):
-        self.capable = {
-            r.id: {t.id for t in mission.tasks if t.behavior in r.behaviors} for r in mission.robots
-        }
+        self.behaviors = {r.id: frozenset(r.behaviors) for r in mission.robots}
+        self.capable: dict[str, set[str]] = {r: set() for r in self.behaviors}
+        self.add(mission.tasks)
         self._heard: dict[str, deque[tuple[float, str | None]]] = {
             r: deque(maxlen=HISTORY) for r in self.capable
         }
+
+    def add(self, tasks: Iterable[TaskSpec]) -> None:
+        """Tasks of the mission (some added while it runs): who may run each."""
+        for t in tasks:
+            for r, behaviors in self.behaviors.items():
+                if t.behavior in behaviors:
+                    self.capable[r].add(t.id)
 
     def hear(self, a: Activity) -> None:
         """Note a robot's activity (one of the mission's robots: others are ignored)."""
@@ -139,15 +146,29 @@ class TaskLedger:
     """
 
     def __init__(self, mission: Mission):
-        self.tasks = {t.id: TaskEntry(t.id, t.behavior) for t in mission.tasks}
-        self.depends = {t.id: tuple(t.depends_on) for t in mission.tasks}
+        self.tasks: dict[str, TaskEntry] = {}
+        self.depends: dict[str, tuple[str, ...]] = {}
+        self.not_before: dict[str, float] = {}  # task → its earliest start (mission s)
+        self.priority: dict[str, int] = {}  # task → its priority, as the operator last set it
+        self.now = 0.0  # mission time, for not_before (control keeps it)
         self.ended: dict[str, tuple[str, str]] = {}  # task → (CANCELED or FAILED, why)
         self.holders = Holders(mission)
+        self.add(mission.tasks)
         self._first: dict[str, dict[str, float]] = {}  # task → robot → first report time
         self._reports: dict[tuple[str, str], set[float]] = {}  # (task, robot) → report times
         self._on: dict[str, list[Any]] = {}  # robot → [task, first, last state time]
         self._stints: dict[str, list[tuple[float, float, str]]] = {}  # task → closed stints
         self.reporter: dict[str, str] = {}  # task → the robot whose progress counted last
+
+    def add(self, tasks: Iterable[TaskSpec]) -> None:
+        """Keep books on ``tasks`` too (added while the mission runs: ``cams task add``)."""
+        tasks = list(tasks)
+        for t in tasks:
+            self.tasks[t.id] = TaskEntry(t.id, t.behavior)
+            self.depends[t.id] = tuple(t.depends_on)
+            self.not_before[t.id] = t.not_before
+            self.priority[t.id] = t.priority
+        self.holders.add(tasks)  # the mission's own are there already: a set keeps each once
 
     def take(self, message: Activity | Progress) -> str | None:
         """Apply an activity or a progress message; why it was refused, or None."""
@@ -273,16 +294,30 @@ class TaskLedger:
         failed = [f"{t} ({why})" for t, (s, why) in sorted(self.ended.items()) if s == FAILED]
         return not failed, f"every task ended: {said}" + "".join(f"; {f}" for f in failed)
 
+    def tally(self) -> str:
+        """How many tasks are in each state, e.g. ``3 completed, 1 underway``."""
+        counts = [self.state(t) for t in self.tasks]
+        states = (COMPLETED, CANCELED, FAILED, UNDERWAY, READY, QUEUED)
+        return ", ".join(f"{counts.count(s)} {s}" for s in states if s in counts) or "no task"
+
     def state(self, task: str) -> str:
-        """A task's state now (:data:`QUEUED` ... :data:`FAILED`)."""
+        """A task's state now (:data:`QUEUED` ... :data:`FAILED`).
+
+        Queued: a dependency not done, or before its ``not_before`` (as of :attr:`now`).
+        """
         entry = self.tasks[task]
         if entry.id in self.ended:  # a finish reported after the cancel came too late
             return self.ended[entry.id][0]
         if entry.done:
             return COMPLETED
-        if any(on[0] == task for on in self._on.values()):
+        if self.on(task) is not None:
             return UNDERWAY
-        return QUEUED if any(not self.tasks[d].done for d in self.depends[task]) else READY
+        waits = self.now < self.not_before[task] - 1e-9
+        return QUEUED if waits or any(not self.tasks[d].done for d in self.depends[task]) else READY
+
+    def on(self, task: str) -> str | None:
+        """The robot whose newest states show ``task`` (its holder now), or None."""
+        return next((r for r, on in self._on.items() if on[0] == task), None)
 
     def summary(self) -> list[dict[str, Any]]:
         """The ``tasks`` list of summary.json: each task's entry, ``state`` and ``reason``."""

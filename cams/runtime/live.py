@@ -54,6 +54,10 @@ class _Task:
     progress: float = 0.0
     holder: str | None = None
     done: bool = False
+    state: str = ""  # the ledger's: queued, ready, underway, completed, canceled, failed
+
+
+ADDED = "(added)"  # the behaviour shown of a task added at run time (the view names none)
 
 
 class LiveView:
@@ -121,8 +125,9 @@ class LiveView:
                 if (r := self.robots.get(rid)) is not None:
                     r.task, r.speed, r.t, r.charge = seen.task, seen.v, seen.t, seen.charge
             for tid, entry in msg.tasks.items():
-                if (t := self.tasks.get(tid)) is not None:
-                    t.progress, t.holder, t.done = entry.progress, entry.holder, entry.done
+                t = self.tasks.setdefault(tid, _Task(ADDED))  # cams task add: new ones come
+                t.progress, t.holder, t.done = entry.progress, entry.holder, entry.done
+                t.state = entry.state
             self._at(msg.t)
         elif isinstance(msg, Clock):
             self._at(msg.t)
@@ -165,7 +170,10 @@ class LiveView:
         out += robots
         for tid, t in self.tasks.items():
             state = "done" if t.done else f"{100 * t.progress:3.0f}%"
-            out.append(f"  task  {tid:<20} {t.behavior:<14} {state:>5}  held by {t.holder or '-'}")
+            out.append(
+                f"  task  {tid:<20} {t.behavior:<14} {state:>5} {t.state:<9} "
+                f"held by {t.holder or '-'}"
+            )
         return out
 
     def _state(self, r: _Robot) -> str:

@@ -49,14 +49,14 @@ from typing import Any
 from cams.config.mission import Mission
 from cams.config.traffic import GHOST, traffic_mode
 from cams.net.bus import CONTROL_ID, Bus, BusConfig, Keys
-from cams.net.messages import Admit, Clock, Control, Event, RobotView, TaskView, View
+from cams.net.messages import Admit, Clock, Control, Event
 from cams.net.record import Recorder, write_summary
 from cams.net.senders import SenderCheck
 from cams.runtime.contact import Contacts
 from cams.runtime.field_control import FieldControl
 from cams.runtime.inbox import Numbering
 from cams.runtime.ledger import RobotEntry, TaskLedger
-from cams.runtime.orders import Orders
+from cams.runtime.orders import ANSWERED, OPEN, Orders
 from cams.runtime.resume import rebuild
 from cams.runtime.sanity import Sense
 from cams.runtime.stranded import stranded
@@ -112,6 +112,9 @@ class MissionControl(FieldControl, Orders):
         self.going = False  # said start (or resume): robots that come back are admitted
         self.paused = False
         self.aborted: str | None = None
+        self.finished: str | None = None  # an open mission ended by the operator (why)
+        self.added: list[str] = []  # the operator's tasks added (cams.runtime.orders)
+        self.answered: set[str] = set()  # refs of the operator's commands answered
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
         self._view_due = 0.0  # wall time (monotonic) the next view is due
@@ -152,6 +155,8 @@ class MissionControl(FieldControl, Orders):
             self.handle(inbound)
         else:
             self.bus.drop(key, why)
+            if inbound.kind == "control" and inbound.ident in ANSWERED:  # e.g. an unknown task
+                self.answer(inbound, f"control/{inbound.ident}: {why}")
 
     def _pump(self, duration: float) -> None:
         """Handle messages for ``duration`` wall seconds, then everything still queued."""
@@ -210,24 +215,6 @@ class MissionControl(FieldControl, Orders):
         elif inbound.kind == "control" and msg.sender != CONTROL_ID:
             self._obey(inbound)  # pause, resume, abort, cancel (cams.runtime.orders)
 
-    def view(self) -> View:
-        """What control knows now, for watchers: each robot's newest state, each task's entry."""
-        reporter = self.ledger.reporter
-        return View(
-            t=self.t,
-            robots={
-                r.id: RobotView(  # task, v, t, charge, pose, stopped
-                    r.last.task, r.last.v, r.last.t, r.last.charge, r.last.pose, r.stopped
-                )
-                for r in self.robots.values()
-                if r.last is not None
-            },
-            tasks={
-                t.id: TaskView(progress=t.progress, holder=reporter.get(t.id), done=t.done)
-                for t in self.ledger.tasks.values()
-            },
-        )
-
     def _live(self) -> list[RobotEntry]:
         """The robots in the lockstep."""
         return [r for r in self.robots.values() if r.member]
@@ -283,6 +270,7 @@ class MissionControl(FieldControl, Orders):
             t=round(tick * self.mission.file.mission.tick, 9),
             state=self.robots[rid].last,
             progress={tid: e.progress for tid, e in self.ledger.tasks.items()},
+            added=list(self.added),
         )
 
     def _late(self) -> list[str]:
@@ -372,14 +360,21 @@ class MissionControl(FieldControl, Orders):
             self.touch()  # before the next tick: the bodies that touched stop there
 
     def _ended(self) -> tuple[str, str] | None:
-        """The mission's end, if it has come: abort, all done, time limit or stranded tasks."""
+        """The mission's end, if it has come: abort, all done, time limit or stranded tasks.
+
+        An open mission (``[mission] end = "open"``) ends by the operator, not when done.
+        """
         if self.aborted:
             return FAILED, self.aborted
-        if self.ledger.all_done():
-            return SUCCEEDED, f"all {len(self.ledger.tasks)} tasks done at t={self.t:.1f} s"
-        if self.ledger.settled():  # the others canceled by the operator, or failed for it
-            ok, why = self.ledger.ends()
-            return (SUCCEEDED if ok else FAILED), f"{why} (t={self.t:.1f} s)"
+        self.ledger.now = self.t  # for the tasks not to start before their not_before
+        if self.finished is not None:  # an open mission the operator ended
+            return SUCCEEDED, f"{self.finished} at t={self.t:.1f} s: {self.ledger.tally()}"
+        if self.mission.file.mission.end != OPEN:  # an open mission's tasks may all be done
+            if self.ledger.all_done():
+                return SUCCEEDED, f"all {len(self.ledger.tasks)} tasks done at t={self.t:.1f} s"
+            if self.ledger.settled():  # the others canceled by the operator, or failed for it
+                ok, how = self.ledger.ends()
+                return (SUCCEEDED if ok else FAILED), f"{how} (t={self.t:.1f} s)"
         if self.t >= self.mission.file.mission.time_limit - 1e-9:
             return TIMEOUT, f"time limit {self.mission.file.mission.time_limit:g} s reached"
         if (why := stranded(self.mission, self.robots, self.ledger, self.t)) is not None:

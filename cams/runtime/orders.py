@@ -1,22 +1,43 @@
-"""The operator's commands to mission control, and its answer to a cancel on ``control/reply``.
+"""The operator's commands to mission control, and its answers on ``control/reply``.
 
-``control/pause``, ``control/resume`` and ``control/abort`` act as they come. A
-``control/cancel`` goes to the ledger (:meth:`cams.runtime.ledger.TaskLedger.cancel`),
-and mission control answers it on ``control/reply`` (its own key: the ACL and the
-sender check let no one else say it): a Control whose ``task`` is the task's id and
-whose ``reason`` is :data:`ACCEPTED`, or the refusal (an unknown task, or one ended
-already) in the usual ``key.path: expected, found`` form. A refused cancel changes
-nothing and is counted (``dropped_unauthorized``). Commands replayed from a recording
-(:mod:`cams.runtime.resume`) are not answered again.
+``control/pause``, ``control/resume`` and ``control/abort`` act as they come. The
+commands of :data:`ANSWERED` are judged by mission control, which answers each on
+``control/reply`` (its own key: the ACL and the sender check let no one else say it):
+a Control naming the command's ``task`` and ``ref`` again, whose ``reason`` is
+:data:`ACCEPTED` or the refusal in the usual ``key.path: expected, found`` form. A
+refused command changes nothing and is counted (``dropped_unauthorized``; one naming a
+task or robot the mission does not have: ``dropped_malformed``). A command whose ``ref``
+was answered already (a replay) is refused. Commands replayed from a recording
+(:mod:`cams.runtime.resume`) are applied again but not answered again.
+
+* ``control/cancel`` goes to the ledger (:meth:`cams.runtime.ledger.TaskLedger.cancel`);
+  the robots hear the operator's own message (:mod:`cams.runtime.robot_orders`).
+* ``control/add`` (``tasks``: ``[[tasks]]`` tables) is validated as ``cams run``
+  validates a mission (:mod:`cams.runtime.dispatch`); accepted, the ledger keeps books
+  on the new tasks and control tells the robots on ``control/tasks``.
+* ``control/forfeit`` (a task under way, while a teammate that may do it is in the
+  team) and ``control/priority`` (a task not ended yet) are told the robots on
+  ``control/tasks`` too, once accepted: ``reason`` names the command.
+* ``control/finish`` ends an open mission (``[mission] end = "open"``), succeeded.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+from cams.config.mission import Mission
+from cams.config.schema import ValidationError
 from cams.net.bus import CONTROL_ID, Bus, Inbound, Keys
-from cams.net.messages import Control
-from cams.runtime.ledger import TaskLedger
+from cams.net.messages import Control, RobotView, TaskView, View
+from cams.runtime.dispatch import admit_tasks, said
+from cams.runtime.ledger import CANCELED, COMPLETED, FAILED, RobotEntry, TaskLedger
+from cams.runtime.sanity import Sense
 
 ACCEPTED = "accepted"  # a reply's reason when the command was taken
+#: The commands mission control answers on ``control/reply``.
+ANSWERED = ("cancel", "add", "forfeit", "priority", "finish")
+TOLD = "tasks"  # the key control tells the robots an accepted add, forfeit or priority on
+OPEN = "open"  # [mission] end: the mission runs until the operator's control/finish
 
 
 class Orders:
@@ -24,25 +45,124 @@ class Orders:
 
     bus: Bus
     keys: Keys
+    mission: Mission
     ledger: TaskLedger
+    sense: Sense
+    robots: dict[str, RobotEntry]
     paused: bool
     aborted: str | None
+    finished: str | None
     going: bool
     t: float
+    added: list[str]  # the ``tasks`` of every add accepted, in order (a readmitted robot's)
+    answered: set[str]  # refs of the commands answered
 
     def _obey(self, inbound: Inbound) -> None:
         """Act on one of the operator's commands (any sender's but control's own)."""
-        msg = inbound.message
+        msg: Any = inbound.message
         if inbound.ident == "pause":
             self.paused = True
         elif inbound.ident == "resume":
             self.paused = False
         elif inbound.ident == "abort":
             self.aborted = msg.reason or f"aborted by {msg.sender}"
-        elif inbound.ident == "cancel":
-            why = self.ledger.cancel(msg.task, msg.reason)
-            if why:
-                self.bus.refuse(inbound.key, why)  # already ended, or no task of the mission
-            if self.going:  # live, not replayed from a recording
-                answer = Control(sender=CONTROL_ID, t=self.t, reason=why or ACCEPTED, task=msg.task)
-                self.bus.put(self.keys.control("reply"), answer)
+        elif inbound.ident in ANSWERED:
+            self.answer(inbound, self._judge(inbound.ident, msg))
+
+    def answer(self, inbound: Inbound, why: str | None) -> None:
+        """Say whether a command was taken (``why`` None) or why not, on ``control/reply``."""
+        msg: Any = inbound.message
+        if why:
+            self.bus.refuse(inbound.key, why)
+        if msg.ref is not None:
+            self.answered.add(msg.ref)
+        if self.going:  # live, not replayed from a recording
+            answer = Control(
+                sender=CONTROL_ID, t=self.t, reason=why or ACCEPTED, task=msg.task, ref=msg.ref
+            )
+            self.bus.put(self.keys.control("reply"), answer)
+
+    def _judge(self, command: str, msg: Control) -> str | None:
+        """Carry out ``command``; why it was refused, or None."""
+        if msg.ref is not None and msg.ref in self.answered:
+            return f"control/{command}: ref {msg.ref!r} was answered already (a replay)"
+        if command == "cancel":
+            return self.ledger.cancel(msg.task, msg.reason)
+        if command == "add":
+            return self._add(msg.tasks or "")
+        if command == "finish":
+            end = self.mission.file.mission.end
+            if end != OPEN:
+                return f'control/finish: mission.end: expected "open", found "{end}" (cams abort)'
+            self.finished = msg.reason or "ended by the operator"
+            return None
+        why, holder = self._task_order(command, msg)
+        if why is None:
+            self._tell(command, task=msg.task, priority=msg.priority, robot=holder)
+        return why
+
+    def _add(self, text: str) -> str | None:
+        """Add the tasks of ``text``, validated; why not, or None."""
+        if not text:
+            return "control/add: tasks: expected [[tasks]] tables (TOML), found nothing"
+        try:
+            self.mission, ids = admit_tasks(self.mission, text)
+        except ValidationError as exc:
+            return said(exc.problems)
+        self.ledger.add(t for t in self.mission.tasks if t.id in ids)
+        self.sense.tasks = frozenset(t.id for t in self.mission.tasks)
+        self.added.append(text)
+        self._tell("add", tasks=text)
+        return None
+
+    def _task_order(self, command: str, msg: Control) -> tuple[str | None, str | None]:
+        """Judge a forfeit or a priority: (why not or None, a forfeit's holder)."""
+        task = msg.task
+        if task is None or task not in self.ledger.tasks:
+            return f"control/{command}: task: expected a task of the mission, found {task!r}", None
+        state = self.ledger.state(task)
+        if state in (COMPLETED, CANCELED, FAILED):
+            return f"control/{command}: task {task!r} is {state} already", None
+        if command == "priority":
+            if msg.priority is None:
+                return "control/priority: priority: expected an integer, found nothing", None
+            self.ledger.priority[task] = msg.priority
+            return None, None
+        holder = self.ledger.on(task)
+        if holder is None:
+            return f"control/forfeit: task {task!r}: expected a task under way, found {state}", None
+        capable = self.ledger.holders.capable
+        others = [r for r in self.robots.values() if r.id != holder and task in capable[r.id]]
+        if not any(r.member for r in others):
+            return f"control/forfeit: task {task!r}: no teammate of {holder!r} can take it", None
+        return None, holder
+
+    def view(self) -> View:
+        """What control knows now, for watchers: each robot's newest state, each task's entry."""
+        reporter = self.ledger.reporter
+        return View(
+            t=self.t,
+            robots={
+                r.id: RobotView(  # task, v, t, charge, pose, stopped
+                    r.last.task, r.last.v, r.last.t, r.last.charge, r.last.pose, r.stopped
+                )
+                for r in self.robots.values()
+                if r.last is not None
+            },
+            tasks={
+                t.id: TaskView(
+                    progress=t.progress,
+                    holder=reporter.get(t.id),
+                    done=t.done,
+                    state=self.ledger.state(t.id),
+                    priority=self.ledger.priority[t.id],
+                )
+                for t in self.ledger.tasks.values()
+            },
+        )
+
+    def _tell(self, command: str, **what: Any) -> None:
+        """Tell the robots an accepted change of the team's tasks (``control/tasks``)."""
+        if self.going:
+            told = Control(sender=CONTROL_ID, t=self.t, reason=command, **what)
+            self.bus.put(self.keys.control(TOLD), told)

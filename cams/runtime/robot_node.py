@@ -124,6 +124,7 @@ class RobotNode(Reports, RobotIdentity):
         self.wall = mission.file.mission.clock == "wall"  # the field clock: no lockstep
         self.started = False  # heard control/start (the field clock runs from then)
         self.failed: set[str] = set()
+        self.forfeited: set[str] = set()  # let go by the operator's order, until taken over
         self.active: str | None = None
         self._time = 0.0
         self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
@@ -378,8 +379,10 @@ class RobotNode(Reports, RobotIdentity):
 
     def _select(self, now: float) -> None:
         def applicable(j: str) -> bool:
-            done = j in self.done or j in self.failed
-            ready = not done and self.behaviors[j].applicable(self.tasks[j])
+            done = j in self.done or j in self.failed or j in self.forfeited
+            task = self.tasks[j]  # not before its earliest start, and its behaviour's feedback
+            ready = not done and now >= task.not_before - 1e-9
+            ready = ready and self.behaviors[j].applicable(task)
             return ready and (self.battery is None or self.battery.fits(j))  # energy-feasible
 
         active = self.alliance.update(now, SensoryFeedback(applicable, self.tasks), self.done)

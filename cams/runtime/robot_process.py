@@ -18,7 +18,7 @@ teammate message due by then and waiting for none; losing control does not stop
 it, and ``control_timeout`` still bounds how long it goes on without control. A
 pause, a link lost or the operator's all-stop (:mod:`cams.runtime.link`) holds it: it
 stands, and its clock with it. Stopped in the lockstep it acknowledges each tick
-standing; a task the operator cancels is failed for good (:meth:`RobotProcess.cancel`).
+standing. The operator's commands on tasks: :mod:`cams.runtime.robot_orders`.
 A fresh process of a robot mission control knew is admitted with its last state
 (``robot/<id>/admit``) and goes on from there, as in the lockstep.
 
@@ -37,7 +37,7 @@ from typing import Any, NoReturn, TypeVar
 import msgspec
 
 from cams.config.mission import Mission
-from cams.net.bus import OPERATOR_ID, Bus, BusConfig, Inbound, Keys
+from cams.net.bus import Bus, BusConfig, Inbound, Keys
 from cams.net.messages import Admit, Clock
 from cams.net.senders import SenderCheck
 from cams.planning import warm_up
@@ -46,6 +46,7 @@ from cams.runtime.link import Link
 from cams.runtime.loop_timing import LoopTiming
 from cams.runtime.robot_faults import FaultSwitch, Killed, Switch
 from cams.runtime.robot_node import RobotNode
+from cams.runtime.robot_orders import RobotOrders
 from cams.team.learning import Performance
 
 log = logging.getLogger("cams.robot")
@@ -74,7 +75,7 @@ def _terminated(signum: int, frame: Any) -> NoReturn:
     raise SystemExit(128 + signum)
 
 
-class RobotProcess(RobotNode):
+class RobotProcess(RobotNode, RobotOrders):
     """The node of ``cams robot``: served from the bus until the mission ends."""
 
     switch: Switch | None = None  # fault kinds (None: not obeyed)
@@ -90,6 +91,7 @@ class RobotProcess(RobotNode):
         super().__init__(mission, robot_id, bus, performance)
         self.link = Link(robot_id, mission.file.mission, self.emit)  # the field clock's holds
         self._standing = False  # held, and said so
+        self.added: list[str] = []  # tasks added while the mission runs (control/tasks)
         self._closed = False
 
     @property
@@ -260,25 +262,10 @@ class RobotProcess(RobotNode):
         return True
 
     def handle(self, inbound: Inbound) -> None:
-        """Take in one bus message; the link (:mod:`cams.runtime.link`) and a cancel first."""
+        """Take in one bus message; the link (:mod:`cams.runtime.link`) and orders first."""
         self.link.hear(inbound)
-        msg = inbound.message
-        if inbound.ident == "cancel" and getattr(msg, "sender", None) == OPERATOR_ID:
-            self.cancel(getattr(msg, "task", None))
+        self.obey(inbound)  # cancel, and what control accepted (cams.runtime.robot_orders)
         super().handle(inbound)
-
-    def cancel(self, task: str | None) -> None:
-        """The operator canceled ``task``: nobody is to run it, and nothing waits on it.
-
-        It counts as failed here, so its sensory feedback is false for good: the holder
-        lets go at its next ALLIANCE update (its behaviour's ``stop``, zero velocity),
-        nobody takes it up, and no task depending on it becomes ready (``canceled``).
-        """
-        if task not in self.tasks or task in self.done or task in self.failed:
-            return
-        self.failed.add(task)
-        log.warning("task %s canceled by the operator", task)
-        self.emit("canceled", task=task, by="operator", holding=task == self.active)
 
     def tick(self, clock: Clock) -> None:
         """Step one quantum; stopped by the operator, stand through it and acknowledge it.

@@ -53,7 +53,7 @@ its estimate's tolerance instead of at ``phi``. While a claim is within its
 phi the slow rate is ``min(delta_slow, theta / phi_j)`` (Parker's L-ALLIANCE
 rule), so that motivation cannot reach theta before phi_j runs out however
 long the task. The robot's own ``lambda = max(lambda, tolerance * own estimate)``.
-When several sets are ready at once the one with the shortest own estimate wins.
+Among ready sets of the highest priority (:mod:`cams.team.priority`) the shortest own estimate wins.
 Every completed claim (:meth:`Alliance.completed`) adds a learning sample. Without
 an estimator or with ``adaptive = false`` the factors are Parker's as written above.
 """
@@ -67,6 +67,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 from cams.config.alliance import AllianceParams
 from cams.team.learning import Performance
+from cams.team.priority import Priorities
 
 if TYPE_CHECKING:
     from cams.config.mission import Mission
@@ -137,7 +138,7 @@ class Estimator(Protocol):
         """The learning key of that pair: ``"<model>/<behaviour>"``."""
 
 
-class Alliance:
+class Alliance(Priorities):
     """The ALLIANCE motivation engine of one robot (see the module docstring).
 
     Args:
@@ -157,6 +158,7 @@ class Alliance:
         self.active: str | None = None
         self.active_since: float | None = None
         self.gave_up: set[str] = set()
+        self.priority: dict[str, int] = {}  # task -> its priority (cams.team.priority)
         self._m = dict.fromkeys(self.sets, 0.0)
         # broadcast rate while idle (a spare with no set: the default rate)
         self._fastest = max((p.rho for p in self.sets.values()), default=AllianceParams().rho)
@@ -186,12 +188,12 @@ class Alliance:
         robot = mission.robot(robot_id)
         params = mission.alliance[robot_id]
         sets = {t.id: params[t.behavior] for t in mission.tasks if t.behavior in robot.behaviors}
-        if not sets and not robot.spare:  # validation refuses it (cams.config.tasks.check_idle)
+        if not sets and not robot.spare and mission.file.mission.end != "open":  # check_idle
             raise ValueError(
                 f"mission {mission.id}: robot {robot_id!r} can do none of the tasks "
                 f"(its behaviours: {', '.join(robot.behaviors)})"
             )
-        return cls(robot_id, sets, estimator, performance)
+        return cls(robot_id, sets, estimator, performance).prioritised(mission.tasks)
 
     @property
     def motivation(self) -> dict[str, float]:
@@ -339,7 +341,7 @@ class Alliance:
                 if p.adaptive and self.expected(k, task_id, claim.since) is not None:
                     return min(p.delta_slow, p.theta / phi)  # L-ALLIANCE: theta at phi, no sooner
                 return p.delta_slow
-        return p.delta_fast
+        return p.delta_fast * self.urgency(task_id)
 
     def patience(self, robot: str, task_id: str, now: float) -> float:
         """Phi for ``robot``'s current claim of ``task_id`` (0 once it has stalled)."""
@@ -480,11 +482,8 @@ class Alliance:
         self.active, self.active_since = None, None
 
     def _select(self, now: float) -> None:
-        """Activate the set furthest over its threshold, if any (first set wins ties).
-
-        L-ALLIANCE: among several ready sets, the shortest own estimate wins.
-        """
-        ready = [j for j in self.sets if self._m[j] >= self.sets[j].theta]
+        """Activate a ready set of the top priority: the shortest estimate, or furthest up."""
+        ready = self.first(j for j in self.sets if self._m[j] >= self.sets[j].theta)
         if not ready:
             return
         own = {j: self.expected(self.robot_id, j, now) for j in ready if self.sets[j].adaptive}

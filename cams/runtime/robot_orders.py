@@ -1,0 +1,121 @@
+"""What a robot does with the operator's commands on tasks (a mixin of the robot process).
+
+* ``control/cancel`` (the operator's own message): the task counts as failed here for
+  good (:meth:`RobotOrders.cancel`).
+* ``control/tasks`` (mission control's, once it accepted a command,
+  :mod:`cams.runtime.orders`): ``add`` types the added ``[[tasks]]`` against the
+  robot's mission as control did (:func:`cams.config.dispatch.with_tasks`) and gives
+  each task this robot may do a behaviour set, motivation from 0; ``priority`` sets a
+  task's priority in its ALLIANCE (:mod:`cams.team.priority`); ``forfeit`` makes the
+  holder named let its task go: its sensory feedback for it is false until a teammate
+  has claimed it (so the holder does not take it straight back), and the teammate
+  resumes from the progress the team knows.
+
+A restarted robot's admission (``Admit.added``) carries every add accepted so far.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import Any
+
+from cams.config.dispatch import with_tasks
+from cams.config.mission import Mission, TaskSpec
+from cams.config.registry import load_behavior
+from cams.config.schema import ValidationError
+from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, Inbound, Keys
+from cams.net.messages import Activity, Admit
+from cams.runtime.ledger import Holders
+from cams.runtime.orders import TOLD
+from cams.runtime.sanity import Sense
+from cams.team.alliance import Alliance
+from cams.team.behavior import Behavior
+
+log = logging.getLogger("cams.robot")
+
+
+class RobotOrders:
+    """The operator's part of :class:`cams.runtime.robot_process.RobotProcess`."""
+
+    _id: str
+    _mission: Mission
+    bus: Bus
+    keys: Keys
+    alliance: Alliance
+    tasks: dict[str, TaskSpec]
+    behaviors: dict[str, Behavior]
+    holders: Holders
+    sense: Sense
+    done: set[str]
+    failed: set[str]
+    forfeited: set[str]
+    active: str | None
+    added: list[str]
+    emit: Callable[..., None]  # the node's: an event for robot/<id>/event
+
+    def obey(self, inbound: Inbound) -> None:
+        """Act on a command about tasks, and note a teammate's claim of a forfeited task."""
+        msg: Any = inbound.message
+        if isinstance(msg, Activity) and msg.task in self.forfeited and msg.robot != self._id:
+            self.forfeited.discard(msg.task)  # a teammate took it over: ours to claim again
+        elif isinstance(msg, Admit) and msg.robot == self._id:
+            for text in msg.added[len(self.added) :]:  # a restart: what was added before
+                self.add(text)
+        elif inbound.kind != "control":
+            return
+        elif inbound.ident == "cancel" and msg.sender == OPERATOR_ID:
+            self.cancel(msg.task)
+        elif inbound.ident == TOLD and msg.sender == CONTROL_ID:
+            if msg.reason == "add" and msg.tasks:
+                self.add(msg.tasks)
+            elif msg.reason == "priority" and msg.task in self.alliance.sets:
+                self.alliance.priority[msg.task] = msg.priority or 0
+                self.emit("priority", task=msg.task, priority=msg.priority or 0)
+            elif msg.reason == "forfeit" and msg.robot == self._id:
+                self.forfeit(msg.task)
+
+    def cancel(self, task: str | None) -> None:
+        """The operator canceled ``task``: nobody is to run it, and nothing waits on it.
+
+        It counts as failed here, so its sensory feedback is false for good: the holder
+        lets go at its next ALLIANCE update (its behaviour's ``stop``, zero velocity),
+        nobody takes it up, and no task depending on it becomes ready (``canceled``).
+        """
+        if task not in self.tasks or task in self.done or task in self.failed:
+            return
+        self.failed.add(task)
+        log.warning("task %s canceled by the operator", task)
+        self.emit("canceled", task=task, by="operator", holding=task == self.active)
+
+    def forfeit(self, task: str | None) -> None:
+        """Let ``task`` go at the next ALLIANCE update, until a teammate has claimed it."""
+        if task is None or task != self.active:
+            return  # let go already: nothing to forfeit
+        self.forfeited.add(task)
+        log.warning("task %s forfeited by the operator's order", task)
+        self.emit("forfeited", task=task, by="operator")
+
+    def add(self, text: str) -> None:
+        """Take in tasks mission control accepted: a behaviour set for each this robot may do."""
+        try:
+            self._mission, ids = with_tasks(self._mission, text, "control/tasks")
+        except ValidationError as exc:  # control accepted it: another mission file than control's
+            log.error("tasks added by mission control do not fit this robot's mission: %s", exc)
+            return
+        self.added.append(text)
+        new = [t for t in self._mission.tasks if t.id in ids]
+        self.holders.add(new)
+        self.sense.tasks = frozenset(t.id for t in self._mission.tasks)
+        robot = self._mission.robot(self._id)
+        params = self._mission.alliance[self._id]
+        for task in new:
+            if task.behavior not in robot.behaviors:
+                continue
+            self.alliance.add_set(task.id, params[task.behavior], task.priority)
+            self.tasks[task.id] = task
+            behavior = load_behavior(task.behavior)()
+            behavior.setup(self)  # the node is the RobotHandle
+            self.behaviors[task.id] = behavior
+            self.bus.declare(self.keys.progress(self._id, task.id))
+        self.emit("tasks_added", task=None, tasks=ids)
