@@ -47,6 +47,7 @@ from cams.motion.traffic import (
 )
 from cams.motion.trajectory import Trajectory
 from cams.net.messages import MAX_ROUTE, Activity
+from cams.runtime.passage import Passage, Stretch
 from cams.world.site import SiteMaps
 
 RETRY = 0.5  # s between a stopped robot's tries to go on
@@ -55,6 +56,7 @@ PATIENCE = 10.0  # s a stopped robot stands before it makes way for one without 
 STEP = 0.2  # s between the samples of a conflict check
 LOOK = 3.0  # s: the shortest look-ahead (at least twice the stopping time)
 CLOSING = 0.01  # m: a gap must shrink by this over the look-ahead to count as closing in
+MOUTH = 1.0  # how many times ``keep`` from a one-lane passage a robot waits to enter it
 
 
 class Traffic:
@@ -86,7 +88,7 @@ class Traffic:
         self._row = {rid: i for i, rid in enumerate(self.mates)}
         self._extent = np.zeros(len(self.mates))  # how far each one's prediction reaches
         self._reach = max((self.reach(m) for m in self.mates.values()), default=0.0)
-        self.held: str | None = None  # why the robot stands: "yield", "wait", "aside", "brake"
+        self.held: str | None = None  # why it stands: yield, wait, aside, brake, passage
         self.waiting_for: str | None = None  # the teammate it yields to, waits for or avoids
         self.route = np.empty((0, 2))  # the way it wants to take while it waits
         self.since = 0.0  # when it stopped
@@ -96,6 +98,10 @@ class Traffic:
         self._avoided: Trajectory | None = None  # the reference last replanned round teammates
         self.idle_aside = False  # stepping aside with no task: the node drives PP itself
         self.stuck = False  # its last try to step aside found no room
+        res = node.navigator.site.terrain.resolution
+        reach = 2.0 * self.radius + self.separation + MARGIN  # to a teammate of its size
+        self.passage = Passage(need=reach + res, keep=reach + res, mouth=MOUTH * (reach + res))
+        self._stretch: Stretch | None = None  # the passage it waits to enter
 
     # -- what it hears -----------------------------------------------------------------
     def hear(self, a: Activity) -> None:
@@ -178,6 +184,10 @@ class Traffic:
             self._hold(now, "brake", asker)  # at rest, it steps aside
             return
         if self._navigating(now):
+            if (kept := self._keeper(nav.trajectory, now, entering=True)) is not None:
+                self._stretch = kept[0]
+                self._hold(now, "passage", kept[1].id)
+                return
             self._check(now, found)
 
     def _navigating(self, now: float) -> bool:
@@ -226,6 +236,26 @@ class Traffic:
             if kind != "free" and (first is None or t < first[0]):
                 first = (t, kind, mate)
         return None if first is None else (first[1], first[2])
+
+    def _keeper(
+        self, traj: Trajectory, now: float, entering: bool = False
+    ) -> tuple[Stretch, Mate] | None:
+        """The one-lane stretch ``traj`` is about to enter and who keeps it, if one does.
+
+        ``entering``: only a stretch whose mouth is still ahead (a robot already in
+        it drives on; the local rules see to what it meets there).
+        """
+        stretch = self.passage.ahead(traj, self.node.navigator.site, now)
+        if stretch is None or stretch.t_mouth > now + self.look:
+            return None
+        if entering and stretch.t_mouth <= now:
+            return None
+        mate = self.passage.against(stretch, list(self.mates.values()), self.rank, now)
+        return None if mate is None else (stretch, mate)
+
+    def _clear(self, traj: Trajectory, now: float) -> bool:
+        """Whether ``traj`` meets no teammate and enters no passage kept against it."""
+        return self._scan(traj, now) is None and self._keeper(traj, now) is None
 
     def _check(self, now: float, found: tuple[str, Mate] | None) -> None:
         nav = self.node.navigator
@@ -358,9 +388,14 @@ class Traffic:
                 node.give_up(f"the way is blocked by {self.waiting_for}, which cannot move")
                 self._go_on("gave up")
                 return
+        if self.held == "passage" and self._stretch is not None:
+            mates = list(self.mates.values())
+            if (keeper := self.passage.against(self._stretch, mates, self.rank, now)) is not None:
+                self.waiting_for = keeper.id
+                return  # still kept: wait on at its mouth
         base = nav.site
         nav.update_map(self._team_site(now), now)
-        ok = nav.resume(node.pose, now, lambda traj: self._scan(traj, now) is None)
+        ok = nav.resume(node.pose, now, lambda traj: self._clear(traj, now))
         nav.update_map(base, now)
         if ok:
             self._go_on("way clear")
