@@ -95,3 +95,17 @@ def test_travel_estimates_on_the_robots_own_map(quickstart):
     assert api.travel_energy(quickstart, model, here, there) == leg.joules > 0
     # no faster than the straight line at top speed
     assert leg.seconds >= math.dist(here[:2], there) / model.limits.v_max
+
+
+def test_cams_testing_runs_a_stock_behaviour_on_the_real_planner_and_body():
+    from cams.testing import SimRobot, run_task
+
+    mission = load_mission(ROOT / "missions" / "quickstart.toml")
+    dig = next(t for t in mission.tasks if t.behavior == "excavate")
+    robot = SimRobot(mission, next(r.id for r in mission.robots if "excavate" in r.behaviors))
+    outcome = run_task(robot, dig.id)
+    assert (outcome.status, outcome.reason, outcome.progress) == (api.Status.SUCCESS, "done", 1.0)
+    assert math.dist(robot.body.pose[:2], dig.site) < 0.5  # the true pose: it drove there
+    assert [kind for kind, _ in robot.events].count("arrived") == 1
+    with pytest.raises(KeyError, match="has no task 'nope'"):
+        run_task(robot, "nope")

@@ -90,7 +90,7 @@ def add_behaviors(sub: argparse._SubParsersAction) -> None:
 
 def cmd_new_behavior(args: argparse.Namespace) -> int:
     """Write a plug-in package for a new behaviour."""
-    from cams.tools.scaffold import ScaffoldError, write_plugin
+    from cams.tools.scaffold import ScaffoldError, pip_target, write_plugin
 
     try:
         root = write_plugin(args.name, args.dir)
@@ -98,7 +98,7 @@ def cmd_new_behavior(args: argparse.Namespace) -> int:
         print(f"cams new-behavior: {exc}", file=sys.stderr)
         return EXIT_INVALID
     print(f"wrote plug-in package {root}/ for behaviour {args.name!r}")
-    print(f"  pip install {root}   then   cams behaviors {args.name}")
+    print(f"  pip install {pip_target(root)}   then   cams behaviors {args.name}")
     return EXIT_OK
 
 
@@ -109,8 +109,11 @@ def add_new_behavior(sub: argparse._SubParsersAction) -> None:
         "new-behavior",
         help="write a new behaviour plug-in package to start from",
         description="Write a complete plug-in package: a pyproject with the cams.behaviors "
-        "entry point, a behaviour with one parameter, a one-robot mission, a test that "
-        "runs it with and without zenoh, and a README. It installs and passes as written.",
+        "entry point, a behaviour that drives to its site with the stable API (one "
+        "parameter, one capability with a validation check), a robot file with that "
+        "capability, a one-robot mission, tests (cams.testing's real planner and body, "
+        "the check's refusal, and cams run) and a README. It installs with pip install "
+        "./DIR and passes as written.",
     )
     p.add_argument("name", metavar="NAME", help="behaviour name (lowercase identifier)")
     p.add_argument(

@@ -52,6 +52,14 @@ def _takes_reason(cls: type) -> bool:
     return any(p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in params) or bool(params)
 
 
+def call_stop(behavior: Behavior, reason: str) -> None:
+    """``behavior.stop(reason)``, or ``stop()`` for a behaviour written before reasons."""
+    if _takes_reason(type(behavior)):
+        behavior.stop(reason)
+    else:
+        behavior.stop()
+
+
 def plugin_frame(frames: list[traceback.FrameSummary], behavior: Behavior) -> str:
     """``file:line in function`` of the innermost frame in the behaviour's own module.
 
@@ -80,10 +88,7 @@ class Lifecycle:
     def stop(self, behavior: Behavior, task: str | None, reason: str) -> None:
         """``behavior.stop(reason)`` (or ``stop()`` for an old one); a raise is an event."""
         try:
-            if _takes_reason(type(behavior)):
-                behavior.stop(reason)  # type: ignore[call-arg]
-            else:
-                behavior.stop()
+            call_stop(behavior, reason)
         except Exception as exc:  # a plug-in's bug: told, and the robot left standing
             self.error(behavior, task, "stop", exc)
             self.node.drive(0.0, 0.0)
