@@ -92,6 +92,13 @@ def test_the_pages_have_blocks_and_every_marker_is_known_and_says_why():
     for b in ALL:
         assert b.kind in ("run", *KINDS), f"{b.where}: unknown docs-test marker {b.kind!r}"
         assert b.kind == "run" or b.why, f"{b.where}: a docs-test marker must say why"
+        # never into the environment the suite runs in, never the suite inside itself
+        for command in b.commands() if b.kind == "run" else []:
+            words = re.split(r"[\s;&|()]+", command)
+            assert not ({"pip", "pytest"} & set(words)), (
+                f"{b.where}: {command!r} would install into, or run, the test environment: "
+                "give the block a docs-test marker (skip or ci) saying why"
+            )
     for page in PAGES:
         for n, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
             if "docs-test" in line:
