@@ -5,6 +5,8 @@ it is ``index.md`` beside them, so those links lose their ``docs/`` prefix here.
 A page named in the nav that does not exist yet gets a one-line stand-in instead
 of failing the strict build. GitHub wants a pipe in a table cell's code escaped
 (``a \| b``); Python-Markdown would show the backslash, so it goes on the site.
+The API page's docstrings cross-reference as Sphinx does (``:class:`Behavior```);
+the roles go, the names stay code.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from mkdocs.structure.files import File, Files
 
 ROOT = Path(__file__).resolve().parent.parent
 CODE = re.compile(r"`[^`]*`")
+ROLE = re.compile(r":(?:py:)?(?:class|func|meth|mod|data|attr|exc|obj):(?=<code>)")
 #: Pages other engineers are writing; until they exist, each is a stand-in.
 COMING = {
     "operations.md": "Live operations",
@@ -35,6 +38,11 @@ def on_page_markdown(markdown: str, **_: Any) -> str:
         CODE.sub(lambda m: m.group(0).replace("\\|", "|"), line) if line.startswith("|") else line
         for line in markdown.split("\n")
     )
+
+
+def on_page_content(html: str, **_: Any) -> str:
+    """Docstrings' Sphinx roles left out of the rendered API reference."""
+    return ROLE.sub("", html)
 
 
 def on_files(files: Files, config: Any) -> Files:
