@@ -62,6 +62,12 @@ class Haul(PathPlanner):
         """Also needs spoil to move: dug and not yet hauled."""
         return super().applicable(task) and self.available(task) > _EPS
 
+    def blocked(self, task: TaskSpec) -> str | None:
+        """No block while its source is still being dug: it waits for spoil."""
+        if self.robot.task_progress(task.params.source) < 1.0:
+            return None
+        return super().blocked(task)
+
     def estimate(self, task: TaskSpec, pose: Pose, model: RobotModel) -> float:
         """The trips still needed along the planned paths, and no sooner than the dig allows.
 

@@ -24,6 +24,12 @@ class PathPlanner(Behavior):
         """Not done, dependencies done, and not found unreachable by this robot."""
         return not self.unreachable and super().applicable(task)
 
+    def blocked(self, task: TaskSpec) -> str | None:
+        """Its goal proved out of reach (no path, or PP missed it): the cause, named."""
+        if self.unreachable and self.robot.task_progress(task.id) < 1.0:
+            return "its goal proved out of reach from here (no path, or PP missed it)"
+        return super().blocked(task)
+
     def start(self, task: TaskSpec, progress: float) -> None:
         """Resume at the team's progress; the first leg is planned on the first step."""
         super().start(task, progress)

@@ -1,6 +1,7 @@
 """A behaviour's faults explain themselves: a child gone before joining, idle robots refused."""
 
 import os
+import re
 import time
 
 import pytest
@@ -64,6 +65,15 @@ class Looper(Behavior):
         self.robot.emit("looper_stopped", reason=reason)
 
 
+class Never(Behavior):
+    """Its feedback is never true, and it says no more why (no check, no blocked)."""
+
+    name = "never"
+
+    def applicable(self, task):
+        return False
+
+
 class OldStyle(Behavior):
     """A behaviour from before stop reasons: ``stop()`` takes none, and still works."""
 
@@ -90,6 +100,7 @@ def faulty_env(tmp_path_factory, plugin_path):
             ("raiser", "Raiser"),
             ("looper", "Looper"),
             ("old_style", "OldStyle"),
+            ("never", "Never"),
         ]
     }
     return plugin_env(root, "cams_test_faulty", FAULTY, entries, plugin_path)
@@ -218,3 +229,31 @@ def test_a_raising_and_an_overlong_step_are_told(tmp_path, launch, faulty_env, h
     # stop told why; an old stop() without a reason still called
     assert [e.detail["reason"] for e in _events(out, "looper_stopped")] == ["done"]
     assert [e.robot for e in _events(out, "old_style_stopped")] == ["r1"]
+
+
+def test_a_task_no_live_robot_can_start_ends_the_mission_naming_each_reason(
+    tmp_path, launch, faulty_env
+):
+    path = dwell_mission(tmp_path, work=(1.0,), time_limit=300.0)
+    text = path.read_text().replace(
+        'clock = "lockstep"', 'clock = "lockstep"\nstranded_grace = 3.0'
+    )
+    text = text.replace('behaviors = ["dwell"]', 'behaviors = ["dwell", "never"]')
+    path.write_text(text + '\n[[tasks]]\nid = "odd"\nbehavior = "never"\n')
+    out = tmp_path / "run"
+    run = launch(path, out, "--quiet", env=faulty_env)
+    assert run.wait() == 1, run.output
+    reason = read_meta(out)["reason"]
+    said = re.fullmatch(
+        r"stranded task odd \(never\): no live robot that may do it can start it, since "
+        r"t=([0-9.]+) s and for 3 s \(r1: behaviour never is not applicable; "
+        r"r2: behaviour never is not applicable\)",
+        reason,
+    )
+    assert said, reason
+    s = summary(out)
+    assert s["sim_time"] < 60.0  # not the time limit: the grace after the last robot said so
+    assert s["sim_time"] >= float(said[1]) + 3.0 - 1e-6
+    assert [t["done"] for t in s["tasks"]] == [True, False]  # job0 was done first
+    blocked = _events(out, "blocked")
+    assert {(e.robot, e.task) for e in blocked} == {("r1", "odd"), ("r2", "odd")}

@@ -16,6 +16,7 @@ from typing import Any
 from cams.config.mission import Mission, TaskSpec
 from cams.motion.segments import wrap_angle
 from cams.net.messages import Activity, Event, Progress, State
+from cams.runtime.blocked import BLOCKED, UNBLOCKED
 from cams.runtime.lifecycle import FAULTS
 
 #: A task's states in the summary (``state``): waiting on dependencies, free to start, held
@@ -354,6 +355,7 @@ class RobotEntry:
     min_charge: float | None = None  # lowest state of charge its states showed (None: no battery)
     stopped: bool = False  # held by the operator's all-stop, as its events say
     faults: list[dict[str, Any]] = field(default_factory=list)  # behaviour faults, as told
+    blocked: dict[str, tuple[float, str]] = field(default_factory=dict)  # task -> (since, why)
 
     def update(self, s: State) -> None:
         """Keep the newest state, the tick it acknowledges and the closest approach."""
@@ -371,6 +373,10 @@ class RobotEntry:
         """Follow its all-stop (``stopped`` until the operator's ``released``); keep its faults."""
         if e.event in FAULTS:  # a behaviour's exception or overlong step (cams.runtime.lifecycle)
             self.faults.append({"t": e.t, "event": e.event, "task": e.task, **(e.detail or {})})
+        elif e.event in (BLOCKED, UNBLOCKED) and e.task is not None:  # cams.runtime.blocked
+            self.blocked.pop(e.task, None)
+            if e.event == BLOCKED:
+                self.blocked[e.task] = (e.t, str((e.detail or {}).get("reason", "")))
         elif e.event == "stopped":
             self.stopped = True
         elif e.event == "released" and (e.detail or {}).get("by") == "operator":

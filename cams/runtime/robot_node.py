@@ -53,6 +53,7 @@ from cams.net.messages import (
     plain,
 )
 from cams.runtime.battery import NodeBattery
+from cams.runtime.blocked import Blocks
 from cams.runtime.estimates import TeamEstimator
 from cams.runtime.faults import wheels_told
 from cams.runtime.inbox import TeamInbox
@@ -110,6 +111,7 @@ class RobotNode(Reports, RobotIdentity):
         self._navigator = Navigator(self._model, self._belief(), mission.file.planner)
         self.behaviors: dict[str, Behavior] = {}
         self.lifecycle = Lifecycle(self, mission.file.mission.step_budget)  # faults told
+        self.blocks = Blocks(self)  # what it cannot start, told (cams.runtime.blocked)
         self.estimates = TeamEstimator(self)  # reads the behaviours and tasks when asked
         self.alliance = Alliance.from_mission(mission, robot_id, self.estimates, performance)
         self.tasks: dict[str, TaskSpec] = {
@@ -412,6 +414,7 @@ class RobotNode(Reports, RobotIdentity):
                 self.active = None
             if self.active is None:
                 self.drive(0.0, 0.0)
+        self.blocks.look()
         if self.battery is not None:
             self.battery.select(now, active)
 

@@ -334,6 +334,22 @@ class Behavior(Legs):
         progress = self.robot.task_progress
         return progress(task.id) < 1.0 and all(progress(dep) >= 1.0 for dep in task.depends_on)
 
+    def blocked(self, task: TaskSpec) -> str | None:
+        """Why this robot cannot start ``task`` for a reason of its own; None if it can or waits.
+
+        Asked while the robot is idle; a task blocked on every live robot that may
+        do it for ``[mission] stranded_grace`` ends the mission naming each reason
+        (:mod:`cams.runtime.blocked`). The default: the task is not done, its
+        dependencies are, and ``applicable`` still says no. Override it to name the
+        cause, or to return None while the task only waits for teammates' work.
+        """
+        progress = self.robot.task_progress
+        if progress(task.id) >= 1.0 or any(progress(d) < 1.0 for d in task.depends_on):
+            return None
+        if self.applicable(task):
+            return None
+        return f"behaviour {self.name or type(self).__name__} is not applicable"
+
     def start(self, task: TaskSpec, progress: float) -> None:
         """Begin (or resume, at ``progress``) work on ``task``; no leg planned yet."""
         self.task = task
