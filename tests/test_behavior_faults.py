@@ -1,16 +1,18 @@
 """A behaviour's faults explain themselves: a child gone before joining, idle robots refused."""
 
+import importlib
 import os
 import re
+import sys
 import time
 
 import pytest
-from conftest import dwell_mission, plugin_env, summary
+from conftest import dwell_mission, plugin_env, spied_node, summary
 
 from cams.config.mission import load_mission
 from cams.config.schema import ValidationError
 from cams.net.bus import Keys
-from cams.net.messages import decode
+from cams.net.messages import Clock, decode
 from cams.net.record import read_meta, read_recording
 
 FAULTY = '''
@@ -74,6 +76,21 @@ class Never(Behavior):
         return False
 
 
+class Recorder(Behavior):
+    """Works forever; keeps each reason it is stopped with."""
+
+    name = "recorder"
+    reasons = []
+
+    def step(self, dt):
+        self.robot.drive(0.0, 0.0)
+        return StepResult(Status.RUNNING, 0.1)
+
+    def stop(self, reason):
+        Recorder.reasons.append((self.task.id, reason))
+        super().stop(reason)
+
+
 class OldStyle(Behavior):
     """A behaviour from before stop reasons: ``stop()`` takes none, and still works."""
 
@@ -101,6 +118,7 @@ def faulty_env(tmp_path_factory, plugin_path):
             ("looper", "Looper"),
             ("old_style", "OldStyle"),
             ("never", "Never"),
+            ("recorder", "Recorder"),
         ]
     }
     return plugin_env(root, "cams_test_faulty", FAULTY, entries, plugin_path)
@@ -257,3 +275,39 @@ def test_a_task_no_live_robot_can_start_ends_the_mission_naming_each_reason(
     assert [t["done"] for t in s["tasks"]] == [True, False]  # job0 was done first
     blocked = _events(out, "blocked")
     assert {(e.robot, e.task) for e in blocked} == {("r1", "odd"), ("r2", "odd")}
+
+
+@pytest.fixture
+def faulty_here(faulty_env):
+    """The faulty plug-ins importable in this process too (the child env's first path)."""
+    root = faulty_env["PYTHONPATH"].split(os.pathsep)[0]
+    sys.path.insert(0, root)
+    yield sys.modules.setdefault("cams_test_faulty", importlib.import_module("cams_test_faulty"))
+    sys.path.remove(root)
+    sys.modules.pop("cams_test_faulty", None)
+
+
+def test_stop_is_told_canceled_and_shutdown(tmp_path, faulty_here):
+    path = dwell_mission(tmp_path, robots=("r1",), work=())
+    path.write_text(
+        path.read_text().replace('behaviors = ["dwell"]', 'behaviors = ["recorder"]')
+        + '[[tasks]]\nid = "a"\nbehavior = "recorder"\n[[tasks]]\nid = "b"\nbehavior = "recorder"\n'
+    )
+    reasons = faulty_here.Recorder.reasons
+    reasons.clear()
+    ticks = iter(range(1, 1000))
+
+    def tick_until(robot, done):
+        while not done():
+            k = next(ticks)
+            robot.tick(Clock(tick=k, t=round(k * 0.1, 9), dt=0.1, sent={}))
+
+    with spied_node(load_mission(path), "r1") as (robot, _):
+        tick_until(robot, lambda: robot.active is not None)
+        first = robot.active
+        robot.failed.add(first)  # what the operator's cancel does (cams.runtime.robot_orders)
+        tick_until(robot, lambda: robot.active not in (None, first))
+        assert reasons == [(first, "canceled")]
+        second = robot.active
+        robot.lifecycle.shutdown()  # the robot ends
+        assert reasons == [(first, "canceled"), (second, "shutdown")]
