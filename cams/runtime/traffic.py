@@ -383,9 +383,11 @@ class Traffic:
         if self.held == "wait" and not self.mates[self.waiting_for or ""].still(now):
             if not self._gone_by(self.mates[self.waiting_for or ""], now):
                 return  # the one it waits for is making way: let it settle first
-        if self.held == "wait" and self.mates[self.waiting_for or ""].immobile:
+        awaited = self.mates.get(self.waiting_for or "")
+        if self.held == "wait" and awaited is not None and (awaited.immobile or awaited.lost):
             if now - self.since >= PATIENCE:  # it will not make way: the goal is out of reach
-                node.give_up(f"the way is blocked by {self.waiting_for}, which cannot move")
+                why = "is lost" if awaited.lost else "cannot move"
+                node.give_up(f"the way is blocked by {self.waiting_for}, which {why}")
                 self._go_on("gave up")
                 return
         if self.held == "passage" and self._stretch is not None:
