@@ -130,6 +130,8 @@ def test_exported_mcap_matches_the_recording(recorded_run, tmp_path):
             elif schema.encoding == "jsonschema":
                 assert channel.message_encoding == "json"
                 assert json.loads(message.data)["t"] * 1e9 == pytest.approx(message.log_time)
+                if channel.topic == "/tasks":
+                    table = json.loads(message.data)["tasks"]
 
     states = rec["state"]
     assert counts["/tf"] == len(states) > 0
@@ -141,7 +143,13 @@ def test_exported_mcap_matches_the_recording(recorded_run, tmp_path):
     for task in ("north", "east", "corner"):
         want = sum(p["task"] == task for p in rec["progress"])
         assert counts[f"/tasks/{task}"] == want
-    assert counts["/tasks"] == len(rec["progress"]) > 0
+    # one table a progress message, and one more whenever a task's state changed: the
+    # last says what mission control's summary says (the same ledger rules)
+    assert counts["/tasks"] > len(rec["progress"]) > 0
+    ended = {
+        t["id"]: t["state"] for t in json.loads((run_dir / "summary.json").read_text())["tasks"]
+    }
+    assert {row["id"]: row["state"] for row in table} == ended
     assert counts["/events"] == len(rec["event"]) + len(rec["control"]) > 0
     assert counts["/site"] == 1 + len(rec["obstacles"])
     assert counts["/robots"] >= len(rec["plan"]) > 0

@@ -1,4 +1,4 @@
-"""The operator's verbs: ``cams pause|resume|stop|release|task ...``, ``cams mission end``.
+"""The operator's verbs: ``cams pause|resume|stop|release|task ...|fleet ...|mission end``.
 
 Each joins a running mission's bus as the operator and calls one of the plain
 functions of :mod:`cams.runtime.commands` (which a console calls too). Which
@@ -7,8 +7,9 @@ mission file and the endpoints mission control was on. A verb is one :func:`verb
 call, so every one takes the same options and ends the same way:
 
 * said (pause, resume, stop, release): 0 sent, 1 nobody to hear it within ``--join-timeout``;
-* answered by mission control (``cams task cancel|add|forfeit|priority``, ``cams mission
-  end``): 0 accepted, 2 refused (its reason on stderr), 1 no answer;
+* answered by mission control (``cams task cancel|add|forfeit|priority``, ``cams fleet
+  decommission|recommission``, ``cams mission end``): 0 accepted, 2 refused (its reason
+  on stderr), 1 no answer;
 * ``cams task list``: mission control's view of every task; 1 when none came;
 
 and 2 for bad arguments (one line saying which).
@@ -36,6 +37,7 @@ from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, BusRefused, Keys
 from cams.net.messages import View
 from cams.net.record import read_meta
 from cams.runtime.commands import order, say, view
+from cams.runtime.orders import FINISH, REASSIGN
 
 JOIN_TIMEOUT = 30.0  # wall seconds to reach the bus and see whom a command is for
 TASKS_BYTES = 1_000_000  # the largest ``cams task add --file`` (Control.tasks)
@@ -77,6 +79,31 @@ def add_operator_verbs(sub: argparse._SubParsersAction) -> None:
         "every task's state, progress and holder, as mission control has it",
         ends=LIST,
     )
+    fleet = command(sub, "fleet", help="take robots out of service and back").add_subparsers(
+        dest="action", required=True, metavar="ACTION"
+    )
+    for name, what in (
+        ("decommission", "take a robot out of service: it takes no more tasks"),
+        ("recommission", "take a robot back into service"),
+    ):
+        p = verb(fleet, name, what, ends=ORDER)
+        p.add_argument("robot", metavar="ROBOT", help="the robot's id")
+        if name == "decommission":
+            how = p.add_mutually_exclusive_group()
+            how.add_argument(
+                "--reassign",
+                dest="service",
+                action="store_const",
+                const=REASSIGN,
+                help="it drops its task, which a teammate takes over (the default)",
+            )
+            how.add_argument(
+                "--finish",
+                dest="service",
+                action="store_const",
+                const=FINISH,
+                help="it finishes the task it holds, then takes no more",
+            )
     missions = command(sub, "mission", help="end a running open mission").add_subparsers(
         dest="action", required=True, metavar="ACTION"
     )
@@ -175,11 +202,14 @@ def tell(args: argparse.Namespace, whom: Whom, key: str, prog: str, ends: str) -
             task=task,
             tasks=text,
             priority=priority,
+            robot=robot,
+            mode=getattr(args, "service", None),
             reason=args.reason,
             timeout=args.join_timeout,
         )
     if reply.accepted:
-        print(f"{prog}: sent control/{key}" + (f" for {task}" if task else "") + ": accepted")
+        about = task or robot
+        print(f"{prog}: sent control/{key}" + (f" for {about}" if about else "") + ": accepted")
         return EXIT_OK
     print(
         f"{prog}: " + ("refused: " if reply.accepted is False else "") + reply.reason,

@@ -268,6 +268,7 @@ class Control(Message):
     tasks: TasksText | None = None  # tasks to add (cams task add; control/tasks: accepted)
     priority: Priority | None = None  # a task's new priority (cams task priority)
     ref: Id | None = None  # the operator's name for a command; its reply names it again
+    mode: Id | None = None  # decommission: reassign (its task taken over) or finish (it)
 
 
 class Admit(Message):

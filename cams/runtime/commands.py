@@ -7,9 +7,10 @@ bus no one else polls meanwhile. A command is put once whoever is to act on it h
 its liveliness token (so that the router routes it there).
 
 * :func:`order`: a command mission control answers (:data:`cams.runtime.orders.ANSWERED`:
-  cancel, add, forfeit, priority, finish): a :class:`Reply`, accepted or refused with
-  the reason, or no answer within the timeout. Each carries a fresh ``ref``, which
-  the reply names again, so that no other command's answer is taken for its own.
+  cancel, add, forfeit, priority, finish, decommission, recommission): a :class:`Reply`,
+  accepted or refused with the reason, or no answer within the timeout. Each carries a
+  fresh ``ref``, which the reply names again, so that no other command's answer is
+  taken for its own.
 * :func:`say`: a command nobody answers (pause, resume, stop, release): whether it was
   put (its addressee was on the bus).
 * :func:`view`: mission control's newest view (every task's state, progress, holder).
@@ -47,6 +48,8 @@ def order(
     task: str | None = None,
     tasks: str | None = None,
     priority: int | None = None,
+    robot: str | None = None,
+    mode: str | None = None,
     reason: str = "",
     timeout: float = TIMEOUT,
 ) -> Reply:
@@ -54,7 +57,15 @@ def order(
     bus.subscribe(bus.keys.control("reply"))
     ref = secrets.token_hex(8)
     message = Control(
-        sender=OPERATOR_ID, t=0.0, reason=reason, task=task, tasks=tasks, priority=priority, ref=ref
+        sender=OPERATOR_ID,
+        t=0.0,
+        reason=reason,
+        robot=robot,
+        task=task,
+        tasks=tasks,
+        priority=priority,
+        ref=ref,
+        mode=mode,
     )
     deadline = time.monotonic() + timeout
     if not _present(bus, {CONTROL_ID}, deadline):

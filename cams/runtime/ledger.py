@@ -353,6 +353,7 @@ class RobotEntry:
     min_separation: float | None = None  # m, surface to the nearest teammate (None: never one)
     collisions: int = 0  # contacts it was in
     min_charge: float | None = None  # lowest state of charge its states showed (None: no battery)
+    retired: str | None = None  # out of service (cams fleet decommission): reassign or finish
     stopped: bool = False  # held by the operator's all-stop, as its events say
     faults: list[dict[str, Any]] = field(default_factory=list)  # behaviour faults, as told
     blocked: dict[str, tuple[float, str]] = field(default_factory=dict)  # task -> (since, why)

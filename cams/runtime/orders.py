@@ -19,15 +19,21 @@ was answered already (a replay) is refused. Commands replayed from a recording
   team) and ``control/priority`` (a task not ended yet) are told the robots on
   ``control/tasks`` too, once accepted: ``reason`` names the command.
 * ``control/finish`` ends an open mission (``[mission] end = "open"``), succeeded.
+* ``control/decommission`` (``robot``, ``mode`` reassign or finish) and
+  ``control/recommission`` take a robot out of service and back: told on
+  ``control/tasks``; the robot acts on it (:meth:`cams.runtime.robot_orders.RobotOrders.service`).
+  A task only robots out of service may do is not stranded: the mission waits for
+  the operator (a recommission, an end, an abort) or its time limit.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from cams.config.dispatch import with_tasks
 from cams.config.mission import Mission
 from cams.config.schema import ValidationError
-from cams.net.bus import CONTROL_ID, Bus, Inbound, Keys
+from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, Inbound, Keys
 from cams.net.messages import Control, RobotView, TaskView, View
 from cams.runtime.dispatch import admit_tasks, said
 from cams.runtime.ledger import CANCELED, COMPLETED, FAILED, RobotEntry, TaskLedger
@@ -35,9 +41,31 @@ from cams.runtime.sanity import Sense
 
 ACCEPTED = "accepted"  # a reply's reason when the command was taken
 #: The commands mission control answers on ``control/reply``.
-ANSWERED = ("cancel", "add", "forfeit", "priority", "finish")
+ANSWERED = ("cancel", "add", "forfeit", "priority", "finish", "decommission", "recommission")
 TOLD = "tasks"  # the key control tells the robots an accepted add, forfeit or priority on
 OPEN = "open"  # [mission] end: the mission runs until the operator's control/finish
+REASSIGN, FINISH = "reassign", "finish"  # how a decommissioned robot leaves its task
+
+
+def follow(ledger: TaskLedger, mission: Mission, ident: str | None, msg: Any) -> Mission:
+    """A watcher's ledger (Foxglove) after one recorded command; the mission, tasks added.
+
+    It takes what changed the team's tasks: the operator's cancel (judged again by the
+    same rule) and what mission control accepted (``control/tasks``: tasks added,
+    priorities); the rest is for the robots.
+    """
+    if ident == "cancel" and msg.sender == OPERATOR_ID:
+        ledger.cancel(msg.task, msg.reason)
+    elif ident == TOLD and msg.sender == CONTROL_ID and msg.reason == "add" and msg.tasks:
+        try:
+            mission, ids = with_tasks(mission, msg.tasks, TOLD)
+        except ValidationError:  # control accepted it: another mission file than control's
+            return mission
+        ledger.add(t for t in mission.tasks if t.id in ids)
+    elif ident == TOLD and msg.sender == CONTROL_ID and msg.reason == "priority":
+        if msg.task in ledger.priority and msg.priority is not None:
+            ledger.priority[msg.task] = msg.priority
+    return mission
 
 
 class Orders:
@@ -96,6 +124,8 @@ class Orders:
                 return f'control/finish: mission.end: expected "open", found "{end}" (cams abort)'
             self.finished = msg.reason or "ended by the operator"
             return None
+        if command in ("decommission", "recommission"):
+            return self._service(command, msg.robot, msg.mode)
         why, holder = self._task_order(command, msg)
         if why is None:
             self._tell(command, task=msg.task, priority=msg.priority, robot=holder)
@@ -113,6 +143,21 @@ class Orders:
         self.sense.tasks = frozenset(t.id for t in self.mission.tasks)
         self.added.append(text)
         self._tell("add", tasks=text)
+        return None
+
+    def _service(self, command: str, rid: str | None, mode: str | None) -> str | None:
+        """Take a robot out of service or back into it; why not, or None."""
+        robot = self.robots.get(rid or "")
+        if robot is None:
+            return f"control/{command}: robot: expected a robot of the mission, found {rid!r}"
+        mode = (mode or REASSIGN) if command == "decommission" else None
+        if mode not in (REASSIGN, FINISH, None):
+            return f"control/decommission: mode: expected {REASSIGN} or {FINISH}, found {mode!r}"
+        if (mode is None) == (robot.retired is None):
+            said = "in service" if mode is None else f"out of service ({robot.retired})"
+            return f"control/{command}: robot {robot.id!r} is {said} already"
+        robot.retired = mode
+        self._tell(command, robot=robot.id, mode=mode)
         return None
 
     def _task_order(self, command: str, msg: Control) -> tuple[str | None, str | None]:

@@ -126,7 +126,7 @@ class RobotNode(Reports, RobotIdentity):
         self.wall = mission.file.mission.clock == "wall"  # the field clock: no lockstep
         self.started = False  # heard control/start (the field clock runs from then)
         self.failed: set[str] = set()
-        self.forfeited: set[str] = set()  # let go by the operator's order, until taken over
+        self.withheld: set[str] = set()  # feedback false by the operator's order (robot_orders)
         self.active: str | None = None
         self._time = 0.0
         self._pose: Pose = tuple(self.spec.start)  # type: ignore[assignment]
@@ -381,7 +381,7 @@ class RobotNode(Reports, RobotIdentity):
 
     def _select(self, now: float) -> None:
         def applicable(j: str) -> bool:
-            done = j in self.done or j in self.failed or j in self.forfeited
+            done = j in self.done or j in self.failed or j in self.withheld
             task = self.tasks[j]  # not before its earliest start, and its behaviour's feedback
             ready = not done and now >= task.not_before - 1e-9
             ready = ready and self.behaviors[j].applicable(task)

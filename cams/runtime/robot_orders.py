@@ -9,7 +9,9 @@
   task's priority in its ALLIANCE (:mod:`cams.team.priority`); ``forfeit`` makes the
   holder named let its task go: its sensory feedback for it is false until a teammate
   has claimed it (so the holder does not take it straight back), and the teammate
-  resumes from the progress the team knows.
+  resumes from the progress the team knows; ``decommission`` (``mode`` reassign or
+  finish) and ``recommission`` take the robot named out of service and back
+  (:meth:`RobotOrders.service`).
 
 A restarted robot's admission (``Admit.added``) carries every add accepted so far.
 """
@@ -27,7 +29,7 @@ from cams.config.schema import ValidationError
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, Inbound, Keys
 from cams.net.messages import Activity, Admit
 from cams.runtime.ledger import Holders
-from cams.runtime.orders import TOLD
+from cams.runtime.orders import FINISH, TOLD
 from cams.runtime.sanity import Sense
 from cams.team.alliance import Alliance
 from cams.team.behavior import Behavior
@@ -50,8 +52,11 @@ class RobotOrders:
     done: set[str]
     failed: set[str]
     forfeited: set[str]
+    withheld: set[str]
+    retired: str | None
     active: str | None
     added: list[str]
+    _finishing: str | None = None  # decommissioned with --finish: the task it finishes
     emit: Callable[..., None]  # the node's: an event for robot/<id>/event
 
     def obey(self, inbound: Inbound) -> None:
@@ -59,6 +64,7 @@ class RobotOrders:
         msg: Any = inbound.message
         if isinstance(msg, Activity) and msg.task in self.forfeited and msg.robot != self._id:
             self.forfeited.discard(msg.task)  # a teammate took it over: ours to claim again
+            self._withhold()
         elif isinstance(msg, Admit) and msg.robot == self._id:
             for text in msg.added[len(self.added) :]:  # a restart: what was added before
                 self.add(text)
@@ -74,6 +80,8 @@ class RobotOrders:
                 self.emit("priority", task=msg.task, priority=msg.priority or 0)
             elif msg.reason == "forfeit" and msg.robot == self._id:
                 self.forfeit(msg.task)
+            elif msg.reason in ("decommission", "recommission") and msg.robot == self._id:
+                self.service(msg.mode if msg.reason == "decommission" else None)
 
     def cancel(self, task: str | None) -> None:
         """The operator canceled ``task``: nobody is to run it, and nothing waits on it.
@@ -93,8 +101,35 @@ class RobotOrders:
         if task is None or task != self.active:
             return  # let go already: nothing to forfeit
         self.forfeited.add(task)
+        self._withhold()
         log.warning("task %s forfeited by the operator's order", task)
         self.emit("forfeited", task=task, by="operator")
+
+    def service(self, mode: str | None) -> None:
+        """Out of service (``mode``: :data:`REASSIGN` or :data:`FINISH`), or back (None).
+
+        Out of service, every set's feedback is false (with ``finish``, but the task it
+        holds), so it lets its task go at its next ALLIANCE update (a teammate takes it
+        over) or finishes it, and claims nothing after. It stays on the bus, idle: its
+        body is a teammate's obstacle as any robot's, and when its process ends its last
+        pose stays one (:meth:`cams.runtime.traffic.Traffic.lost`).
+        """
+        if mode == self.retired:
+            return
+        self.retired = mode
+        self._finishing = self.active if mode == FINISH else None
+        self._withhold()
+        if mode is None:
+            log.warning("recommissioned by the operator: taking tasks again")
+            self.emit("recommissioned", task=None, by="operator")
+        else:
+            log.warning("decommissioned by the operator (%s): taking no more tasks", mode)
+            self.emit("decommissioned", task=None, by="operator", mode=mode, held=self.active)
+
+    def _withhold(self) -> None:
+        """The sets whose feedback the operator holds false: forfeited, or out of service."""
+        retired = set(self.tasks) - {self._finishing} if self.retired is not None else set()
+        self.withheld = self.forfeited | retired
 
     def add(self, text: str) -> None:
         """Take in tasks mission control accepted: a behaviour set for each this robot may do."""
@@ -118,4 +153,5 @@ class RobotOrders:
             behavior.setup(self)  # the node is the RobotHandle
             self.behaviors[task.id] = behavior
             self.bus.declare(self.keys.progress(self._id, task.id))
+        self._withhold()  # out of service: the new ones too
         self.emit("tasks_added", task=None, tasks=ids)

@@ -92,6 +92,8 @@ class RobotProcess(RobotNode, RobotOrders):
         self.link = Link(robot_id, mission.file.mission, self.emit)  # the field clock's holds
         self._standing = False  # held, and said so
         self.added: list[str] = []  # tasks added while the mission runs (control/tasks)
+        self.forfeited: set[str] = set()  # let go by the operator's order, until taken over
+        self.retired: str | None = None  # decommissioned: REASSIGN or FINISH (robot_orders)
         self._closed = False
 
     @property

@@ -12,17 +12,20 @@ Channels (every timestamp and log time is simulated time):
 | ``/motion/<robot>`` | ``cams.Motion`` (JSON) | robot state |
 | ``/alliance/<robot>/<task>`` | ``cams.Motivation`` (JSON) | activity broadcast |
 | ``/tasks/<task>`` | ``cams.TaskProgress`` (JSON) | progress message of that task |
-| ``/tasks`` | ``cams.TaskTable`` (JSON) | progress message |
+| ``/tasks`` | ``cams.TaskTable`` (JSON) | progress message, and a task's state changed |
 
 ``/robots`` holds per robot ``<robot>/model`` (a box locked to its frame),
 ``<robot>/track`` (the driven track), ``<robot>/plan`` (the current planned
-trajectory) and ``<robot>/stops`` (stop points red, startup points green).
+trajectory) and ``<robot>/stops`` (stop points red, startup points green). A ``/tasks``
+row has each task's ``state`` (queued ... failed) and ``priority``, kept by mission
+control's own ledger from the same messages (tasks added at run time get a row).
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,10 +45,12 @@ from foxglove.messages import (
     Vector3,
 )
 
-from cams.config.mission import Mission
+from cams.config.mission import Mission, TaskSpec
 from cams.motion.control import error_posture
 from cams.motion.trajectory import Trajectory, TrajectoryError
 from cams.net.messages import Activity, Control, Event, Message, Obstacles, Plan, Progress, State
+from cams.runtime.ledger import TaskLedger
+from cams.runtime.orders import follow
 from cams.team.alliance import Alliance
 from cams.tools.foxglove.site import (
     WORLD,
@@ -138,16 +143,9 @@ class SceneWriter:
         }
         self.found: set[tuple[int, int]] = set()
         self.t = 0.0  # newest simulated time seen
-        self.tasks = {
-            t.id: {
-                "id": t.id,
-                "behavior": t.behavior,
-                "progress": 0.0,
-                "robot": None,
-                "done": False,
-            }
-            for t in mission.tasks
-        }
+        self.ledger = TaskLedger(mission)  # each task's state, by mission control's rules
+        self.tasks: dict[str, dict[str, Any]] = {}
+        self._rows(mission.tasks)
         self.robots: dict[str, _Robot] = {}
         for i, r in enumerate(mission.robots):
             model = mission.model_of(r.id)
@@ -175,6 +173,30 @@ class SceneWriter:
             self._channel(f"/tasks/{t.id}", PROGRESS)
         self._channel("/tasks", TABLE)
 
+    def _rows(self, tasks: Iterable[TaskSpec]) -> None:
+        """A row of the ``/tasks`` table for each task (those added at run time too)."""
+        for t in tasks:
+            self.tasks[t.id] = {
+                "id": t.id,
+                "behavior": t.behavior,
+                "progress": 0.0,
+                "robot": None,
+                "done": False,
+                "state": self.ledger.state(t.id),
+                "priority": t.priority,
+            }
+
+    def _states(self, t: float) -> None:
+        """Each row's state and priority by the ledger; the table logged when one changed."""
+        self.ledger.now = max(self.ledger.now, t)
+        changed = False
+        for tid, row in self.tasks.items():
+            state, priority = self.ledger.state(tid), self.ledger.priority[tid]
+            if (row["state"], row["priority"]) != (state, priority):
+                row["state"], row["priority"], changed = state, priority, True
+        if changed:
+            self._json_log("/tasks", t, {"t": t, "tasks": list(self.tasks.values())})
+
     def _channel(self, topic: str, schema: foxglove.Schema) -> foxglove.Channel:
         ch = foxglove.Channel(topic, schema=schema, message_encoding="json", context=self._context)
         self._json[topic] = ch
@@ -198,19 +220,29 @@ class SceneWriter:
         """Take one decoded bus message (``ident``: the key's last chunk, for control)."""
         if isinstance(msg, State):
             self._state(msg)
+            self.ledger.held(msg)
+            self._states(msg.t)
         elif isinstance(msg, Activity):
+            self.ledger.take(msg)
             self._activity(msg)
         elif isinstance(msg, Plan):
             self._plan(msg)
         elif isinstance(msg, Event):
             self._event(msg)
         elif isinstance(msg, Progress):
+            self.ledger.take(msg)
             self._progress(msg)
         elif isinstance(msg, Obstacles):
             self._obstacles(msg)
         elif isinstance(msg, Control) and ident != "beat":  # a heartbeat is no command
             text = f"control {ident or '?'}: {msg.reason}" if msg.reason else f"control {ident}"
             self._log_line(msg.t, LogLevel.Info, msg.sender, text)
+            known = len(self.mission.tasks)
+            self.mission = follow(self.ledger, self.mission, ident, msg)  # cancel, add, ...
+            for t in self.mission.tasks[known:]:  # added: a channel and a row each
+                self._channel(f"/tasks/{t.id}", PROGRESS)
+            self._rows(self.mission.tasks[known:])
+            self._states(max(self.t, msg.t))
 
     def flush(self, *, final: bool = False) -> None:
         """Publish each robot's newest unpublished pose, and its entities if they changed.
