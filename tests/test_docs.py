@@ -15,6 +15,9 @@ why (an empty reason is an error):
 - ``<!-- docs-test: ci: WHY -->``: ``.ci/run`` runs each of its command lines verbatim,
   which the test checks.
 
+A block without a marker may not run ``pip`` or ``pytest``: it would install into, or
+run, the environment the suite itself runs in.
+
 The generated command reference (``docs/cli.md``) is compared with the parsers.
 """
 
