@@ -6,7 +6,7 @@ import os
 import time
 
 import pytest
-from conftest import dwell_mission
+from conftest import ROOT, dwell_mission
 
 from cams.config.mission import load_mission
 from cams.net.bus import Bus, BusConfig, Inbound, Keys, free_endpoint
@@ -209,3 +209,46 @@ def test_a_team_that_fits_keeps_a_line_per_robot_in_log_blocks(tmp_path, plugin_
     view = LiveView(mission, out, tty=False, clock=FakeClock())
     view.draw()
     assert sum("  robot r" in line for line in out.getvalue().splitlines()) == 8
+
+
+def test_a_fleet_and_its_tasks_fold_to_fit_a_100_by_30_terminal(monkeypatch):
+    mission = load_mission(ROOT / "missions" / "fleet-32.toml")
+    monkeypatch.setattr(
+        "cams.runtime.live.shutil.get_terminal_size", lambda: os.terminal_size((100, 30))
+    )
+    out = io.StringIO()
+    view = LiveView(mission, out, tty=True, clock=FakeClock())
+    ids = [t.id for t in mission.tasks]
+    holders = {tid: r.id for tid, r in zip(ids[5:20], mission.robots, strict=False)}
+    robots = {r.id: (0.4, None) for r in mission.robots} | {r: (0.4, t) for t, r in holders.items()}
+    states = ["completed"] * 5 + ["underway"] * 15 + ["ready"] * (len(ids) - 20)
+    tasks = {
+        tid: TaskView(
+            progress=1.0 if st == "completed" else 0.5 if st == "underway" else 0.0,
+            holder=holders.get(tid),
+            done=st == "completed",
+            state=st,
+        )
+        for tid, st in zip(ids, states, strict=True)
+    }
+    shown = known(3.0, {})
+    shown.robots = known(3.0, robots).robots
+    shown.tasks = tasks
+    view.feed(inbound("view", shown))
+    view.draw()
+    view.draw(now=1e9)  # a redraw: in place, over the block before
+    first, second = out.getvalue().split("\x1b[J")[:2]
+    height = first.count("\n")
+    assert 1 + len(mission.robots) + len(ids) > 30  # a line each would not fit
+    assert height <= 29  # the cursor's line stays free: the block never scrolls
+    assert second.startswith(f"\x1b[{height}F")  # drawn over the block before
+    rows = first.replace("\x1b[K", "").split("\n")  # each line erases what was right of it
+    folded = [row for row in rows if row.startswith("  tasks ")]
+    assert folded and not any(row.startswith("  task  ") for row in rows)
+    counts: dict[str, int] = {}
+    for row in folded:  # "  tasks BEHAVIOUR STATE N, mean P%[, held by ...]"
+        state, n = row.split()[2], int(row.split()[3].rstrip(","))
+        counts[state] = counts.get(state, 0) + n
+    assert counts == {"underway": 15, "ready": len(ids) - 20, "completed": 5}
+    assert "underway" in folded[0] and "completed" in folded[-1]  # the busiest first
+    assert all(len(row) <= 99 for row in rows)

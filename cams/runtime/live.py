@@ -57,6 +57,8 @@ class _Task:
     state: str = ""  # the ledger's: queued, ready, underway, completed, canceled, failed
 
 
+#: Task states in the order a folded view lists them: what is happening now first.
+BUSIEST = {"underway": 0, "ready": 1, "queued": 2, "failed": 3, "canceled": 4, "completed": 5}
 ADDED = "(added)"  # the behaviour shown of a task added at run time (the view names none)
 
 
@@ -151,7 +153,7 @@ class LiveView:
         return (self.sim_time - self._first[1]) / (self._wall - self._first[0])
 
     def lines(self) -> list[str]:
-        """The view as text lines: a header, one line per robot, one line per task."""
+        """The view as text lines: a header, a line per robot and per task, folded to fit."""
         rate = self.speedup()
         pace = (
             f"{rate:.1f}x real time"
@@ -164,15 +166,39 @@ class LiveView:
             f"{self.mission.id}: t = {self.sim_time:8.1f} s simulated ({pace})"
             + (f", ended: {self.ended}" if self.ended else "")
         ]
+        rows = self._rows()
         robots = [self._robot_line(rid, r) for rid, r in self.robots.items()]
-        if 1 + len(robots) + len(self.tasks) > self._rows():
+        tasks = [self._task_line(tid, t) for tid, t in self.tasks.items()]
+        if 1 + len(robots) + len(tasks) > rows:
             robots = self._folded()
-        out += robots
-        for tid, t in self.tasks.items():
-            state = "done" if t.done else f"{100 * t.progress:3.0f}%"
+        if 1 + len(robots) + len(tasks) > rows:
+            tasks = self._folded_tasks()
+        out += robots + tasks
+        if len(out) > rows:  # still too tall: the busiest lines, and how many more there are
+            out = out[: max(1, rows - 1)] + [f"  ... {len(out) - max(1, rows - 1)} more lines"]
+        return out
+
+    @staticmethod
+    def _task_line(tid: str, t: _Task) -> str:
+        state = "done" if t.done else f"{100 * t.progress:3.0f}%"
+        holder = t.holder or "-"
+        return f"  task  {tid:<20} {t.behavior:<14} {state:>5} {t.state:<9} held by {holder}"
+
+    def _folded_tasks(self) -> list[str]:
+        """One line per task state and behaviour when a line per task won't fit, busiest first."""
+        groups: dict[tuple[str, str], list[_Task]] = {}
+        for t in self.tasks.values():
+            state = "completed" if t.done else t.state or "ready"
+            groups.setdefault((state, t.behavior), []).append(t)
+        out = []
+        for state, behavior in sorted(groups, key=lambda g: (BUSIEST.get(g[0], 9), g[1])):
+            members = groups[(state, behavior)]
+            mean = 100 * sum(1.0 if t.done else t.progress for t in members) / len(members)
+            held = sorted({t.holder for t in members if t.holder and not t.done})
+            by = f", held by {', '.join(held[:4])}" + (" ..." if len(held) > 4 else "")
             out.append(
-                f"  task  {tid:<20} {t.behavior:<14} {state:>5} {t.state:<9} "
-                f"held by {t.holder or '-'}"
+                f"  tasks {behavior:<16} {state:<9} {len(members):3d}, mean {mean:3.0f}%"
+                + (by if held else "")
             )
         return out
 
