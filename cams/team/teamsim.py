@@ -72,6 +72,8 @@ class TeamSim:
             as long as expected).
         estimates: give every engine an :class:`Estimator` that knows the
             durations, for L-ALLIANCE (``adaptive`` sets); off, Parker's factors.
+        arrivals: (time, task, robot → its parameters) of tasks dispatched while the
+            team runs (``cams task add``): each robot named gets the set at that time.
     """
 
     def __init__(
@@ -86,8 +88,10 @@ class TeamSim:
         durations: Mapping[tuple[str, str], float] | None = None,
         pace: Mapping[str, float] | None = None,
         estimates: bool = False,
+        arrivals: Sequence[tuple[float, SimTask, Mapping[str, AllianceParams]]] = (),
     ):
         self.tasks = {t.id: t for t in tasks}
+        self.arrivals = sorted(arrivals, key=lambda a: a[0])
         for robot, robot_sets in sets.items():
             unknown = sorted(set(robot_sets) - set(self.tasks))
             if unknown:
@@ -148,8 +152,14 @@ class TeamSim:
         out = TeamRun(events={r: [] for r in self.engines})
         inbox: list[TeammateActivity] = []
         told_lost: set[str] = set()
+        coming = list(self.arrivals)
         for n in range(int(math.floor(until / self.tick + 1e-9)) + 1):
             now = n * self.tick
+            while coming and coming[0][0] <= now + 1e-9:  # dispatched: a set on each robot
+                _, task, params = coming.pop(0)
+                self.tasks[task.id] = task
+                for r, p in params.items():
+                    self.engines[r].add_set(task.id, p)
             live = {r: e for r, e in self.engines.items() if now < self.fail_at.get(r, math.inf)}
             for e in live.values():
                 for msg in inbox:
@@ -161,7 +171,7 @@ class TeamSim:
                 told_lost |= self.engines.keys() - live.keys()
             inbox = []
             for r, e in live.items():
-                task = e.update(now, self.feedback(e))
+                task = e.update(now, self.feedback(e), self._done(e))
                 out.events[r].extend(e.pop_events())
                 if task is not None and (r, task) not in self.stalled:
                     self._work(e, task, now)
@@ -177,6 +187,10 @@ class TeamSim:
             if stop_when_done and out.done_at is not None:
                 break
         return out
+
+    def _done(self, engine: Alliance) -> set[str]:
+        """The sets whose tasks the engine knows finished (their feedback false for good)."""
+        return {j for j in engine.sets if engine.progress(j) >= 1.0}
 
     def duration(self, robot: str, task_id: str) -> float:
         """Seconds ``robot`` is expected to need for the whole task."""
