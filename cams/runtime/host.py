@@ -149,13 +149,17 @@ def main(
     control_timeout: float = CONTROL_TIMEOUT,
     speed: float | None = None,
 ) -> bool:
-    """``cams host``: run the nodes until the mission ends; whether control ended each one."""
+    """``cams host``: run the nodes until the mission ends; whether it ended succeeded for each.
+
+    A robot killed by a fault does not count against it: its teammates carried on.
+    """
     exit_on_sigterm()
     host = Host(mission, configs, performance, control_timeout, speed)
     reasons = host.run()
     for rid, reason in reasons.items():
         print(f"cams host: robot {rid}: {reason}", flush=True)
-    return all(r.startswith("control/end") or r.startswith("killed") for r in reasons.values())
+    ok = ("control/end: succeeded", "killed")
+    return all(r.startswith(ok) for r in reasons.values())
 
 
 def ids_of(text: str, mission: Mission) -> Sequence[str]:

@@ -443,7 +443,7 @@ def main(
     control_timeout: float = CONTROL_TIMEOUT,
     speed: float | None = None,
 ) -> bool:
-    """``cams robot``: run one node until the mission ends; whether control ended it."""
+    """``cams robot``: run one node until the mission ends; whether it ended succeeded."""
     switch = FaultSwitch().install()
     exit_on_sigterm()
 
@@ -460,4 +460,4 @@ def main(
     finally:
         node.close()
     print(f"cams robot {robot_id}: {reason}", flush=True)
-    return reason.startswith("control/end")
+    return reason.startswith("control/end: succeeded")  # a failed mission: exit 1
