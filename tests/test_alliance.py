@@ -237,8 +237,8 @@ def test_bad_input_is_a_clear_error():
         e.update(0.5, {"t": True})
     with pytest.raises(ValueError, match="progress of task 't'"):
         e.hear(claim("k", 1.0, progress=1.5))
-    with pytest.raises(ValueError, match="at least one behaviour set"):
-        Alliance("r", {})
+    spare = Alliance("r", {})  # no set is no error: a spare robot (spare = true) stands by
+    assert spare.update(0.0, {}) is None and spare.update(1.0, {}) is None
 
 
 # --- teams -----------------------------------------------------------------------------
