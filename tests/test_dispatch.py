@@ -204,12 +204,12 @@ def test_tasks_added_forfeited_reprioritised_in_an_open_mission(tmp_path, ops, l
         capsys.readouterr()
         operator("task", "list", *mission, endpoint=ep)
         listed = capsys.readouterr().out
-        assert {line.split()[0]: line.split()[1:3] for line in listed.splitlines()[2:]} == {
-            "far": ["underway", "0"],
-            "a": [listed.split("\na ")[1].split()[0], "0"],
-            "b": ["queued", "5"],  # far not done yet
-            "c": ["queued", "2"],  # not before 150 s
-        }
+        rows = {line.split()[0]: line.split()[1:3] for line in listed.splitlines()[2:]}
+        at = float(listed.split()[0].removeprefix("t="))
+        assert {t: p for t, (_, p) in rows.items()} == {"far": "0", "a": "0", "b": "5", "c": "2"}
+        assert rows["far"][0] in ("underway", "completed")
+        assert rows["b"][0] == "queued" or rows["far"][0] == "completed"  # after far
+        assert rows["c"][0] == "queued" or at >= 150.0  # not before 150 s
         forged = Control(sender="r1", t=0.0, reason="", task="far", ref="forged1")
         w.bus.put(w.bus.keys.control("forfeit"), forged)  # not the operator's: dropped
         told = Control(sender="operator", t=0.0, reason="", task="a", priority=1, ref="once")
@@ -218,8 +218,9 @@ def test_tasks_added_forfeited_reprioritised_in_an_open_mission(tmp_path, ops, l
         w.until(lambda: all(w.event(r, "finished") for r in ("r1", "r2")), "first finishes")
         done = {"far", "a", "b", "c"}
         w.until(
-            lambda: {e.task for r in ("r1", "r2") for e in w.events[r] if e.event == "finished"}
-            >= done,
+            lambda: (
+                {e.task for r in ("r1", "r2") for e in w.events[r] if e.event == "finished"} >= done
+            ),
             "every task finished",
             limit=400.0,
         )

@@ -1,4 +1,4 @@
-"""The operator's verbs: ``cams pause|resume|stop|release|task ...|fleet ...|mission end``.
+"""The operator's verbs: ``cams pause|resume|stop|release|task|fleet|zone ...|mission end``.
 
 Each joins a running mission's bus as the operator and calls one of the plain
 functions of :mod:`cams.runtime.commands` (which a console calls too). Which
@@ -8,8 +8,8 @@ call, so every one takes the same options and ends the same way:
 
 * said (pause, resume, stop, release): 0 sent, 1 nobody to hear it within ``--join-timeout``;
 * answered by mission control (``cams task cancel|add|forfeit|priority``, ``cams fleet
-  decommission|recommission``, ``cams mission end``): 0 accepted, 2 refused (its reason
-  on stderr), 1 no answer;
+  decommission|recommission``, ``cams zone close|open``, ``cams mission end``): 0
+  accepted, 2 refused (its reason on stderr), 1 no answer;
 * ``cams task list``: mission control's view of every task; 1 when none came;
 
 and 2 for bad arguments (one line saying which).
@@ -18,6 +18,7 @@ and 2 for bad arguments (one line saying which).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -104,10 +105,38 @@ def add_operator_verbs(sub: argparse._SubParsersAction) -> None:
                 const=FINISH,
                 help="it finishes the task it holds, then takes no more",
             )
+    zones = command(sub, "zone", help="close and open areas of a running mission").add_subparsers(
+        dest="action", required=True, metavar="ACTION"
+    )
+    p = verb(
+        zones, "close", "close an area: every robot's map forbids it, robots replan", ends=ORDER
+    )
+    p.add_argument("zone", metavar="ID", help="the zone's id (new)")
+    p.add_argument(
+        "--polygon",
+        required=True,
+        nargs="+",
+        type=_corner,
+        metavar="X,Y",
+        help="its corners, world metres (at least 3, no two edges crossing, on the terrain)",
+    )
+    p = verb(zones, "open", "open an area closed before", ends=ORDER)
+    p.add_argument("zone", metavar="ID", help="the zone's id")
     missions = command(sub, "mission", help="end a running open mission").add_subparsers(
         dest="action", required=True, metavar="ACTION"
     )
     verb(missions, "end", 'end an open mission ([mission] end = "open")', ends=ORDER, key="finish")
+
+
+def _corner(text: str) -> list[float]:
+    """``--polygon``'s ``X,Y``: a corner in world metres."""
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y (metres), found {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y)):
+        raise argparse.ArgumentTypeError(f"expected finite X,Y, found {text!r}")
+    return [x, y]
 
 
 def _robots(args: argparse.Namespace, mission: Mission) -> list[str]:
@@ -204,11 +233,13 @@ def tell(args: argparse.Namespace, whom: Whom, key: str, prog: str, ends: str) -
             priority=priority,
             robot=robot,
             mode=getattr(args, "service", None),
+            zone=getattr(args, "zone", None),
+            polygon=getattr(args, "polygon", None),
             reason=args.reason,
             timeout=args.join_timeout,
         )
     if reply.accepted:
-        about = task or robot
+        about = task or robot or getattr(args, "zone", None)
         print(f"{prog}: sent control/{key}" + (f" for {about}" if about else "") + ": accepted")
         return EXIT_OK
     print(

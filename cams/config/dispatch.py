@@ -12,9 +12,12 @@ own table (``tasks[0].goal: ...``), not its place in the merged list.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 
-from cams.config.mission import Mission, validate_table
+from cams.config.mission import Mission, Zone, validate_table
+from cams.config.mission_checks import check_zone
 from cams.config.schema import Problems, ValidationError, parse_toml
+from cams.config.tasks import off_terrain
 
 _PLACE = re.compile(r"\btasks\[(\d+)\]")
 
@@ -57,3 +60,20 @@ def renumber(lines: list[str], prefix: str, known: list[str], source: str) -> li
         return f"tasks[{k - first}]" if k >= first else f"the mission's task {known[k]!r}"
 
     return [f"{source}: {_PLACE.sub(shift, line.removeprefix(f'{prefix}: '))}" for line in lines]
+
+
+def closed_zone(
+    mission: Mission, zone: str, points: Sequence[Sequence[float]], source: str
+) -> Zone:
+    """The polygon ``points`` as a zone closed at run time; ValidationError if it cannot be."""
+    problems = Problems(source)
+    taken = {z.id for z in mission.file.prohibited + mission.file.hidden_obstacles}
+    if zone in taken:
+        problems.add("zone.id", f"expected a new zone id, found {zone!r} (the mission file has it)")
+    shaped = Zone(id=zone, shape="polygon", points=[tuple(p) for p in points])
+    check_zone(shaped, "zone", mission.extent, problems)
+    for i, point in enumerate(points):
+        if text := off_terrain(tuple(point), mission.extent, "point"):
+            problems.add(f"zone.points[{i}]", text)
+    problems.raise_if_any()
+    return shaped

@@ -269,6 +269,8 @@ class Control(Message):
     priority: Priority | None = None  # a task's new priority (cams task priority)
     ref: Id | None = None  # the operator's name for a command; its reply names it again
     mode: Id | None = None  # decommission: reassign (its task taken over) or finish (it)
+    zone: Id | None = None  # the zone a command is for (cams zone close|open)
+    polygon: Annotated[list[XY], _at_most(MAX_ITEMS)] | None = None  # a zone's corners (x, y)
 
 
 class Admit(Message):

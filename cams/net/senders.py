@@ -24,10 +24,13 @@ from cams.net.messages import Control, Message
 #: Commands only mission control gives (the clock has no sender: the wire decides).
 CONTROL_ONLY = ("start", "end", "contact", "beat", "reply", "tasks")
 #: What only the operator tells (cams run --fault, cams release, cams stop, cams task
-#: cancel|add|forfeit|priority, cams mission end, cams fleet decommission|recommission).
+#: cancel|add|forfeit|priority, cams mission end, cams fleet decommission|recommission,
+#: cams zone close|open).
 OPERATOR_ONLY = ("fault", "release", "stop", "cancel", "add", "forfeit", "priority", "finish") + (
     "decommission",
     "recommission",
+    "close",
+    "open",
 )
 
 

@@ -115,6 +115,7 @@ class MissionControl(FieldControl, Orders):
         self.finished: str | None = None  # an open mission ended by the operator (why)
         self.added: list[str] = []  # the operator's tasks added (cams.runtime.orders)
         self.answered: set[str] = set()  # refs of the operator's commands answered
+        self.zones: dict[str, Any] = {}  # zones the operator closed (cams.runtime.orders)
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
         self._view_due = 0.0  # wall time (monotonic) the next view is due

@@ -24,13 +24,16 @@ was answered already (a replay) is refused. Commands replayed from a recording
   ``control/tasks``; the robot acts on it (:meth:`cams.runtime.robot_orders.RobotOrders.service`).
   A task only robots out of service may do is not stranded: the mission waits for
   the operator (a recommission, an end, an abort) or its time limit.
+* ``control/close`` (``zone``, ``polygon``: checked as a mission file's zone, every
+  corner on the terrain) and ``control/open`` (a zone closed before): told on
+  ``control/tasks``; each robot forbids it on its map (:mod:`cams.runtime.zones`).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from cams.config.dispatch import with_tasks
+from cams.config.dispatch import closed_zone, with_tasks
 from cams.config.mission import Mission
 from cams.config.schema import ValidationError
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, Inbound, Keys
@@ -41,7 +44,10 @@ from cams.runtime.sanity import Sense
 
 ACCEPTED = "accepted"  # a reply's reason when the command was taken
 #: The commands mission control answers on ``control/reply``.
-ANSWERED = ("cancel", "add", "forfeit", "priority", "finish", "decommission", "recommission")
+ANSWERED = ("cancel", "add", "forfeit", "priority", "finish", "decommission", "recommission") + (
+    "close",
+    "open",
+)
 TOLD = "tasks"  # the key control tells the robots an accepted add, forfeit or priority on
 OPEN = "open"  # [mission] end: the mission runs until the operator's control/finish
 REASSIGN, FINISH = "reassign", "finish"  # how a decommissioned robot leaves its task
@@ -83,6 +89,7 @@ class Orders:
     going: bool
     t: float
     added: list[str]  # the ``tasks`` of every add accepted, in order (a readmitted robot's)
+    zones: dict[str, Any]  # zone id -> its polygon: the zones closed at run time
     answered: set[str]  # refs of the commands answered
 
     def _obey(self, inbound: Inbound) -> None:
@@ -126,6 +133,8 @@ class Orders:
             return None
         if command in ("decommission", "recommission"):
             return self._service(command, msg.robot, msg.mode)
+        if command in ("close", "open"):
+            return self._zone(command, msg.zone, msg.polygon)
         why, holder = self._task_order(command, msg)
         if why is None:
             self._tell(command, task=msg.task, priority=msg.priority, robot=holder)
@@ -158,6 +167,27 @@ class Orders:
             return f"control/{command}: robot {robot.id!r} is {said} already"
         robot.retired = mode
         self._tell(command, robot=robot.id, mode=mode)
+        return None
+
+    def _zone(self, command: str, zone: str | None, polygon: Any) -> str | None:
+        """Close a zone (a polygon, validated) or open one closed before; why not, or None."""
+        if zone is None:
+            return f"control/{command}: zone: expected a zone id, found None"
+        if command == "open":
+            if zone not in self.zones:
+                known = ", ".join(self.zones) or "none"
+                return f"control/open: zone: expected a zone closed ({known}), found {zone!r}"
+            del self.zones[zone]
+            self._tell("open", zone=zone)
+            return None
+        if zone in self.zones:
+            return f"control/close: zone {zone!r} is closed already"
+        try:
+            closed_zone(self.mission, zone, polygon or [], "control/close")
+        except ValidationError as exc:
+            return said(exc.problems)
+        self.zones[zone] = polygon
+        self._tell("close", zone=zone, polygon=polygon)
         return None
 
     def _task_order(self, command: str, msg: Control) -> tuple[str | None, str | None]:

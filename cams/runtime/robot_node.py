@@ -480,6 +480,10 @@ class RobotNode(Reports, RobotIdentity):
         if not len(new):
             return
         self.known[new[:, 0], new[:, 1]] = True
+        self.remap()
+
+    def remap(self) -> None:
+        """Tell PP the map changed (``known``): a replan where the path is now blocked."""
         result = self._navigator.update_map(self._belief(), self._time)
         x, y, _ = self.driver.where()
         if result.unreachable is not None:

@@ -11,7 +11,7 @@
   has claimed it (so the holder does not take it straight back), and the teammate
   resumes from the progress the team knows; ``decommission`` (``mode`` reassign or
   finish) and ``recommission`` take the robot named out of service and back
-  (:meth:`RobotOrders.service`).
+  (:meth:`RobotOrders.service`); ``close`` and ``open`` a zone (:mod:`cams.runtime.zones`).
 
 A restarted robot's admission (``Admit.added``) carries every add accepted so far.
 """
@@ -58,6 +58,8 @@ class RobotOrders:
     added: list[str]
     _finishing: str | None = None  # decommissioned with --finish: the task it finishes
     emit: Callable[..., None]  # the node's: an event for robot/<id>/event
+    close_zone: Callable[[str, Any], None]  # cams.runtime.zones
+    open_zone: Callable[[str], None]
 
     def obey(self, inbound: Inbound) -> None:
         """Act on a command about tasks, and note a teammate's claim of a forfeited task."""
@@ -82,6 +84,10 @@ class RobotOrders:
                 self.forfeit(msg.task)
             elif msg.reason in ("decommission", "recommission") and msg.robot == self._id:
                 self.service(msg.mode if msg.reason == "decommission" else None)
+            elif msg.reason == "close" and msg.zone and msg.polygon:
+                self.close_zone(msg.zone, msg.polygon)  # cams.runtime.zones
+            elif msg.reason == "open" and msg.zone:
+                self.open_zone(msg.zone)
 
     def cancel(self, task: str | None) -> None:
         """The operator canceled ``task``: nobody is to run it, and nothing waits on it.

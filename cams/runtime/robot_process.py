@@ -47,6 +47,7 @@ from cams.runtime.loop_timing import LoopTiming
 from cams.runtime.robot_faults import FaultSwitch, Killed, Switch
 from cams.runtime.robot_node import RobotNode
 from cams.runtime.robot_orders import RobotOrders
+from cams.runtime.zones import Closed, RobotZones
 from cams.team.learning import Performance
 
 log = logging.getLogger("cams.robot")
@@ -75,7 +76,7 @@ def _terminated(signum: int, frame: Any) -> NoReturn:
     raise SystemExit(128 + signum)
 
 
-class RobotProcess(RobotNode, RobotOrders):
+class RobotProcess(RobotNode, RobotOrders, RobotZones):
     """The node of ``cams robot``: served from the bus until the mission ends."""
 
     switch: Switch | None = None  # fault kinds (None: not obeyed)
@@ -94,6 +95,8 @@ class RobotProcess(RobotNode, RobotOrders):
         self.added: list[str] = []  # tasks added while the mission runs (control/tasks)
         self.forfeited: set[str] = set()  # let go by the operator's order, until taken over
         self.retired: str | None = None  # decommissioned: REASSIGN or FINISH (robot_orders)
+        self.closed: dict[str, Closed] = {}  # zones closed at run time (cams.runtime.zones)
+        self.held_by: str | None = None  # the closed zone it stood in (held until released)
         self._closed = False
 
     @property
