@@ -82,6 +82,7 @@ def test_report_numbers_equal_summary(recorded_run):
         for cell, value in ((row[5], t["started"]), (row[6], t["finished"])):
             assert cell == "-" if value is None else float(cell) == pytest.approx(value, abs=5e-3)
         assert row[7] == (" → ".join(t["holders"]) or "-")
+        assert row[8] == t["state"] + (f" ({t['reason']})" if t["reason"] else "")
     robots = {row[0]: row for row in md_table(text, "Robots")}
     for r in summary["robots"]:
         row = robots[r["id"]]

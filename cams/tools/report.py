@@ -76,6 +76,12 @@ def trajectory_table(run: Run) -> tuple[str, list[str], list[list[str]]]:
     return caption, header, rows
 
 
+def _state(task: dict[str, Any]) -> str:
+    """A task's end state as the ledger has it, with why (canceled, failed)."""
+    state = str(task.get("state") or "-")
+    return f"{state} ({task['reason']})" if task.get("reason") else state
+
+
 def _num(value: Any, fmt: str) -> str:
     return "-" if value is None else format(value, fmt)
 
@@ -109,6 +115,7 @@ def summary_tables(run: Run) -> list[tuple[str, list[str], list[list[str]]]]:
             _num(t["started"], ".2f"),
             _num(t["finished"], ".2f"),
             " → ".join(t["holders"]) or "-",
+            _state(t),
         ]
         for t in s.get("tasks", [])
     ]
@@ -145,6 +152,7 @@ def summary_tables(run: Run) -> list[tuple[str, list[str], list[list[str]]]]:
                 "started (s)",
                 "finished (s)",
                 "holders",
+                "state",
             ],
             tasks,
         ),
