@@ -97,6 +97,7 @@ def test_quickstart_twice_same_seed_same_result(tmp_path, launch, quickstart_run
         }
         for log in (out / "logs").iterdir():
             assert "going on" not in log.read_text(), f"{log.name} left the lockstep"
+        assert " lost at " not in (out / "logs" / "control.log").read_text()  # they left at the end
         runs.append(summary(out))
         talk.append(_talk(out, runs[-1]["sim_time"]))
     a, b = runs

@@ -115,8 +115,8 @@ class MissionControl(FieldControl, Orders):
         self.finished: str | None = None  # an open mission ended by the operator (why)
         self.added: list[str] = []  # the operator's tasks added (cams.runtime.orders)
         self.answered: set[str] = set()  # refs of the operator's commands answered
-        self.zones: dict[str, Any] = {}  # zones the operator closed (cams.runtime.orders)
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
+        self.over = False  # control/end said: robots now leave
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
         self._view_due = 0.0  # wall time (monotonic) the next view is due
         self.wall = mission.file.mission.clock == "wall"  # the field clock: robots keep time
@@ -182,8 +182,9 @@ class MissionControl(FieldControl, Orders):
                 if robot.alive and robot.joined and (self.tick > 0 or self.wall and self.going):
                     self._admit.add(robot.id)  # restarted, or its link healed
                 robot.joined = robot.joined or robot.alive
-                if not robot.alive:
-                    log.warning("robot %s lost at t=%.2f s", robot.id, self.t)
+                if not robot.alive:  # at the end, robots leave as told: that is not a loss
+                    said = (log.info, "left") if self.over else (log.warning, "lost")
+                    said[0]("robot %s %s at t=%.2f s", robot.id, said[1], self.t)
                     self._leave(robot)
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
@@ -298,6 +299,7 @@ class MissionControl(FieldControl, Orders):
         for r in self.robots.values():  # as the mission ended, before the robots leave
             r.alive_at_end = r.alive and r.member
         self.bus.show(self.keys.view(), self.view())  # the final one, before control/end
+        self.over = True
         self._say("end", f"{result}: {reason}")
         self._pump(0.05)
         self.recorder.close()
