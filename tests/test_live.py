@@ -252,3 +252,24 @@ def test_a_fleet_and_its_tasks_fold_to_fit_a_100_by_30_terminal(monkeypatch):
     assert counts == {"underway": 15, "ready": len(ids) - 20, "completed": 5}
     assert "underway" in folded[0] and "completed" in folded[-1]  # the busiest first
     assert all(len(row) <= 99 for row in rows)
+
+
+def test_the_operators_commands_and_their_answers_are_lines_of_their_own(tmp_path, plugin_path):
+    mission = load_mission(dwell_mission(tmp_path))
+    out = io.StringIO()
+    view = LiveView(mission, out, tty=False)
+    view.feed(inbound("view", known(4.0, {"r1": (0.3, "job0")})))
+    told = Control(sender="operator", t=0.0, reason="dump full", task="job0", ref="a1")
+    view.feed(inbound("control", told, ident="cancel"))
+    view.feed(inbound("control", Control(sender="control", t=4.0, reason="accepted"), "reply"))
+    refusal = "control/cancel: task 'job0' is canceled already"
+    view.feed(inbound("control", Control(sender="control", t=4.0, reason=refusal), "reply"))
+    view.feed(inbound("control", Control(sender="operator", t=0.0, reason="r1@3:stall"), "fault"))
+    view.feed(inbound("control", Control(sender="r1", t=0.0, reason="", task="job0"), "cancel"))
+    view.feed(inbound("control", Control(sender="r1", t=0.0, reason="accepted"), "reply"))
+    said = [line for line in out.getvalue().splitlines() if line.startswith("t=")]
+    assert said == [  # not the launcher's fault (it says those), nor a robot's forgery
+        "t=4.0 s operator: cancel job0 dump full",
+        "t=4.0 s   accepted",
+        f"t=4.0 s   refused: {refusal}",
+    ]

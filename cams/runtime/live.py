@@ -30,7 +30,7 @@ import zenoh
 
 from cams.config.mission import Mission
 from cams.net import messages
-from cams.net.bus import Bus, Inbound
+from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, Inbound
 from cams.net.messages import Clock, Control, View
 
 TTY_PERIOD = 0.25  # wall seconds between redraws on a terminal
@@ -60,6 +60,18 @@ class _Task:
 #: Task states in the order a folded view lists them: what is happening now first.
 BUSIEST = {"underway": 0, "ready": 1, "queued": 2, "failed": 3, "canceled": 4, "completed": 5}
 ADDED = "(added)"  # the behaviour shown of a task added at run time (the view names none)
+
+
+def spoken(command: str | None, msg: Control) -> str:
+    """The line the view prints for an operator's command or control's reply ("": none)."""
+    if command == "reply":
+        if msg.sender != CONTROL_ID:
+            return ""
+        return f"  {msg.reason}" if msg.reason == "accepted" else f"  refused: {msg.reason}"
+    if msg.sender != OPERATOR_ID or command in ("fault", None):  # faults: the launcher says
+        return ""
+    about = [msg.robot, msg.task, msg.zone, msg.mode, msg.priority, msg.reason]
+    return f"operator: {command} " + " ".join(str(a) for a in about if a not in (None, ""))
 
 
 class LiveView:
@@ -135,6 +147,8 @@ class LiveView:
             self._at(msg.t)
         elif isinstance(msg, Control) and inbound.ident in ("end", "abort"):
             self.ended = self.ended or msg.reason or inbound.ident
+        elif isinstance(msg, Control) and (told := spoken(inbound.ident, msg)):
+            self.say(f"t={self.sim_time:.1f} s {told}")  # an operator's command, its answer
         elif inbound.kind == "alive" and inbound.ident in self.robots:
             self.robots[inbound.ident].alive = bool(inbound.alive)
 
