@@ -62,6 +62,7 @@ from cams.runtime.sanity import Sense
 from cams.runtime.stranded import stranded
 
 log = logging.getLogger("cams.control")
+SAY_WAIT = 2.0  # wall seconds of waiting for robots before a line says so
 
 SUCCEEDED, FAILED, TIMEOUT = "succeeded", "failed", "timeout"
 TEAM = ("activity", "progress", "obstacles")  # the messages State.team_sent counts
@@ -311,15 +312,24 @@ class MissionControl(FieldControl, Orders):
         return result, reason
 
     def _run(self) -> tuple[str, str]:
-        deadline = time.monotonic() + self.join_timeout
+        began = time.monotonic()
+        said = began + SAY_WAIT  # a line once a wait lasts, and again every 5 * SAY_WAIT s
         while missing := [r.id for r in self.robots.values() if not r.joined] + [
             i for i, here in self.wait_for.items() if not here
         ]:
             if self.aborted:
                 return FAILED, self.aborted
-            if time.monotonic() > deadline:
+            if (waited := time.monotonic() - began) > self.join_timeout:
                 who = ", ".join(missing)
                 return FAILED, f"robots did not join within {self.join_timeout:g} s: {who}"
+            if waited >= said - began:
+                log.warning(
+                    "waiting for %s to join: %.0f s of %g",
+                    ", ".join(missing),
+                    waited,
+                    self.join_timeout,
+                )
+                said = time.monotonic() + 5 * SAY_WAIT
             self._pump(0.05)
         info = self.mission.file.mission
         for r in self.robots.values():

@@ -1,0 +1,22 @@
+"""No process waits on the network without a line saying for what and how long (issue 33)."""
+
+import re
+
+from conftest import dwell_mission
+
+from cams.net.bus import free_endpoint
+
+
+def test_control_waiting_for_its_robots_says_whom_and_how_long(tmp_path, processes):
+    mission = dwell_mission(tmp_path, robots=("r1", "r2"))
+    control = processes.start(
+        "control", "control", "--mission", str(mission), "--out", str(tmp_path / "run"),
+        "--listen", free_endpoint(), "--join-timeout", "13",
+    )  # fmt: skip
+    assert control.wait(120) == 1
+    log = processes.log("control")
+    said = re.findall(r"waiting for (r1, r2) to join: (\d+) s of 13", log)
+    assert [who for who, _ in said] == ["r1, r2", "r1, r2"], log  # at 2 s, then 10 s later
+    first, second = (int(s) for _, s in said)
+    assert 2 <= first <= 3 and second - first >= 10, log
+    assert "robots did not join within 13 s: r1, r2" in log
