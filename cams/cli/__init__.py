@@ -7,7 +7,18 @@ import sys
 from collections.abc import Callable, Sequence
 
 from cams import __version__
-from cams.cli import foxglove, mission, nodes, operate, plugins, ros2, router, secure, tools
+from cams.cli import (
+    console,
+    foxglove,
+    mission,
+    nodes,
+    operate,
+    plugins,
+    ros2,
+    router,
+    secure,
+    tools,
+)
 from cams.cli.common import (
     EPILOG,
     EXIT_FAILED,
@@ -56,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     mission.add_report(sub)
     foxglove.add_export(sub)
     foxglove.add_foxglove(sub)
+    console.add_console(sub)
     plugins.add_behaviors(sub)
     plugins.add_new_behavior(sub)
     secure.add_secure(sub)

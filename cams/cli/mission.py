@@ -27,6 +27,7 @@ from cams.cli.common import (
     wall_speed_refusal,
     zenoh_config_option,
 )
+from cams.cli.console import ConsoleChild, console_option, replay_console, unlistenable
 from cams.cli.foxglove import foxglove_option, start_live
 from cams.config.georef import frame_line
 from cams.config.mission import Mission
@@ -143,9 +144,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"cams run: {exc}", file=sys.stderr)
         return EXIT_INVALID
+    if args.console and (why := unlistenable(args.console)) is not None:
+        print(f"cams run: --console {why}", file=sys.stderr)
+        return EXIT_INVALID
     live = start_live(args.foxglove, mission, "cams run") if args.foxglove else None
     if args.foxglove and live is None:
         return EXIT_INVALID
+    console = ConsoleChild(mission, args.console, run_dir) if args.console else None
     if (
         why := unwritable(run_dir) or already_recorded(run_dir, bool(args.resume), "cams run")
     ) is not None:
@@ -160,7 +165,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             run_dir=run_dir,
             faults=faults,
             quiet=args.quiet,
-            watchers=[live] if live else [],
+            watchers=[w for w in (live, console) if w is not None],
             secure=secure,
             throwaway=throwaway,
             zenoh_config=args.zenoh_config,
@@ -288,6 +293,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         "ROS 2 robots answer at each robot's connect (real ones; see docs/drivers.md)",
     )
     foxglove_option(p)
+    console_option(p, "the map, fleet, tasks and commands of the mission while it runs")
     speed_options(p)
     p.set_defaults(handler=cmd_run)
 
@@ -331,6 +337,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         keys = Keys(meta["mission"])
         if args.foxglove:
             return _replay_to_foxglove(args)
+        if args.console:
+            return replay_console(args.dir, args.console)
         if not args.publish:
             t0 = None
             for rec in records:
@@ -397,6 +405,7 @@ def add_replay(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=speed, metavar="X", help="pace factor or 'max' (1)")
     join_timeout_option(p, 60.0, "reach a --connect endpoint (with --publish)")
     foxglove_option(p)
+    console_option(p, "the recording on a time slider, until Ctrl-C")
     bus_options(p, "peer")
     p.set_defaults(handler=cmd_replay)
 

@@ -42,6 +42,7 @@ HEADERS = {
 }
 MAX_MESSAGE = 2_000_000  # bytes of one message from a page (an add's [[tasks]] fit)
 NO_KEY = "refused: a command needs the console's token (the URL it printed at start)"
+ACK = '{"type":"ack"}'  # a page's word that it drew the last frame
 
 
 class Source(Protocol):
@@ -55,12 +56,18 @@ class Source(Protocol):
 
 
 class Client:
-    """One page: its WebSocket, and the last event line it has."""
+    """One page: its WebSocket, the last event line it has, and whether it drew the last frame.
+
+    A page acknowledges each frame once it has drawn it (:data:`ACK`); until then it gets
+    no other, so a slow browser (a loaded machine, a phone) gets fewer frames, each the
+    newest, instead of a queue that grows: a reply never waits behind old frames. The
+    event lines travel with the frames, so a skipped frame loses none.
+    """
 
     def __init__(self, ws: web.WebSocketResponse, seen: int):
         self.ws = ws
         self.seen = seen
-        self.busy = False  # a frame is being sent: a slow page skips frames, never lines
+        self.busy = True  # a frame is on its way or being drawn (the greeting's first)
 
 
 class ConsoleServer:
@@ -139,7 +146,7 @@ class ConsoleServer:
         origin = request.headers.get("Origin")
         if origin is not None and urlsplit(origin).netloc != request.host:
             raise web.HTTPForbidden(text=f"origin {origin!r} is not this console's")
-        ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE, heartbeat=20.0)
+        ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE)
         await ws.prepare(request)
         assert self.source is not None
         greeting = self.source.greeting()
@@ -150,6 +157,9 @@ class ConsoleServer:
         try:
             async for got in ws:
                 if got.type != WSMsgType.TEXT:
+                    continue
+                if got.data == ACK:
+                    client.busy = False  # it drew the last frame: the next may go
                     continue
                 asyncio.create_task(self._answer(ws, got.data))
         finally:
@@ -191,15 +201,21 @@ class ConsoleServer:
         if not self.loop.is_closed():
             self.loop.call_soon_threadsafe(fn)
 
-    def broadcast(self, frame: dict[str, Any], lines: Callable[[int], list[Any]], seq: int) -> None:
-        """Send ``frame`` to every page not still busy with the last, with its new lines.
+    def broadcast(
+        self,
+        frame: dict[str, Any],
+        lines: Callable[[int], list[Any]],
+        seq: int,
+        every: bool = False,
+    ) -> None:
+        """Send ``frame`` to every page that drew the last (``every``: to all), with its new lines.
 
         On the server's loop (called there by the source).
         """
         for c in list(self.clients):
-            if c.busy or c.ws.closed:
+            if (c.busy and not every) or c.ws.closed:
                 continue
-            c.busy = True
+            c.busy = True  # until the page says it drew it
             asyncio.create_task(self._send(c, frame, lines(c.seen), seq))
 
     async def _send(self, c: Client, frame: dict[str, Any], lines: list[Any], seq: int) -> None:
@@ -208,8 +224,6 @@ class ConsoleServer:
             c.seen = seq
         except (ConnectionError, RuntimeError):
             self.clients.discard(c)
-        finally:
-            c.busy = False
 
     def stop(self) -> None:
         """Close every page's socket and stop serving (once)."""

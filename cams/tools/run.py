@@ -20,7 +20,16 @@ from cams.motion.segments import COLUMNS
 from cams.motion.trajectory import Trajectory, TrajectoryError
 from cams.net import messages
 from cams.net.bus import Inbound, Keys
-from cams.net.messages import Activity, Event, MalformedMessage, Obstacles, Plan, Progress, State
+from cams.net.messages import (
+    Activity,
+    Control,
+    Event,
+    MalformedMessage,
+    Obstacles,
+    Plan,
+    Progress,
+    State,
+)
 from cams.net.record import SUMMARY, read_meta, read_recording
 from cams.net.senders import SenderCheck
 from cams.runtime.contact import Contacts
@@ -49,6 +58,10 @@ class Run:
     team: list[Activity | Progress] = field(default_factory=list)  # as recorded, for the ledger
     obstacles: list[Obstacles] = field(default_factory=list)
     alive: dict[str, bool] = field(default_factory=dict)  # liveliness per robot until the end
+    #: (simulated time of the newest state then, id, came or went) per liveliness change
+    tokens: list[tuple[float, str, bool]] = field(default_factory=list)
+    #: (simulated time of the newest state then, command, message) per control message
+    controls: list[tuple[float, str, Control]] = field(default_factory=list)
     malformed: int = 0
     records: int = 0
 
@@ -80,6 +93,7 @@ def load_run(run_dir: str | Path) -> Run:
         raise ReportError(str(exc)) from None
     sense = Sense(mission)
     ended = False  # after control/end robots leave: their tokens going is no death
+    now = 0.0  # the newest state's simulated time (a command's own t is the sender's)
     for rec in records:
         run.records += 1
         try:
@@ -88,11 +102,13 @@ def load_run(run_dir: str | Path) -> Run:
             run.malformed += 1
             continue
         if rec.payload is None:
-            if kind == "alive" and ident is not None and not ended:
-                run.alive[ident] = bool(rec.alive)
+            if kind == "alive" and ident is not None:
+                run.tokens.append((now, ident, bool(rec.alive)))
+                if not ended:
+                    run.alive[ident] = bool(rec.alive)
             continue
         ended = ended or (kind == "control" and ident == "end")
-        if kind not in ("state", "plan", *per_kind):
+        if kind not in ("state", "plan", "control", *per_kind):
             continue
         try:
             msg = messages.decode(kind, rec.payload)
@@ -106,7 +122,10 @@ def load_run(run_dir: str | Path) -> Run:
             continue  # mission control dropped it too
         if isinstance(msg, Activity | Progress):
             run.team.append(msg)
-        if isinstance(msg, State):
+        if isinstance(msg, Control):
+            run.controls.append((now, ident or "", msg))
+        elif isinstance(msg, State):
+            now = max(now, msg.t)
             run.states[msg.robot].append(msg)
         elif isinstance(msg, Plan):
             run.plans[msg.robot].append(msg)

@@ -122,6 +122,7 @@ function draw(f) {
   for (const r of f.robots) drawRobot(r);
   drawTasks(f.tasks);
   if (f.log) addLog(f.log, f.replace);
+  if (state.site.live) socket.send('{"type":"ack"}');  // drawn: the console may send the next
   requestAnimationFrame(() => {
     const first = f.robots[0];
     window.camsDrawn.push([f.t, first ? first.t : f.t, Date.now(), (f.wall || 0) * 1000]);
@@ -136,7 +137,7 @@ function drawRobot(r) {
   d.chip.style.background = COLOURS[r.state];
   d.chip.style.color = r.state === "idle" || r.state === "joining" ? "#333" : "#fff";
   d.task.textContent = r.task || "–";
-  d.v.textContent = r.v.toFixed(2);
+  d.v.textContent = Math.abs(r.v) < 0.005 ? "0.00" : r.v.toFixed(2);
   if (r.charge != null && d.charge.firstChild) setBar(d.charge, r.charge, r.charge < 0.2);
   if (!r.pose) return;
   const [x, y, th] = r.pose;
@@ -144,6 +145,7 @@ function drawRobot(r) {
   d.g.setAttribute("visibility", "visible");
   d.g.firstChild.setAttribute("fill", COLOURS[r.state]);
   d.g.dataset.state = r.state;
+  d.g.dataset.t = r.t;  // the state's simulated time: what is drawn is its pose
   d.text.setAttribute("x", x + d.s * 0.9);
   d.text.setAttribute("y", -y - d.s * 0.9);
   d.text.setAttribute("visibility", "visible");
@@ -211,6 +213,7 @@ function reply(kind, text) {
 
 for (const b of document.querySelectorAll("header button[data-verb]"))
   b.onclick = () => command(b.dataset.verb, b.dataset.verb === "stop" || b.dataset.verb === "release" ? { robot: null } : {});
+$("key").onsubmit = (ev) => ev.preventDefault();
 $("send-tasks").onclick = () => command("add", { tasks: $("tasks-text").value });
 
 // -- a recording: the time slider ---------------------------------------------------------
@@ -250,4 +253,9 @@ socket.onmessage = (ev) => {
 socket.onclose = () => {
   const status = $("status");
   if (status.textContent !== "ended") { status.textContent = "offline"; status.className = "status"; }
+  for (const [id, what] of Object.entries(state.pending)) {
+    reply("no", `${what}: no answer, the console is gone (offline)`);
+    delete state.pending[id];
+  }
+  for (const b of document.querySelectorAll("button[data-verb]")) b.disabled = true;
 };
