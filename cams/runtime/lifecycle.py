@@ -29,6 +29,7 @@ import sys
 import threading
 import time
 import traceback
+import weakref
 from types import FrameType, TracebackType
 from typing import Any
 
@@ -192,11 +193,13 @@ def _info(exc: BaseException) -> tuple[type[BaseException], BaseException, Trace
 class _Watchdog:
     """One thread per process that looks at every node's step in progress, a few times a budget.
 
-    It runs while some node is watched and ends with the last one's :meth:`Lifecycle.close`.
+    It runs while some node is watched, and ends once the last one has shut down
+    (:meth:`Lifecycle.shutdown`) or is gone: nodes are held weakly, so one a test
+    drops does not keep the thread.
     """
 
     def __init__(self) -> None:
-        self._nodes: set[Lifecycle] = set()
+        self._nodes: weakref.WeakSet[Lifecycle] = weakref.WeakSet()
         self._lock = threading.Lock()
         self._changed = threading.Event()
         self._thread: threading.Thread | None = None
@@ -217,19 +220,26 @@ class _Watchdog:
             thread.join()
 
     def _run(self) -> None:
-        while True:
-            with self._lock:
-                nodes = list(self._nodes)
-                if not nodes:
-                    self._thread = None
-                    return
-            self._changed.wait(max(min(n.budget for n in nodes) / 4, 0.01))
+        while (period := self._period()) is not None:  # no node held while it waits
+            self._changed.wait(period)
             self._changed.clear()
             now = time.monotonic()
-            if any(n._step is not None for n in nodes):
+            with self._lock:
+                stepping = [n for n in self._nodes if n._step is not None]
+            if stepping:
                 frames = sys._current_frames()
-                for n in nodes:
+                for n in stepping:
                     n.overdue(now, frames)
+            del stepping
+
+    def _period(self) -> float | None:
+        """A quarter of the shortest budget watched; None (the thread ends) with none left."""
+        with self._lock:
+            budgets = [n.budget for n in self._nodes]
+            if not budgets:
+                self._thread = None
+                return None
+        return max(min(budgets) / 4, 0.01)
 
 
 @functools.cache
