@@ -75,13 +75,17 @@ def test_who_keeps_a_passage(walled):
     eastward = [[20.0 + k, 10.0] for k in range(1, 9)]
     coming = [[30.0 - k, 10.0] for k in range(1, 9)]  # from x = 30, into the band
 
-    def keeper(*mates, rank=3):
-        return passage.against(stretch, list(mates), rank, now=0.0)
+    def keeper(*mates, me=(5.0, 10.0), rank=3):
+        return passage.against(stretch, list(mates), me, rank, now=0.0)
 
     assert keeper(mate(5, (20.0, 10.0))).id == "m5"  # standing in it
     assert keeper(mate(5, (20.0, 10.0), westward)).id == "m5"  # in it, coming the other way
     assert keeper(mate(1, (20.0, 10.0), eastward)) is None  # in it, going the same way
-    assert keeper(mate(1, (30.0, 10.0), coming)).id == "m1"  # about to enter, right of way
-    assert keeper(mate(5, (30.0, 10.0), coming)) is None  # about to enter, it gives way
+    # about to enter from the other end: the nearer goes first, as near the right of way
+    assert keeper(mate(5, (30.0, 10.0), coming)).id == "m5"  # 5.5 m from it; this one 10
+    assert keeper(mate(1, (30.0, 10.0), coming), me=(12.0, 10.0)) is None  # 3 m: this one
+    even = (15.0 - (30.0 - 24.5), 10.0)  # as far from the west end as the mate from the east
+    assert keeper(mate(1, (30.0, 10.0), coming), me=even).id == "m1"  # it has the right of way
+    assert keeper(mate(5, (30.0, 10.0), coming), me=even) is None  # this one has
     assert keeper(mate(5, (20.0, 10.0), westward, lost=True)) is None  # lost: an obstacle only
     assert keeper(mate(1, (5.0, 3.0))) is None  # standing elsewhere

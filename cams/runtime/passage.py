@@ -11,7 +11,8 @@ teammate coming the other way (:meth:`Passage.against`):
   the stretch's mouth (a stop segment, ``traffic_stop`` with ``reason`` =
   ``passage``) and waits until it is out;
 - one **about to enter** from the other end (its prediction reaches the
-  stretch) keeps it if it has the right of way (listed earlier in the mission).
+  stretch) keeps it if it is nearer the stretch, first come first served (as
+  near, if it has the right of way: listed earlier in the mission).
 
 Teammates going the same way follow each other through. Everything is decided
 from the lockstep's team messages, so a seeded mission stays repeatable.
@@ -29,6 +30,7 @@ from cams.world.site import SiteMaps
 
 SAMPLE = 0.25  # s between the samples of a reference that are looked at
 CAST = 4.0  # m: how far across its way a robot looks for the sides of a passage
+TIE = 0.5  # m: two robots this close to even from a passage come to it together
 
 
 @dataclass(frozen=True)
@@ -100,8 +102,14 @@ class Passage:
             self._of, self._stretches = traj, stretches(traj, site, self.need, self.mouth)
         return next((s for s in self._stretches if s.t_out > now), None)
 
-    def against(self, stretch: Stretch, mates: list[Mate], rank: int, now: float) -> Mate | None:
-        """The teammate that keeps ``stretch`` against this robot (coming the other way), if any."""
+    def against(
+        self, stretch: Stretch, mates: list[Mate], me: tuple[float, float], rank: int, now: float
+    ) -> Mate | None:
+        """The teammate that keeps ``stretch`` against this robot, at ``me``, if any.
+
+        Of two coming from either end, the one nearer the stretch goes first
+        (within :data:`TIE` metres, the one with the right of way, ``rank``).
+        """
         inside_r = 0.5 * self.keep
         for mate in mates:
             if mate.lost:
@@ -117,7 +125,9 @@ class Passage:
                 continue  # the same way: follow it
             if here:
                 return mate
-            coming = (nearest(path, stretch.points) < inside_r).any()
-            if coming and mate.rank < rank:
+            if not (nearest(path, stretch.points) < inside_r).any():
+                continue  # not coming into it
+            mine, theirs = nearest(np.array([me, mate.pose]), stretch.points).tolist()
+            if theirs < mine - TIE or abs(theirs - mine) <= TIE and mate.rank < rank:
                 return mate
         return None

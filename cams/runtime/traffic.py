@@ -250,8 +250,14 @@ class Traffic:
             return None
         if entering and stretch.t_mouth <= now:
             return None
-        mate = self.passage.against(stretch, list(self.mates.values()), self.rank, now)
+        mate = self.passage.against(
+            stretch, list(self.mates.values()), self._here(), self.rank, now
+        )
         return None if mate is None else (stretch, mate)
+
+    def _here(self) -> tuple[float, float]:
+        x, y = self.node.pose[:2]
+        return float(x), float(y)
 
     def _clear(self, traj: Trajectory, now: float) -> bool:
         """Whether ``traj`` meets no teammate and enters no passage kept against it."""
@@ -391,8 +397,10 @@ class Traffic:
                 self._go_on("gave up")
                 return
         if self.held == "passage" and self._stretch is not None:
-            mates = list(self.mates.values())
-            if (keeper := self.passage.against(self._stretch, mates, self.rank, now)) is not None:
+            mates, here = list(self.mates.values()), self._here()
+            if (
+                keeper := self.passage.against(self._stretch, mates, here, self.rank, now)
+            ) is not None:
                 self.waiting_for = keeper.id
                 return  # still kept: wait on at its mouth
         base = nav.site
