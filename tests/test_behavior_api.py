@@ -109,3 +109,34 @@ def test_cams_testing_runs_a_stock_behaviour_on_the_real_planner_and_body():
     assert [kind for kind, _ in robot.events].count("arrived") == 1
     with pytest.raises(KeyError, match="has no task 'nope'"):
         run_task(robot, "nope")
+
+
+def test_teammates_are_each_ones_latest_activity_heard():
+    from types import SimpleNamespace
+
+    from cams.net.messages import Activity
+    from cams.runtime.estimates import TeamEstimator
+
+    mission = load_mission(ROOT / "missions" / "quickstart.toml")
+    node = SimpleNamespace(mission=mission, id="scout1")
+    node.estimates = TeamEstimator(node)
+
+    def heard(t, task, progress, pose):
+        return Activity(
+            robot="scout2",
+            t=t,
+            task=task,
+            behavior=None,
+            progress=progress,
+            motivation={},
+            pose=pose,
+        )
+
+    node.estimates.saw(heard(2.0, "dig-pit", 0.25, [1.0, 2.0, 0.5]))
+    node.estimates.saw(heard(1.0, None, 0.0, [0.0, 0.0, 0.0]))  # older, heard late: not newer
+    robot = StandingRobot(mission, "scout1")
+    robot.estimates = node.estimates  # as a robot node has them: the handle's view reads them
+    teammates = robot.teammates
+    assert teammates == {"scout2": api.Teammate("scout2", 2.0, (1.0, 2.0, 0.5), "dig-pit", 0.25)}
+    teammates.clear()  # a copy: the robot's own record stays
+    assert list(robot.teammates) == ["scout2"]
