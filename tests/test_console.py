@@ -366,6 +366,51 @@ def test_a_task_dispatched_from_the_form_completes(mission_run, page):
 
 
 @pytest.mark.slow
+def test_a_zone_drawn_on_the_map_is_closed_and_opened(mission_run, page):
+    """Close a zone…: four corners clicked on the map become control/close's polygon
+    (within a cell of where they were clicked, in world metres), accepted and drawn; its
+    Open button opens it again."""
+    _, watch, _ = mission_run
+    corners = [(14.0, 18.0), (18.0, 18.0), (18.0, 22.0), (14.0, 22.0)]  # off every goal
+    page.on("dialog", lambda d: d.accept("pit"))
+    page.click("#draw")
+    for x, y in corners:
+        box = page.evaluate(
+            """([x, y]) => { const m = document.getElementById("map").getScreenCTM();
+                 const p = new DOMPoint(x, -y).matrixTransform(m); return [p.x, p.y]; }""",
+            [x, y],
+        )
+        page.mouse.click(*box)
+    page.click("#draw-done")
+    assert reply(page) == "close pit: accepted"
+    watch.until(
+        lambda: any(c == "tasks" and m.reason == "close" for c, m in watch.commands),
+        "control tells the robots",
+    )
+    told = next(m for c, m in watch.commands if c == "tasks" and m.reason == "close")
+    assert told.zone == "pit" and len(told.polygon) == 4
+    for (x, y), (tx, ty) in zip(corners, told.polygon, strict=True):
+        assert math.hypot(x - tx, y - ty) <= CELL
+    page.wait_for_selector("#closed polygon", state="attached", timeout=HANG * 1000)
+    page.click("#closed-list button[data-verb=open]")
+    assert reply(page) == "open pit: accepted"
+    page.wait_for_selector("#closed polygon", state="detached", timeout=HANG * 1000)
+
+
+@pytest.mark.slow
+def test_a_robot_taken_out_of_service_and_back(mission_run, page):
+    """Out on r16: accepted, and it shows ``out`` once it holds no task; In: back."""
+    page.click("#row-r16 button[data-verb=decommission]")
+    assert reply(page) == "decommission r16: accepted"
+    page.wait_for_selector("#robot-r16[data-state=out]", state="attached", timeout=HANG * 1000)
+    page.click("#row-r16 button[data-verb=recommission]")
+    assert reply(page) == "recommission r16: accepted"
+    page.wait_for_function(
+        "() => document.getElementById('robot-r16').dataset.state !== 'out'", timeout=HANG * 1000
+    )
+
+
+@pytest.mark.slow
 def test_stop_all_turns_every_robot_stopped_and_release_all_lets_them_go(mission_run, page):
     """Stop all: every robot's arrow and row say ``stopped`` and, on the bus, every robot
     stands from its stop on; Release all: none is stopped, and they drive again."""
@@ -429,12 +474,23 @@ def test_the_console_checks_a_command_as_the_cli_does(tmp_path):
         "robot": None,
     }
     assert check({"verb": "priority", "task": "goal03", "priority": 2}, mission)["priority"] == 2
+    square = [[1, 1], [3, 1], [3, 3]]
+    assert check({"verb": "close", "zone": "z", "polygon": square}, mission)["polygon"] == [
+        [1.0, 1.0],
+        [3.0, 1.0],
+        [3.0, 3.0],
+    ]
+    assert check({"verb": "decommission", "robot": "r02"}, mission)["mode"] is None
     for bad, said in (
         ({"verb": "launch"}, "verb: expected one of pause, resume, stop, release, cancel"),
         ({"verb": "stop", "robot": "r99"}, "robot: expected one of r01, "),
         ({"verb": "cancel"}, "task: expected a text of 1 to 64 characters, found None"),
         ({"verb": "priority", "task": "goal03", "priority": "high"}, "priority: expected a whole"),
         ({"verb": "add", "tasks": ""}, "tasks: expected a text of 1 to 1000000 characters"),
+        ({"verb": "close", "zone": "z", "polygon": [[1, 1], [2, 2]]}, "polygon: expected 3 to"),
+        ({"verb": "close", "zone": "z", "polygon": [[1, 1], [2, 2], [1, "x"]]}, "polygon: "),
+        ({"verb": "decommission", "robot": None}, "robot: expected one of r01"),
+        ({"verb": "decommission", "robot": "r01", "mode": "now"}, "mode: expected reassign or"),
     ):
         with pytest.raises(Refused, match=said):
             check(bad, mission)

@@ -44,7 +44,7 @@ LOGGED = {
     "link_back": "link back",
 }
 #: A robot's colour on the page says which of these it is in.
-STATES = ("working", "idle", "stopped", "lost", "depleted", "ended", "joining")
+STATES = ("working", "idle", "stopped", "out", "lost", "depleted", "ended", "joining")
 
 
 @dataclass
@@ -57,6 +57,7 @@ class _Robot:
     charge: float | None = None
     stopped: bool = False
     plan: Trajectory | None = None
+    retired: str | None = None  # out of service (decommissioned: reassign or finish)
 
 
 @dataclass
@@ -80,6 +81,7 @@ class Board:
     ended: str | None = None
     robots: dict[str, _Robot] = field(init=False)
     tasks: dict[str, _Task] = field(init=False)
+    zones: dict[str, list[list[float]]] = field(default_factory=dict)  # closed at run time
     log: collections.deque[dict[str, Any]] = field(init=False)
     seq: int = 0  # event lines logged so far
     _first: tuple[float, float] | None = None  # (wall, sim) at the first view
@@ -155,7 +157,10 @@ class Board:
 
     def control(self, command: str, c: Control) -> None:
         """A command on ``control/<command>``: the operator's, or control's reply or end."""
-        if command in ("beat", "start", "contact", "tasks"):
+        if command == "tasks":  # what mission control accepted, as it tells the robots
+            self._told(c)
+            return
+        if command in ("beat", "start", "contact"):
             return
         if command == "end":
             self.ended = c.reason or "ended"
@@ -167,6 +172,18 @@ class Board:
         else:
             why = f" ({c.reason})" if c.reason else ""
             self.note(self.t, "command", f"{c.sender}: {command} {whom}{why}".strip())
+
+    def _told(self, c: Control) -> None:
+        """A change mission control accepted: a zone closed or opened, a robot out or in."""
+        r = self.robots.get(c.robot or "")
+        if c.reason == "close" and c.zone is not None and c.polygon:
+            self.zones[c.zone] = [list(p) for p in c.polygon]
+        elif c.reason == "open" and c.zone is not None:
+            self.zones.pop(c.zone, None)
+        elif c.reason == "decommission" and r is not None:
+            r.retired = c.mode or "reassign"
+        elif c.reason == "recommission" and r is not None:
+            r.retired = None
 
     def note(self, t: float, kind: str, text: str) -> None:
         """Add a line to the event log."""
@@ -181,7 +198,7 @@ class Board:
         return (self.t - self._first[1]) / (self._wall - self._first[0])
 
     def state_of(self, r: _Robot) -> str:
-        """Its colour: depleted, lost, ended, stopped, working, idle or joining."""
+        """Its colour: depleted, lost, ended, joining, stopped, out, working or idle."""
         if r.charge is not None and r.charge <= 0.0:
             return "depleted"
         if r.alive is False:
@@ -190,6 +207,8 @@ class Board:
             return "joining"
         if r.stopped:
             return "stopped"
+        if r.retired is not None and not r.task:
+            return "out"  # out of service (one finishing its task shows working until done)
         return "working" if r.task else "idle"
 
     def frame(self) -> dict[str, Any]:
@@ -227,6 +246,7 @@ class Board:
             "t": self.t,
             "speed": None if speed is None or not math.isfinite(speed) else round(speed, 2),
             "ended": self.ended,
+            "zones": [{"id": z, "polygon": p} for z, p in self.zones.items()],
             "robots": robots,
             "tasks": tasks,
         }

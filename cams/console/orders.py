@@ -4,14 +4,16 @@ A command comes from the page as JSON: ``{"verb": ..., "robot" | "task" | "prior
 "tasks" | "reason": ...}``. The verbs are the keys of the operator's commands:
 said (:data:`SAID`: pause, resume, stop, release; ``robot`` nil: every robot) through
 :func:`cams.runtime.commands.say`, and answered by mission control
-(:data:`cams.runtime.orders.ANSWERED`: cancel, add, forfeit, priority, finish) through
-:func:`cams.runtime.commands.order`. :func:`carry_out` checks the command's shape
-first, as the CLI's parser does, and answers as the CLI's exit code does: accepted
+(:data:`cams.runtime.orders.ANSWERED`: cancel, add, forfeit, priority, finish,
+decommission, recommission, close, open) through :func:`cams.runtime.commands.order`.
+:func:`carry_out` checks the command's shape first, as the CLI's parser does, and
+answers as the CLI's exit code does: accepted
 (``ok`` true), refused (false, with the reason) or unanswered (null).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from cams.config.mission import Mission
@@ -22,6 +24,9 @@ from cams.runtime.orders import ACCEPTED, ANSWERED
 
 SAID = ("pause", "resume", "stop", "release")  # nobody answers these
 FOR_ROBOTS = ("stop", "release")  # said to a robot, or with ``robot`` nil to every one
+SERVICE = ("decommission", "recommission")  # a robot out of service and back
+MODES = ("reassign", "finish")  # how a decommissioned robot leaves its task
+MAX_CORNERS = 256  # of a zone closed at run time (Control.polygon's bound)
 TIMEOUT = 10.0  # wall seconds to see the addressee and to hear the answer
 MAX_TASKS_TEXT = 1_000_000  # characters of an add's ``[[tasks]]`` (as cams task add's file)
 
@@ -42,6 +47,20 @@ def check(command: dict[str, Any], mission: Mission) -> dict[str, Any]:
         if robot is not None and robot not in robots:
             raise Refused(f"robot: expected one of {', '.join(robots)} or null, found {robot!r}")
         args["robot"] = robot
+    if verb in SERVICE:
+        robot = command.get("robot")
+        robots = [r.id for r in mission.robots]
+        if robot not in robots:
+            raise Refused(f"robot: expected one of {', '.join(robots)}, found {robot!r}")
+        args["robot"] = robot
+        mode = command.get("mode")
+        if verb == "decommission" and mode is not None and mode not in MODES:
+            raise Refused(f"mode: expected {' or '.join(MODES)}, found {mode!r}")
+        args["mode"] = mode if verb == "decommission" else None
+    if verb in ("close", "open"):
+        args["zone"] = _text(command, "zone", 64, required=True)
+    if verb == "close":
+        args["polygon"] = _polygon(command.get("polygon"))
     if verb in ("cancel", "forfeit", "priority"):
         args["task"] = _text(command, "task", 64, required=True)
     if verb == "priority":
@@ -52,6 +71,24 @@ def check(command: dict[str, Any], mission: Mission) -> dict[str, Any]:
     if verb == "add":
         args["tasks"] = _text(command, "tasks", MAX_TASKS_TEXT, required=True)
     return {"verb": verb, **args}
+
+
+def _polygon(value: Any) -> list[list[float]]:
+    """A zone's corners: 3 to MAX_CORNERS pairs of finite numbers (mission control checks more)."""
+    ok = (
+        isinstance(value, list)
+        and 3 <= len(value) <= MAX_CORNERS
+        and all(
+            isinstance(p, list)
+            and len(p) == 2
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in p)
+            and all(math.isfinite(v) for v in p)
+            for p in value
+        )
+    )
+    if not ok:
+        raise Refused(f"polygon: expected 3 to {MAX_CORNERS} corners [x, y], found {value!r:.80}")
+    return [[float(x), float(y)] for x, y in value]
 
 
 def _text(command: dict[str, Any], key: str, most: int, required: bool = False) -> str | None:
@@ -78,6 +115,10 @@ def carry_out(bus: Bus, args: dict[str, Any], mission: Mission) -> dict[str, Any
         task=args.get("task"),
         tasks=args.get("tasks"),
         priority=args.get("priority"),
+        robot=args.get("robot"),
+        mode=args.get("mode"),
+        zone=args.get("zone"),
+        polygon=args.get("polygon"),
         reason=reason,
         timeout=TIMEOUT,
     )

@@ -4,11 +4,11 @@
 "use strict";
 
 const SVGNS = "http://www.w3.org/2000/svg";
-const COLOURS = { working: "#1565c0", idle: "#fafafa", stopped: "#d32f2f", lost: "#212121",
+const COLOURS = { working: "#1565c0", idle: "#fafafa", stopped: "#d32f2f", out: "#8e24aa", lost: "#212121",
                   depleted: "#ff8f00", ended: "#757575", joining: "#bdbdbd" };
 const $ = (id) => document.getElementById(id);
 const state = { site: null, size: 1, robots: {}, tasks: {}, pending: {}, next: 1, verbs: [],
-                shown: 0, frames: null };
+                shown: 0, frames: null, zones: "", corners: null };
 window.camsDrawn = [];  // [sim t of the frame, robot t, wall ms drawn, wall ms the console had it]
 
 const token = new URLSearchParams(location.hash.slice(1)).get("token");
@@ -83,6 +83,11 @@ function setup(site) {
     if (r.battery) bar(charge);
     button(cmds, "Stop", "stop", { robot: r.id });
     button(cmds, "Release", "release", { robot: r.id });
+    const out = button(cmds, "Out", "decommission", {});
+    out.title = "take it out of service (its task reassigned, or finished first)";
+    out.onclick = () => command("decommission",
+      { robot: r.id, mode: $("finish-first").checked ? "finish" : "reassign" });
+    button(cmds, "In", "recommission", { robot: r.id }).title = "back into service";
     state.robots[r.id] = { g, path, text, chip, task, charge, v, s };
   }
   const legend = $("legend");
@@ -94,7 +99,7 @@ function setup(site) {
     b.textContent = mark; b.style.color = colour; b.style.webkitTextStroke = "0.6px #333";
     span.append(b, " " + text); legend.appendChild(span);
   }
-  for (const b of document.querySelectorAll("header button[data-verb], #send-tasks"))
+  for (const b of document.querySelectorAll("button[data-verb]"))
     b.disabled = !state.verbs.includes(b.dataset.verb);
   $("dispatch").hidden = !state.verbs.includes("add");
   const select = $("behavior");
@@ -121,6 +126,7 @@ function draw(f) {
   status.className = "status " + status.textContent;
   for (const r of f.robots) drawRobot(r);
   drawTasks(f.tasks);
+  drawClosed(f.zones || []);
   if (f.log) addLog(f.log, f.replace);
   if (state.site.live) socket.send('{"type":"ack"}');  // drawn: the console may send the next
   requestAnimationFrame(() => {
@@ -181,6 +187,48 @@ function drawTasks(tasks) {
   }
 }
 
+function drawClosed(zones) {
+  const said = JSON.stringify(zones);
+  if (said === state.zones) return;
+  state.zones = said;
+  const g = $("closed"), list = $("closed-list"), font = state.size / 70;
+  g.textContent = ""; list.textContent = "";
+  for (const z of zones) {
+    el("polygon", { points: z.polygon.map(([x, y]) => `${x},${-y}`).join(" "), fill: "rgba(230,81,0,0.25)",
+                    stroke: "#e65100", "stroke-width": font / 5, "stroke-dasharray": `${font / 2} ${font / 3}` }, g);
+    label(g, z.polygon[0][0], z.polygon[0][1], `${z.id} (closed)`, font * 0.8, "#bf360c");
+    const li = document.createElement("li");
+    li.append(z.id + " ");
+    button(li, "Open", "open", { zone: z.id }).disabled = !state.verbs.includes("open");
+    list.appendChild(li);
+  }
+  $("zones-list").hidden = zones.length === 0;
+}
+
+// -- closing a zone: corners clicked on the map -----------------------------------------
+function drawMode(on) {
+  state.corners = on ? [] : null;
+  $("map").classList.toggle("drawing", on);
+  for (const id of ["draw-done", "draw-cancel", "draw-hint"]) $(id).hidden = !on;
+  $("draw").hidden = on;
+  $("drawing").setAttribute("points", "");
+}
+$("draw").onclick = () => drawMode(true);
+$("draw-cancel").onclick = () => drawMode(false);
+$("draw-done").onclick = () => {
+  const corners = state.corners;
+  if (corners.length < 3) { reply("no", "a zone needs at least 3 corners"); return; }
+  const zone = prompt("the zone's id (letters, digits, - and _)", "closed-1");
+  drawMode(false);
+  if (zone) command("close", { zone, polygon: corners });
+};
+$("map").addEventListener("click", (ev) => {
+  if (!state.corners) return;
+  const map = $("map"), p = new DOMPoint(ev.clientX, ev.clientY).matrixTransform(map.getScreenCTM().inverse());
+  state.corners.push([+p.x.toFixed(2), +(-p.y).toFixed(2)]);
+  $("drawing").setAttribute("points", state.corners.map(([x, y]) => `${x},${-y}`).join(" "));
+});
+
 function addLog(lines, replace) {
   const log = $("log");
   if (replace) log.innerHTML = "";
@@ -198,7 +246,8 @@ function addLog(lines, replace) {
 // -- commands -----------------------------------------------------------------------------
 function command(verb, fields) {
   const id = state.next++;
-  const what = [verb, fields.robot || fields.task || (verb === "stop" || verb === "release" ? "all" : "")]
+  const what = [verb, fields.robot || fields.task || fields.zone ||
+                (verb === "stop" || verb === "release" ? "all" : "")]
     .join(" ").trim();
   state.pending[id] = what;
   reply("wait", `${what}: sent…`);
