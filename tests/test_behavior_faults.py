@@ -171,7 +171,7 @@ def _idle_mission(tmp_path, spare):
     return path
 
 
-def test_a_robot_with_nothing_to_do_is_refused_unless_a_spare(tmp_path):
+def test_a_robot_with_nothing_to_do_is_refused_unless_a_spare(tmp_path, plugin_path):
     with pytest.raises(ValidationError) as err:
         load_mission(_idle_mission(tmp_path, spare=False))
     assert err.value.problems == [
@@ -181,6 +181,12 @@ def test_a_robot_with_nothing_to_do_is_refused_unless_a_spare(tmp_path):
     ]
     (tmp_path / "spare").mkdir()
     assert load_mission(_idle_mission(tmp_path / "spare", spare=True)).robot("r2").spare
+    (tmp_path / "open").mkdir()  # an open mission: robots may wait for work the operator adds
+    path = _idle_mission(tmp_path / "open", spare=False)
+    path.write_text(
+        path.read_text().replace('clock = "lockstep"', 'clock = "lockstep"\nend = "open"')
+    )
+    assert not load_mission(path).robot("r2").spare
 
 
 def test_a_spare_stands_by_while_the_team_works(tmp_path, launch, child_env):

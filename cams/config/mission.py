@@ -281,7 +281,8 @@ def validate_table(path: Path, read: dict[str, Any], problems: Problems) -> Miss
         sections["tasks"] = check_tasks(tasks, offered, classes, problems, extent)
         if robots is not None:
             check_hooks(sections["tasks"], robots, models, capabilities, classes, problems)
-            if getattr(sections.get("mission"), "end", "all_done") != "open":  # open: may wait
+            info = sections.get("mission")
+            if info is None or info.end != "open":  # in an open mission robots may wait for work
                 check_idle(robots, tasks, problems)
     check_chargers(sections.get("chargers") or [], robots or [], models, extent, problems)
     checks.check_budgets(sections.get("mission"), terrain, shape, robots or [], models, problems)
