@@ -106,7 +106,7 @@ def test_cams_testing_runs_a_stock_behaviour_on_the_real_planner_and_body():
     outcome = run_task(robot, dig.id)
     assert (outcome.status, outcome.reason, outcome.progress) == (api.Status.SUCCESS, "done", 1.0)
     assert math.dist(robot.body.pose[:2], dig.site) < 0.5  # the true pose: it drove there
-    assert [kind for kind, _ in robot.events].count("arrived") == 1
+    assert [kind for kind, _ in robot.events] == ["leg_planned", "arrived"]
     with pytest.raises(KeyError, match="has no task 'nope'"):
         run_task(robot, "nope")
 

@@ -6,7 +6,9 @@ time-optimal trajectory), :meth:`Legs.follow` tracks it a control step at a time
 and says when the robot stands at the goal. PP replans round obstacles learnt
 on the way and teammates in the way by itself (the robot node tells it); the
 goal stays the behaviour's. What happens is told as events with the task's id:
-``unreachable`` (no path; the leg is not planned), then ``arrived`` or ``missed``
+``leg_planned`` (the goal and the planned seconds, against which ``leg.share``
+is the leg's progress) or ``unreachable`` (no path; no leg), PP's own
+``replanned`` and ``stop_inserted`` on the way, then ``arrived`` or ``missed``
 (PP's goal checker, once per leg, with its residual). After ``unreachable`` or
 ``missed`` the behaviour's :attr:`Legs.unreachable` is True, so a behaviour
 whose ``applicable`` checks it lets ALLIANCE hand the task to a teammate.
@@ -59,6 +61,7 @@ class Legs:
             robot.emit("unreachable", task=self._task_id(), goal=list(goal), reason=str(exc))
             return False
         self.leg = Leg(goal, robot.time, float(trajectory.duration))
+        robot.emit("leg_planned", task=self._task_id(), goal=list(goal), duration=self.leg.duration)
         return True
 
     def follow(self, dt: float) -> bool:

@@ -199,7 +199,7 @@ def test_it_drives_to_its_site_and_works_there():
     site = mission.tasks[0].site
     assert math.dist(robot.body.pose[:2], site) < 0.5  # the true pose: at its site
     kinds = [kind for kind, _ in robot.events]
-    assert kinds[-2:] == ["arrived", "__NAME___done"]
+    assert kinds == ["leg_planned", "arrived", "__NAME___done"]
     # the work, 2 m at 0.5 m/s, took 4 s after the drive
     arrived = next(fields["t"] for kind, fields in robot.events if kind == "arrived")
     assert outcome.t - arrived == pytest.approx(4.0, abs=0.1)
