@@ -81,6 +81,10 @@ class Recorder(Behavior):
 
     name = "recorder"
     reasons = []
+    off = set()  # tasks whose feedback a test turned false
+
+    def applicable(self, task):
+        return task.id not in Recorder.off and super().applicable(task)
 
     def step(self, dt):
         self.robot.drive(0.0, 0.0)
@@ -293,14 +297,15 @@ def faulty_here(faulty_env):
     sys.modules.pop("cams_test_faulty", None)
 
 
-def test_stop_is_told_canceled_and_shutdown(tmp_path, faulty_here):
+def test_stop_is_told_canceled_preempted_and_shutdown(tmp_path, faulty_here):
     path = dwell_mission(tmp_path, robots=("r1",), work=())
     path.write_text(
         path.read_text().replace('behaviors = ["dwell"]', 'behaviors = ["recorder"]')
-        + '[[tasks]]\nid = "a"\nbehavior = "recorder"\n[[tasks]]\nid = "b"\nbehavior = "recorder"\n'
+        + "".join(f'[[tasks]]\nid = "{t}"\nbehavior = "recorder"\n' for t in "abc")
     )
     reasons = faulty_here.Recorder.reasons
     reasons.clear()
+    faulty_here.Recorder.off.clear()
     ticks = iter(range(1, 1000))
 
     def tick_until(robot, done):
@@ -315,5 +320,9 @@ def test_stop_is_told_canceled_and_shutdown(tmp_path, faulty_here):
         tick_until(robot, lambda: robot.active not in (None, first))
         assert reasons == [(first, "canceled")]
         second = robot.active
+        faulty_here.Recorder.off.add(second)  # its feedback gone: ALLIANCE lets it go
+        tick_until(robot, lambda: robot.active not in (None, first, second))
+        assert reasons == [(first, "canceled"), (second, "preempted")]
+        third = robot.active
         robot.lifecycle.shutdown()  # the robot ends
-        assert reasons == [(first, "canceled"), (second, "shutdown")]
+        assert reasons[2:] == [(third, "shutdown")] and robot.active is None
