@@ -2,8 +2,10 @@
 ``forfeit``, ``priority``, ``list`` and ``cams mission end``, by hand and in one open
 lockstep mission of real robot processes over real zenoh."""
 
+import subprocess
+
 import pytest
-from conftest import summary
+from conftest import CAMS, ROOT, summary
 from test_operations import Watch
 
 from cams.cli import EXIT_FAILED, EXIT_INVALID, EXIT_OK, main
@@ -240,3 +242,47 @@ def test_tasks_added_forfeited_reprioritised_in_an_open_mission(tmp_path, ops, l
     assert main(["mission", "end", *mission, "--connect", ep, "--join-timeout", "1"]) == (
         EXIT_FAILED
     )  # nobody there any more
+
+
+@pytest.mark.slow
+def test_a_restarted_robot_follows_what_control_told_while_it_was_away(tmp_path, ops, launch):
+    """r2 is killed; meanwhile a task is added, a zone closed and r2 decommissioned. A new
+    r2 process, admitted, follows all three from its admission (``Admit.told``), in order,
+    and claims nothing until recommissioned."""
+    out = tmp_path / "run"
+    run = launch(ops, out, "--quiet", "--kill", "r2@3")
+    while "SIGKILL to r2" not in (line := run.proc.stdout.readline()):
+        assert line, run.output
+        run.output += line
+    ep = run.endpoint
+    mission = ["--mission", str(ops)]
+    late = tasks_file(tmp_path, "late", '[[tasks]]\nid = "late"\nbehavior = "path_planner"\n'
+                      'goal = [3.0, 28.0, 0.0]\n')  # fmt: skip
+    operator("task", "add", "--file", str(late), *mission, endpoint=ep)
+    operator("zone", "close", "pit", "--polygon", "20,2", "24,2", "24,6", *mission, endpoint=ep)
+    operator("fleet", "decommission", "r2", *mission, endpoint=ep)
+    w = Watch(ep)
+    again = subprocess.Popen(
+        [*CAMS, "robot", "--mission", str(ops), "--id", "r2", "--connect", ep],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        w.until(lambda: w.event("r2", "decommissioned"), "the new r2 follows what it missed")
+        kinds = [e.event for e in w.events["r2"]]
+        assert (
+            kinds.index("tasks_added") < kinds.index("zone_closed") < kinds.index("decommissioned")
+        )
+        out_at = w.event("r2", "decommissioned").t
+        w.until(lambda: len(w.after("r2", out_at)) >= 30, "3 s out of service")
+        assert not any(s.task for s in w.after("r2", out_at))
+        operator("fleet", "recommission", "r2", *mission, endpoint=ep)
+        w.until(lambda: w.event("r2", "recommissioned"), "r2 back in service")
+        operator("mission", "end", *mission, endpoint=ep)
+        assert run.wait() == 0, run.output
+        again.communicate(timeout=120)
+    finally:
+        w.bus.close()
+        if again.poll() is None:
+            again.kill()
+            again.wait()
+    assert again.returncode == 0

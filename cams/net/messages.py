@@ -287,7 +287,7 @@ class Admit(Message):
     t: NonNegative
     state: State | None
     progress: Annotated[dict[Id, Fraction], _at_most(MAX_TASKS)]
-    added: Annotated[list[TasksText], _at_most(MAX_TASKS)] = []  # cams task add's, in order
+    told: Annotated[list[Control], _at_most(MAX_TASKS)] = []  # control/tasks so far, in order
 
 
 class RobotView(msgspec.Struct, forbid_unknown_fields=True):
@@ -410,6 +410,9 @@ def _ids_of(tp: Any) -> IdWalk | None:
     if origin is list and parts[0] is not None and parts[0][0] == "one":
         item = parts[0][1]
         return "many", lambda v: map(item, v)
+    if origin is list and parts[0] is not None:  # of structs (Admit.told)
+        many = parts[0][1]
+        return "many", lambda v: [i for x in v for i in many(x)]
     raise TypeError(f"no id walk for {tp!r}")  # a new shape: add its walk here
 
 

@@ -88,7 +88,7 @@ class Orders:
     finished: str | None
     going: bool
     t: float
-    added: list[str]  # the ``tasks`` of every add accepted, in order (a readmitted robot's)
+    told: list[Control]  # every control/tasks said, in order (an admission carries them)
     zones: dict[str, Any]  # zone id -> its polygon: the zones closed at run time
     answered: set[str]  # refs of the commands answered
 
@@ -122,7 +122,9 @@ class Orders:
         if msg.ref is not None and msg.ref in self.answered:
             return f"control/{command}: ref {msg.ref!r} was answered already (a replay)"
         if command == "cancel":
-            return self.ledger.cancel(msg.task, msg.reason)
+            if (why := self.ledger.cancel(msg.task, msg.reason)) is None:
+                self._tell("cancel", task=msg.task)  # the robots heard it: for a restart
+            return why
         if command == "add":
             return self._add(msg.tasks or "")
         if command == "finish":
@@ -150,7 +152,6 @@ class Orders:
             return said(exc.problems)
         self.ledger.add(t for t in self.mission.tasks if t.id in ids)
         self.sense.tasks = frozenset(t.id for t in self.mission.tasks)
-        self.added.append(text)
         self._tell("add", tasks=text)
         return None
 
@@ -237,7 +238,8 @@ class Orders:
         )
 
     def _tell(self, command: str, **what: Any) -> None:
-        """Tell the robots an accepted change of the team's tasks (``control/tasks``)."""
+        """Tell the robots an accepted change (``control/tasks``), kept for admissions."""
+        told = Control(sender=CONTROL_ID, t=self.t, reason=command, **what)
+        self.told.append(told)  # replayed from a recording too: a later admission needs it
         if self.going:
-            told = Control(sender=CONTROL_ID, t=self.t, reason=command, **what)
             self.bus.put(self.keys.control(TOLD), told)

@@ -13,7 +13,8 @@
   finish) and ``recommission`` take the robot named out of service and back
   (:meth:`RobotOrders.service`); ``close`` and ``open`` a zone (:mod:`cams.runtime.zones`).
 
-A restarted robot's admission (``Admit.added``) carries every add accepted so far.
+An admission (``Admit.told``) carries everything control told so far: a restarted robot
+(or one that heard nothing for a while) follows what it missed, in order.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from cams.config.mission import Mission, TaskSpec
 from cams.config.registry import load_behavior
 from cams.config.schema import ValidationError
 from cams.net.bus import CONTROL_ID, OPERATOR_ID, Bus, Inbound, Keys
-from cams.net.messages import Activity, Admit
+from cams.net.messages import Activity, Admit, Control
 from cams.runtime.ledger import Holders
 from cams.runtime.orders import FINISH, TOLD
 from cams.runtime.sanity import Sense
@@ -55,7 +56,7 @@ class RobotOrders:
     withheld: set[str]
     retired: str | None
     active: str | None
-    added: list[str]
+    heard: int  # control/tasks followed so far (an admission's ``told`` from there on)
     _finishing: str | None = None  # decommissioned with --finish: the task it finishes
     emit: Callable[..., None]  # the node's: an event for robot/<id>/event
     close_zone: Callable[[str, Any], None]  # cams.runtime.zones
@@ -68,26 +69,33 @@ class RobotOrders:
             self.forfeited.discard(msg.task)  # a teammate took it over: ours to claim again
             self._withhold()
         elif isinstance(msg, Admit) and msg.robot == self._id:
-            for text in msg.added[len(self.added) :]:  # a restart: what was added before
-                self.add(text)
+            for told in msg.told[self.heard :]:  # a restart: what it did not hear
+                self.follow(told)
         elif inbound.kind != "control":
             return
         elif inbound.ident == "cancel" and msg.sender == OPERATOR_ID:
             self.cancel(msg.task)
         elif inbound.ident == TOLD and msg.sender == CONTROL_ID:
-            if msg.reason == "add" and msg.tasks:
-                self.add(msg.tasks)
-            elif msg.reason == "priority" and msg.task in self.alliance.sets:
-                self.alliance.priority[msg.task] = msg.priority or 0
-                self.emit("priority", task=msg.task, priority=msg.priority or 0)
-            elif msg.reason == "forfeit" and msg.robot == self._id:
-                self.forfeit(msg.task)
-            elif msg.reason in ("decommission", "recommission") and msg.robot == self._id:
-                self.service(msg.mode if msg.reason == "decommission" else None)
-            elif msg.reason == "close" and msg.zone and msg.polygon:
-                self.close_zone(msg.zone, msg.polygon)  # cams.runtime.zones
-            elif msg.reason == "open" and msg.zone:
-                self.open_zone(msg.zone)
+            self.follow(msg)
+
+    def follow(self, msg: Control) -> None:
+        """Act on one change mission control accepted (``control/tasks``)."""
+        self.heard += 1
+        if msg.reason == "add" and msg.tasks:
+            self.add(msg.tasks)
+        elif msg.reason == "cancel":
+            self.cancel(msg.task)  # heard from the operator already, unless restarted
+        elif msg.reason == "priority" and msg.task in self.alliance.sets:
+            self.alliance.priority[msg.task] = msg.priority or 0
+            self.emit("priority", task=msg.task, priority=msg.priority or 0)
+        elif msg.reason == "forfeit" and msg.robot == self._id:
+            self.forfeit(msg.task)
+        elif msg.reason in ("decommission", "recommission") and msg.robot == self._id:
+            self.service(msg.mode if msg.reason == "decommission" else None)
+        elif msg.reason == "close" and msg.zone and msg.polygon:
+            self.close_zone(msg.zone, msg.polygon)  # cams.runtime.zones
+        elif msg.reason == "open" and msg.zone:
+            self.open_zone(msg.zone)
 
     def cancel(self, task: str | None) -> None:
         """The operator canceled ``task``: nobody is to run it, and nothing waits on it.
@@ -144,7 +152,6 @@ class RobotOrders:
         except ValidationError as exc:  # control accepted it: another mission file than control's
             log.error("tasks added by mission control do not fit this robot's mission: %s", exc)
             return
-        self.added.append(text)
         new = [t for t in self._mission.tasks if t.id in ids]
         self.holders.add(new)
         self.sense.tasks = frozenset(t.id for t in self._mission.tasks)

@@ -92,7 +92,7 @@ class RobotProcess(RobotNode, RobotOrders, RobotZones):
         super().__init__(mission, robot_id, bus, performance)
         self.link = Link(robot_id, mission.file.mission, self.emit)  # the field clock's holds
         self._standing = False  # held, and said so
-        self.added: list[str] = []  # tasks added while the mission runs (control/tasks)
+        self.heard = 0  # control/tasks followed so far (cams.runtime.robot_orders)
         self.forfeited: set[str] = set()  # let go by the operator's order, until taken over
         self.retired: str | None = None  # decommissioned: REASSIGN or FINISH (robot_orders)
         self.closed: dict[str, Closed] = {}  # zones closed at run time (cams.runtime.zones)
