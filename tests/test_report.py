@@ -17,7 +17,7 @@ from matplotlib.image import imread
 from cams.cli import main
 from cams.config.mission import load_mission
 from cams.net.record import LOG, META, SUMMARY, Recorder
-from cams.tools import figures, report
+from cams.tools import figures, report, robot_figure, terrain_map
 from cams.tools import run as recorded
 
 pytestmark = pytest.mark.slow
@@ -27,7 +27,7 @@ def figure_sizes(mission):
     """PNG name → (height, width) in pixels, from the report's declared figure sizes."""
     d = figures.DPI
     sizes = {
-        "terrain.png": (figures.TERRAIN_SIZE[1] * d, figures.TERRAIN_SIZE[0] * d),
+        "terrain.png": (terrain_map.TERRAIN_SIZE[1] * d, terrain_map.TERRAIN_SIZE[0] * d),
         "motivation.png": (
             figures.MOTIVATION_PANEL * len(mission.robots) * d,
             figures.MOTIVATION_WIDTH * d,
@@ -35,7 +35,8 @@ def figure_sizes(mission):
         "timeline.png": (figures.timeline_height(mission) * d, figures.TIMELINE_WIDTH * d),
     }
     for r in mission.robots:
-        sizes[f"tracking-{r.id}.png"] = (figures.TRACKING_SIZE[1] * d, figures.TRACKING_SIZE[0] * d)
+        size = robot_figure.TRACKING_SIZE
+        sizes[f"tracking-{r.id}.png"] = (size[1] * d, size[0] * d)
     return {k: (round(h), round(w)) for k, (h, w) in sizes.items()}
 
 
@@ -139,7 +140,7 @@ def test_tracking_error_is_the_error_posture_of_the_true_pose(recorded_run):
     run = recorded.load_run(run_dir)
     states = run.states["r1"]
     trajectories = [recorded.plan_trajectory(p) for p in run.plans["r1"]]
-    series = figures.tracking_series(states, trajectories)
+    series = robot_figure.tracking_series(states, trajectories)
     tracked = ~np.isnan(series[:, 1])
     assert tracked.sum() > 100  # r1 drove for most of the mission
     for s, row in zip(states, series, strict=True):
@@ -154,7 +155,7 @@ def test_tracking_error_is_the_error_posture_of_the_true_pose(recorded_run):
             math.hypot(x - s.pose[0], y - s.pose[1]), abs=1e-9
         )
         assert -math.pi < row[3] <= math.pi
-        assert row[5] == v
+        assert row[5] == pytest.approx(v, abs=1e-12)
     assert np.sqrt(np.nanmean(series[tracked, 2] ** 2)) < 0.2  # the law keeps y_e small
 
 

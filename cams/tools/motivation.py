@@ -12,11 +12,13 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")  # files only, never a window
 import matplotlib.pyplot as plt  # noqa: E402 (after the backend choice)
+from matplotlib.artist import Artist  # noqa: E402
 
 from cams.config.mission import load_mission  # noqa: E402
 from cams.team.alliance import TeammateActivity  # noqa: E402
@@ -69,17 +71,7 @@ def plot_motivation(
     )
     for ax, robot in zip(axes[:, 0], robots, strict=True):
         msgs = sorted(series.get(robot, []), key=lambda a: a.time)
-        times = [a.time for a in msgs]
-        for j, theta in thresholds[robot].items():
-            ax.plot(
-                times,
-                [min(a.motivations.get(j, 0.0), top) for a in msgs],
-                color=colour[j],
-                lw=1.4,
-                label=j,
-            )
-            ax.axhline(theta, color=colour[j], ls="--", lw=0.8)
-            _active_bar(ax, msgs, j, colour[j], top)
+        motivation_panel(ax, msgs, thresholds[robot], colour, top)
         ax.set_ylim(-0.12 * top, top)
         ax.set_ylabel(f"{robot}\nmotivation")
         ax.grid(alpha=0.3)
@@ -95,18 +87,51 @@ def plot_motivation(
     return out
 
 
+def motivation_panel(
+    ax: plt.Axes,
+    msgs: Sequence[TeammateActivity],
+    sets: Mapping[str, float],
+    colour: Mapping[str, Any],
+    top: float,
+) -> list[Artist]:
+    """Draw one robot's panel: a line per set (clipped at ``top``), θ dashed, active bars.
+
+    Args:
+        ax: the panel.
+        msgs: the robot's activity messages, in time order.
+        sets: behaviour set (task id) → θ, the sets to draw.
+        colour: set → colour.
+        top: the panel's upper limit; the bars lie below zero.
+
+    Returns:
+        The artists drawn, so a caller may redraw them alone.
+    """
+    times = [a.time for a in msgs]
+    out: list[Artist] = []
+    for j in sets:
+        values = [min(a.motivations.get(j, 0.0), top) for a in msgs]
+        out += ax.plot(times, values, color=colour[j], lw=1.4, label=j)
+        out += _active_bar(ax, msgs, j, colour[j])
+    across = ax.get_yaxis_transform()  # x in axes coordinates: the whole width
+    thetas = ax.hlines(list(sets.values()), 0.0, 1.0, transform=across, lw=0.8, linestyles="--")
+    thetas.set_color([colour[j] for j in sets])
+    return [*out, thetas]
+
+
 def _active_bar(
-    ax: plt.Axes, msgs: Sequence[TeammateActivity], task: str, colour: object, top: float
-) -> None:
+    ax: plt.Axes, msgs: Sequence[TeammateActivity], task: str, colour: object
+) -> list[Artist]:
     """A band below zero over every interval in which ``task`` was the active set."""
+    out: list[Artist] = []
     start = None
     for a, nxt in zip(msgs, [*msgs[1:], None], strict=False):  # no messages: no band
         if a.task == task and start is None:
             start = a.time
         if start is not None and (nxt is None or nxt.task != task):
             end = nxt.time if nxt is not None else a.time
-            ax.axvspan(start, end, ymin=0.0, ymax=0.08, color=colour, lw=0)
+            out.append(ax.axvspan(start, end, ymin=0.0, ymax=0.08, color=colour, lw=0))
             start = None
+    return out
 
 
 def motivation_of_mission(

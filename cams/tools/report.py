@@ -7,8 +7,11 @@ report is then built from what was recorded, with the summary rebuilt by mission
 control's own ledger and marked incomplete (:mod:`cams.tools.run`).
 
 
-Figures are drawn by :mod:`cams.tools.figures`. Tables: the longest trajectory
-in the paper's Table I format, and the summary.
+Figures are drawn by :mod:`cams.tools.figures` and the modules it names. Tables:
+the longest trajectory in the paper's Table I format, and the summary. A fleet
+(more than :data:`~cams.tools.figures.FLEET` robots) gets one motivation view
+of the whole fleet, and a page per robot (``robot-<id>.html``: its summary row,
+the tasks it held, its motivation and tracking figure) linked from the index.
 """
 
 from __future__ import annotations
@@ -26,8 +29,11 @@ from cams.motion.trajectory import Trajectory, TrajectoryError  # noqa: E402
 from cams.net.messages import Plan  # noqa: E402
 from cams.runtime.contact import contacts_of  # noqa: E402
 from cams.tools.charge import battery_table, plot_charge
-from cams.tools.figures import plot_motivations, plot_terrain, plot_timeline, plot_tracking
+from cams.tools.figures import holder_intervals, is_fleet, plot_motivations, plot_timeline
+from cams.tools.fleet_view import plot_fleet_view
+from cams.tools.robot_figure import RobotFigures
 from cams.tools.run import Run, load_run, plan_trajectory
+from cams.tools.terrain_map import plot_terrain
 
 REPORT = "report"
 SEGMENT_TYPES = {0: "line", 1: "arc", 2: "clothoid"}
@@ -204,6 +210,67 @@ def _md_table(caption: str, header: list[str], rows: list[list[str]]) -> str:
 
 
 # ---------------------------------------------------------------- the report
+STYLE = (
+    "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
+    "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;"
+    "padding:2px 6px;font-size:small}caption{font-weight:bold;text-align:left}"
+    "img{max-width:100%}</style>"
+)
+
+
+def _html_page(title: str, body: list[str]) -> str:
+    return "\n".join(
+        [
+            "<!doctype html>",
+            "<html><head><meta charset='utf-8'>",
+            f"<title>{html.escape(title)}</title>",
+            f"{STYLE}</head><body>",
+            f"<h1>{html.escape(title)}</h1>",
+            *body,
+            "</body></html>",
+            "",
+        ]
+    )
+
+
+def _figure_html(caption: str, path: Path) -> str:
+    return f"<h2>{html.escape(caption)}</h2><img src='{path.name}' alt='{html.escape(caption)}'>"
+
+
+def robot_pages(
+    run: Run, out: Path, robots_table: tuple[str, list[str], list[list[str]]]
+) -> list[Path]:
+    """A fleet's page per robot, ``robot-<id>.html`` with ``robot-<id>.png``; their paths."""
+    caption, header, rows = robots_table
+    spans = holder_intervals(run)
+    figures = RobotFigures(run, motivation=True)
+    pages = []
+    try:
+        for r in run.mission.robots:
+            image = figures.write(r.id, out / f"robot-{r.id}.png")
+            held = sorted((a, b, tid) for tid, s in spans.items() for a, b, who in s if who == r.id)
+            tables = [
+                (caption, header, [row for row in rows if row[0] == r.id]),
+                (
+                    "Tasks it held (from its states)" + ("" if held else ": none"),
+                    ["task", "from (s)", "to (s)"],
+                    [[tid, f"{a:.2f}", f"{b:.2f}"] for a, b, tid in held],
+                ),
+            ]
+            title = f"{r.id}: mission {run.mission.id}, {run.run_dir.name}"
+            body = [
+                "<p><a href='index.html'>the mission report</a></p>",
+                *(_html_table(*t) for t in tables),
+                _figure_html(f"Motivation, tracking error and speed of {r.id}", image),
+            ]
+            page = out / f"robot-{r.id}.html"
+            page.write_text(_html_page(title, body))
+            pages.append(page)
+    finally:
+        figures.close()
+    return pages
+
+
 def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
     """Write the figures, index.html and report.md of a run; return index.html's path.
 
@@ -217,13 +284,22 @@ def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
     run = load_run(run_dir)
     out = Path(out) if out is not None else run.run_dir / REPORT
     out.mkdir(parents=True, exist_ok=True)
+    fleet = is_fleet(len(run.mission.robots))
+    stops = "stops a replan inserted (×) and replans on the move (◆), contacts (red ×)"
     figures = [
         (
             "The terrain: zones, hidden obstacles, planned paths, driven tracks, "
-            "stop and replan points, contacts (red ×)",
+            + ("robot ids at their final poses, " if fleet else "")
+            + stops,
             plot_terrain(run, out / "terrain.png"),
         ),
         (
+            "The fleet's activity: each robot's active set over time (its own page has "
+            "its motivation lines)",
+            plot_fleet_view(run, out / "motivation.png"),
+        )
+        if fleet
+        else (
             "Motivation per robot and behaviour set (dashed: threshold θ)",
             plot_motivations(run, out / "motivation.png"),
         ),
@@ -231,36 +307,28 @@ def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
     ]
     if (charge := plot_charge(run, out / "charge.png")) is not None:
         figures.append(("State of charge per robot, and the chargers' occupancy", charge))
-    for r in run.mission.robots:
-        figures.append(
-            (
-                f"Tracking error and speed of {r.id}",
-                plot_tracking(run, r.id, out / f"tracking-{r.id}.png"),
-            )
-        )
     tables = [*summary_tables(run), trajectory_table(run)]
+    pages = robot_pages(run, out, tables[2]) if fleet else []
+    if not fleet:
+        tracking = RobotFigures(run, motivation=False)
+        try:
+            for r in run.mission.robots:
+                path = tracking.write(r.id, out / f"tracking-{r.id}.png")
+                figures.append((f"Tracking error and speed of {r.id}", path))
+        finally:
+            tracking.close()
     if (batteries := battery_table(run)) is not None:
         tables.insert(3, batteries)  # after the robots
     title = f"CAMS report: mission {run.mission.id}, {run.run_dir.name}"
+    links = " · ".join(f"<a href='{p.name}'>{html.escape(p.stem[6:])}</a>" for p in pages)
     (out / "index.html").write_text(
-        "\n".join(
+        _html_page(
+            title,
             [
-                "<!doctype html>",
-                "<html><head><meta charset='utf-8'>",
-                f"<title>{html.escape(title)}</title>",
-                "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
-                "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;"
-                "padding:2px 6px;font-size:small}caption{font-weight:bold;text-align:left}"
-                "img{max-width:100%}</style></head><body>",
-                f"<h1>{html.escape(title)}</h1>",
                 *(_html_table(*t) for t in tables),
-                *(
-                    f"<h2>{html.escape(c)}</h2><img src='{p.name}' alt='{html.escape(c)}'>"
-                    for c, p in figures
-                ),
-                "</body></html>",
-                "",
-            ]
+                *(_figure_html(c, p) for c, p in figures),
+                *([f"<h2>A page per robot</h2><p>{links}</p>"] if pages else []),
+            ],
         )
     )
     (out / "report.md").write_text(
@@ -270,6 +338,15 @@ def write_report(run_dir: str | Path, out: str | Path | None = None) -> Path:
                 "",
                 *(_md_table(*t) for t in tables),
                 *(f"## {c}\n\n![{c}]({p.name})\n" for c, p in figures),
+                *(
+                    [
+                        "## A page per robot\n",
+                        " · ".join(f"[{p.stem[6:]}]({p.name})" for p in pages),
+                        "",
+                    ]
+                    if pages
+                    else []
+                ),
             ]
         )
     )
