@@ -60,9 +60,9 @@ from cams.runtime.orders import ANSWERED, OPEN, Orders
 from cams.runtime.resume import rebuild
 from cams.runtime.sanity import Sense
 from cams.runtime.stranded import stranded
+from cams.runtime.waits import Waits
 
 log = logging.getLogger("cams.control")
-SAY_WAIT = 2.0  # wall seconds of waiting for robots before a line says so
 
 SUCCEEDED, FAILED, TIMEOUT = "succeeded", "failed", "timeout"
 TEAM = ("activity", "progress", "obstacles")  # the messages State.team_sent counts
@@ -72,7 +72,7 @@ REJOINING = "rejoining"  # the event a robot outside the lockstep sends to be re
 INTERRUPTED = "interrupted (Ctrl-C)"  # the reason of a run ended by SIGINT
 
 
-class MissionControl(FieldControl, Orders):
+class MissionControl(FieldControl, Orders, Waits):
     """Runs one mission's clock over a bus and records it to ``run_dir``."""
 
     def __init__(
@@ -114,9 +114,8 @@ class MissionControl(FieldControl, Orders):
         self.paused = False
         self.aborted: str | None = None
         self.finished: str | None = None  # an open mission ended by the operator (why)
-        self.told: list[Control] = []  # what control told the robots (cams.runtime.orders)
+        self.added: list[str] = []  # the operator's tasks added (cams.runtime.orders)
         self.answered: set[str] = set()  # refs of the operator's commands answered
-        self.zones: dict[str, Any] = {}  # zones the operator closed (cams.runtime.orders)
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
         self.over = False  # control/end said: robots now leave
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
@@ -274,7 +273,7 @@ class MissionControl(FieldControl, Orders):
             t=round(tick * self.mission.file.mission.tick, 9),
             state=self.robots[rid].last,
             progress={tid: e.progress for tid, e in self.ledger.tasks.items()},
-            told=list(self.told),
+            added=list(self.added),
         )
 
     def _late(self) -> list[str]:
@@ -313,25 +312,8 @@ class MissionControl(FieldControl, Orders):
         return result, reason
 
     def _run(self) -> tuple[str, str]:
-        began = time.monotonic()
-        said = began + SAY_WAIT  # a line once a wait lasts, and again every 5 * SAY_WAIT s
-        while missing := [r.id for r in self.robots.values() if not r.joined] + [
-            i for i, here in self.wait_for.items() if not here
-        ]:
-            if self.aborted:
-                return FAILED, self.aborted
-            if (waited := time.monotonic() - began) > self.join_timeout:
-                who = ", ".join(missing)
-                return FAILED, f"robots did not join within {self.join_timeout:g} s: {who}"
-            if waited >= said - began:
-                log.warning(
-                    "waiting for %s to join: %.0f s of %g",
-                    ", ".join(missing),
-                    waited,
-                    self.join_timeout,
-                )
-                said = time.monotonic() + 5 * SAY_WAIT
-            self._pump(0.05)
+        if (why := self._await_join()) is not None:
+            return FAILED, why
         info = self.mission.file.mission
         for r in self.robots.values():
             r.member = r.alive
@@ -398,40 +380,6 @@ class MissionControl(FieldControl, Orders):
     def _none_back(self) -> tuple[str, str]:
         """The end when no robot came back within ``rejoin_grace`` of the last leaving."""
         return FAILED, f"no robot is alive (none came back within {self.rejoin_grace:g} s)"
-
-    def _await_acks(self) -> None:
-        deadline = time.monotonic() + self.ack_timeout
-        while late := self._late():
-            left = deadline - time.monotonic()
-            if left <= 0:
-                for r in self._live():
-                    if r.acked < self.tick:
-                        why = (
-                            f"no acknowledgement of tick {self.tick} within {self.ack_timeout:g} s"
-                        )
-                        self._fail(r, why)
-                if short := [rid for rid in late if self.robots[rid].acked >= self.tick]:
-                    log.warning(
-                        "tick %d (t=%.2f s): not every team message from %s within %g s; going on",
-                        self.tick,
-                        self.t,
-                        ", ".join(short),
-                        self.ack_timeout,
-                    )
-                break
-            self._take(left)
-        self.recorder.flush()
-
-    def _await_return(self) -> bool:
-        """With no robot left, wait up to ``rejoin_grace`` for one to come back."""
-        deadline = time.monotonic() + self.rejoin_grace
-        while not any(self.robots[r].alive for r in self._admit) and not self.aborted:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return False
-            self._take(min(left, 0.5))
-        self.recorder.flush()
-        return True
 
     def summary(self, result: str) -> dict[str, Any]:
         """summary.json: mission, result, sim_time, tasks, robots, collisions, messages."""
