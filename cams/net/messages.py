@@ -29,6 +29,8 @@ import sys
 import types
 import typing
 from collections.abc import Callable, Iterable
+from functools import partial
+from itertools import chain
 from typing import Annotated, Any, ClassVar
 
 import msgspec
@@ -50,10 +52,8 @@ ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}\Z"
 Id = Annotated[str, msgspec.Meta(min_length=1, max_length=64)]
 MAX_TEXT = 1024  # characters of any other string (event kinds, reasons, detail values)
 Text = Annotated[str, msgspec.Meta(max_length=MAX_TEXT)]
-#: ``cams task add``'s ``[[tasks]]`` tables, TOML text: a mission file's worth at most.
-TasksText = Annotated[str, msgspec.Meta(min_length=1, max_length=1_000_000)]
-#: A task's priority: higher first (:mod:`cams.team.priority`).
-Priority = Annotated[int, msgspec.Meta(ge=-1000, le=1000)]
+TasksText = Annotated[str, msgspec.Meta(min_length=1, max_length=1_000_000)]  # [[tasks]]
+Priority = Annotated[int, msgspec.Meta(ge=-1000, le=1000)]  # higher first (cams.team.priority)
 MAX_COUNT = 2**63 - 1
 Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_COUNT)]
 MAX_ROBOTS = 1024  # entries of Clock.sent and Activity.motivation
@@ -407,12 +407,9 @@ def _ids_of(tp: Any) -> IdWalk | None:
         if how == "one":
             return "many", lambda v: [*v, *map(value, v.values())]
         return "many", lambda v: [*v, *(i for x in v.values() for i in value(x))]
-    if origin is list and parts[0] is not None and parts[0][0] == "one":
-        item = parts[0][1]
-        return "many", lambda v: map(item, v)
-    if origin is list and parts[0] is not None:  # of structs (Admit.told)
-        many = parts[0][1]
-        return "many", lambda v: [i for x in v for i in many(x)]
+    if origin is list and parts[0] is not None:  # of ids, or of structs (Admit.told)
+        how, item = parts[0]
+        return "many", partial(map, item) if how == "one" else lambda v: chain(*map(item, v))
     raise TypeError(f"no id walk for {tp!r}")  # a new shape: add its walk here
 
 
