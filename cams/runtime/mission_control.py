@@ -114,8 +114,9 @@ class MissionControl(FieldControl, Orders, Waits):
         self.paused = False
         self.aborted: str | None = None
         self.finished: str | None = None  # an open mission ended by the operator (why)
-        self.added: list[str] = []  # the operator's tasks added (cams.runtime.orders)
+        self.told: list[Control] = []  # what control told the robots (cams.runtime.orders)
         self.answered: set[str] = set()  # refs of the operator's commands answered
+        self.zones: dict[str, Any] = {}  # zones the operator closed (cams.runtime.orders)
         self.resumed = False  # rebuilt from the run directory's recording (cams.runtime.resume)
         self.over = False  # control/end said: robots now leave
         self.replayed: set[int] = set()  # hashes of (key, payload) of the recording resumed
@@ -273,7 +274,7 @@ class MissionControl(FieldControl, Orders, Waits):
             t=round(tick * self.mission.file.mission.tick, 9),
             state=self.robots[rid].last,
             progress={tid: e.progress for tid, e in self.ledger.tasks.items()},
-            added=list(self.added),
+            told=list(self.told),
         )
 
     def _late(self) -> list[str]:
