@@ -77,6 +77,7 @@ def run_once(mission: Path, mode: str) -> dict[str, Any]:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
         assert proc.stdout is not None
         latencies: list[float] = []
+        parts: list[tuple[float, float]] = []  # (state -> console, console -> drawn), ms
         if mode == "quiet":
             threading.Thread(target=proc.stdout.read, daemon=True).start()
             used = _watch(proc, mission)
@@ -103,12 +104,19 @@ def run_once(mission: Path, mode: str) -> dict[str, Any]:
                 drawn = page.evaluate("() => window.camsDrawn")
                 browser.close()
             arrivals.close()
-            for _, robot_t, drawn_ms, _ in drawn:
+            for _, robot_t, drawn_ms, console_ms in drawn:
                 came = arrivals.at.get(robot_t)
                 if came is not None:
                     latencies.append(drawn_ms - came)
+                    parts.append((console_ms - came, drawn_ms - console_ms))
         summary = json.loads((Path(tmp) / "summary.json").read_text())
-    return {"wall": wall, "cpu": used, "sim": float(summary["sim_time"]), "lat": latencies}
+    return {
+        "wall": wall,
+        "cpu": used,
+        "sim": float(summary["sim_time"]),
+        "lat": latencies,
+        "parts": parts,
+    }
 
 
 def main() -> None:
@@ -127,9 +135,15 @@ def main() -> None:
             cpu[mode].append(got["cpu"])
             lat += got["lat"]
             extra = ""
-            if got["lat"]:
+            if len(got["lat"]) >= 2:
                 q = statistics.quantiles(got["lat"], n=100)
-                extra = f", {len(got['lat'])} frames, latency p50 {q[49]:.0f} ms p99 {q[98]:.0f} ms"
+                a = statistics.quantiles([p[0] for p in got["parts"]], n=100)
+                b = statistics.quantiles([p[1] for p in got["parts"]], n=100)
+                extra = (
+                    f", {len(got['lat'])} frames drawn, latency p50 {q[49]:.0f} ms p99 {q[98]:.0f}"
+                    f" ms (state -> console p50 {a[49]:.0f} p99 {a[98]:.0f}, console -> drawn "
+                    f"p50 {b[49]:.0f} p99 {b[98]:.0f})"
+                )
             print(
                 f"round {i + 1} {mode:<7} {got['sim']:7.1f} s simulated in {got['wall']:6.2f} s "
                 f"wall ({got['sim'] / got['wall']:5.1f}x), {got['cpu']:6.2f} s CPU{extra}",

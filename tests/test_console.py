@@ -300,6 +300,24 @@ def test_a_command_without_the_token_is_refused(mission_run, page, browser):
     sent = [c for c, m in watch.commands if m.robot == "r01"]
     assert sent[0] == "release" and "stop" not in sent
 
+    import urllib.error
+    import urllib.request
+
+    base = url.split("#")[0]
+    with urllib.request.urlopen(base) as got:  # the page, with its policy
+        assert "default-src 'self'" in got.headers["Content-Security-Policy"]
+        assert got.headers["X-Frame-Options"] == "DENY"
+    for name in ("security.json", "..%2Fsecurity%2Foperator%2Fpassword", "console.toml"):
+        with pytest.raises(urllib.error.HTTPError) as missing:
+            urllib.request.urlopen(base + name)
+        assert missing.value.code == 404  # only the page's own three files are served
+    with pytest.raises(urllib.error.HTTPError) as rebound:  # a name pointed at 127.0.0.1
+        urllib.request.urlopen(urllib.request.Request(base, headers={"Host": "evil.example"}))
+    assert rebound.value.code == 403
+    with pytest.raises(urllib.error.HTTPError) as posted:  # no HTTP request commands
+        urllib.request.urlopen(urllib.request.Request(base + "ws", data=b"verb=stop"))
+    assert posted.value.code in (400, 405)
+
     from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
 
@@ -557,3 +575,27 @@ def test_a_recording_on_the_time_slider(recorded_run, browser):
             proc.wait(30)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+def test_the_key_is_a_fresh_token_or_the_operators_password(tmp_path, capsys):
+    from cams.cli import EXIT_INVALID, main
+    from cams.cli.console import key_of
+    from cams.net.credentials import issue
+
+    one, shown = key_of(None, "console")
+    assert len(one) >= 32 and shown == f"#token={one}" and key_of(None, "console")[0] != one
+    sec = issue(tmp_path / "sec", "console", ["r01", "control", "operator"], auth="usrpwd")
+    password, said = key_of(sec.root, "console")
+    assert password == sec.password_of("operator") and password not in said
+    assert said.endswith("operator/password)")
+    path = tmp_path / "m.toml"
+    path.write_text(mission_text())
+    assert main(["console", "--mission", str(path)]) == EXIT_INVALID
+    assert "no zenoh endpoint: give --connect EP" in capsys.readouterr().err
+    join = ["--connect", "tcp/127.0.0.1:9"]
+    assert main(["console", "--mission", str(path), *join, "--secure", str(tmp_path)]) == 2
+    assert "security.json: not found" in capsys.readouterr().err
+    assert main(["console", "--mission", str(tmp_path / "none.toml"), *join]) == EXIT_INVALID
+    with pytest.raises(SystemExit) as bad:
+        main(["console", "--mission", str(path), "--listen", "host:port"])
+    assert bad.value.code == EXIT_INVALID

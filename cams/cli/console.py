@@ -82,6 +82,14 @@ def cmd_console(args: argparse.Namespace) -> int:
     mission = _mission(args, prog)
     if mission is None:
         return EXIT_INVALID
+    bus = mission.file.bus
+    if not args.connect and not bus.routers and not bus.control and args.zenoh_config is None:
+        print(
+            f"{prog}: no zenoh endpoint: give --connect EP (mission control's, which cams run "
+            f"prints first), --run RUN_DIR, or [bus] routers or control in {mission.path}",
+            file=sys.stderr,
+        )
+        return EXIT_INVALID
     try:
         config = bus_config(args, mission, OPERATOR_ID)
         key, shown = key_of(config.security, mission.id)

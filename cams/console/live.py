@@ -101,7 +101,7 @@ class LiveSource:
         b = self.board
         if isinstance(msg, View):
             b.view(msg)
-            self.server.broadcast({"type": "frame", "wall": wall, **b.frame()}, b.log_since, b.seq)
+            self.server.broadcast({"type": "frame", "wall": wall, **b.frame()}, b.log_since)
         elif isinstance(msg, Event):
             b.event(msg)
         elif isinstance(msg, Plan):
@@ -110,7 +110,7 @@ class LiveSource:
             b.control(ident, msg)
             if ident == "end":  # the last frame says so, to every page, drawn or not
                 frame = {"type": "frame", "wall": wall, **b.frame()}
-                self.server.broadcast(frame, b.log_since, b.seq, every=True)
+                self.server.broadcast(frame, b.log_since, every=True)
                 self.ended.set()
 
     # -- the server's side -------------------------------------------------------------

@@ -10,7 +10,10 @@ the page gets everything it shows and sends its commands. Safe by default:
 * commands come only over the WebSocket, whose handshake must come from the page's own
   origin (a cross-site page can neither send one nor read what the console shows); no
   HTTP request changes anything;
-* it serves only the page's own files (a fixed list), never a file named by a request.
+* it serves only the page's own files (a fixed list), never a file named by a request;
+* listening on a loopback address, it answers only requests for a loopback name
+  (``127.0.0.1``, ``localhost``, ``[::1]``): a site whose name was made to point at
+  127.0.0.1 (DNS rebinding) gets a 403, not the page.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ HEADERS = {
     "X-Content-Type-Options": "nosniff",
 }
 MAX_MESSAGE = 2_000_000  # bytes of one message from a page (an add's [[tasks]] fit)
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
 NO_KEY = "refused: a command needs the console's token (the URL it printed at start)"
 ACK = '{"type":"ack"}'  # a page's word that it drew the last frame
 
@@ -68,6 +72,7 @@ class Client:
         self.ws = ws
         self.seen = seen
         self.busy = True  # a frame is on its way or being drawn (the greeting's first)
+        self.had = 0  # the number of the newest frame it was sent
 
 
 class ConsoleServer:
@@ -87,6 +92,8 @@ class ConsoleServer:
         self._up = threading.Event()
         self._failed: BaseException | None = None
         self._runner: web.AppRunner | None = None
+        #: the newest frame: (its number, the frame, the source's event lines after line n)
+        self._latest: tuple[int, dict[str, Any], Callable[[int], list[Any]]] | None = None
 
     @property
     def url(self) -> str:
@@ -117,7 +124,7 @@ class ConsoleServer:
         self.loop.close()
 
     async def _serve(self) -> None:
-        app = web.Application(client_max_size=MAX_MESSAGE)
+        app = web.Application(client_max_size=MAX_MESSAGE, middlewares=[self._named])
         app.router.add_get("/", self._file)
         app.router.add_get("/ws", self._socket)
         app.router.add_get("/{name}", self._file)
@@ -127,6 +134,14 @@ class ConsoleServer:
         sock = socket.create_server((self.host, self.port), family=family)
         self.port = sock.getsockname()[1]
         await web.SockSite(self._runner, sock).start()
+
+    @web.middleware
+    async def _named(self, request: web.Request, handler: Any) -> web.StreamResponse:
+        """On loopback, only requests for a loopback name (no DNS rebinding)."""
+        name = urlsplit("//" + (request.host or "")).hostname
+        if self.host in LOOPBACK and name not in LOOPBACK:
+            raise web.HTTPForbidden(text=f"host {request.host!r}: this console answers 127.0.0.1")
+        return await handler(request)
 
     async def _shut(self) -> None:
         for c in list(self.clients):
@@ -159,7 +174,9 @@ class ConsoleServer:
                 if got.type != WSMsgType.TEXT:
                     continue
                 if got.data == ACK:
-                    client.busy = False  # it drew the last frame: the next may go
+                    client.busy = False  # it drew the last frame: the next may go, now
+                    if self._latest is not None and self._latest[0] > client.had:
+                        self._post(client, *self._latest)
                     continue
                 asyncio.create_task(self._answer(ws, got.data))
         finally:
@@ -205,23 +222,30 @@ class ConsoleServer:
         self,
         frame: dict[str, Any],
         lines: Callable[[int], list[Any]],
-        seq: int,
         every: bool = False,
     ) -> None:
         """Send ``frame`` to every page that drew the last (``every``: to all), with its new lines.
 
         On the server's loop (called there by the source).
         """
+        n = self._latest[0] + 1 if self._latest is not None else 1
+        self._latest = (n, frame, lines)  # a page that is drawing gets it when it is done
         for c in list(self.clients):
             if (c.busy and not every) or c.ws.closed:
                 continue
-            c.busy = True  # until the page says it drew it
-            asyncio.create_task(self._send(c, frame, lines(c.seen), seq))
+            self._post(c, n, frame, lines)
 
-    async def _send(self, c: Client, frame: dict[str, Any], lines: list[Any], seq: int) -> None:
+    def _post(
+        self, c: Client, n: int, frame: dict[str, Any], lines: Callable[[int], list[Any]]
+    ) -> None:
+        """Send frame ``n`` with the event lines the page has not had."""
+        new = lines(c.seen)
+        c.busy, c.had, c.seen = True, n, new[-1]["n"] if new else c.seen  # busy until drawn
+        asyncio.create_task(self._send(c, {**frame, "log": new}))
+
+    async def _send(self, c: Client, message: dict[str, Any]) -> None:
         try:
-            await c.ws.send_str(json.dumps({**frame, "log": lines}))
-            c.seen = seq
+            await c.ws.send_str(json.dumps(message))
         except (ConnectionError, RuntimeError):
             self.clients.discard(c)
 

@@ -28,11 +28,17 @@ function button(td, text, verb, fields) {
   b.onclick = () => command(verb, fields);
   td.appendChild(b); return b;
 }
+function put(node, text) {  // only what changed: fewer layouts on a slow machine
+  if (node._said !== text) { node.textContent = text; node._said = text; }
+}
 function bar(td) { td.innerHTML = '<span class="bar"><i></i></span> <span></span>'; }
 function setBar(td, f, low) {
+  const pc = (100 * f).toFixed(0) + "%";
+  if (td._said === pc + low) return;
+  td._said = pc + low;
   td.firstChild.className = "bar" + (low ? " low" : "");
-  td.firstChild.firstChild.style.width = (100 * f).toFixed(0) + "%";
-  td.lastChild.textContent = (100 * f).toFixed(0) + "%";
+  td.firstChild.firstChild.style.width = pc;
+  td.lastChild.textContent = pc;
 }
 
 // -- the map ------------------------------------------------------------------------------
@@ -139,11 +145,13 @@ function draw(f) {
 function drawRobot(r) {
   const d = state.robots[r.id];
   if (!d) return;
-  d.chip.textContent = r.state;
-  d.chip.style.background = COLOURS[r.state];
-  d.chip.style.color = r.state === "idle" || r.state === "joining" ? "#333" : "#fff";
-  d.task.textContent = r.task || "–";
-  d.v.textContent = Math.abs(r.v) < 0.005 ? "0.00" : r.v.toFixed(2);
+  if (d.chip._said !== r.state) {
+    d.chip.style.background = COLOURS[r.state];
+    d.chip.style.color = r.state === "idle" || r.state === "joining" ? "#333" : "#fff";
+  }
+  put(d.chip, r.state);
+  put(d.task, r.task || "–");
+  put(d.v, Math.abs(r.v) < 0.005 ? "0.00" : r.v.toFixed(2));
   if (r.charge != null && d.charge.firstChild) setBar(d.charge, r.charge, r.charge < 0.2);
   if (!r.pose) return;
   const [x, y, th] = r.pose;
@@ -179,11 +187,11 @@ function drawTasks(tasks) {
     }
     d.prio = t.priority;
     d.tr.dataset.state = t.state;
-    d.state.textContent = t.state;
-    d.holder.textContent = t.holder || "–";
+    put(d.state, t.state);
+    put(d.holder, t.holder || "–");
     setBar(d.progress, t.progress, false);
-    d.priority.textContent = t.priority;
-    d.waiting.textContent = t.state === "ready" || t.state === "underway" ? t.waiting.toFixed(0) : "";
+    put(d.priority, String(t.priority));
+    put(d.waiting, t.state === "ready" || t.state === "underway" ? t.waiting.toFixed(0) : "");
   }
 }
 
