@@ -453,3 +453,16 @@ def test_security_settings_that_cannot_work_are_refused_in_one_line(tmp_path, pl
         done_ = subprocess.run([*CAMS, *args], capture_output=True, text=True, env=env)
         assert done_.returncode == 2, done_.stderr
         assert done_.stderr.count("\n") == 1 and said in done_.stderr
+
+
+def test_secure_with_the_missions_routers_is_refused_at_once(tmp_path, plugin_path):
+    """--secure DIR beside [bus] routers: one line and exit 2, not robots that never join."""
+    extra = '\n[bus]\nrouters = ["tls/127.0.0.1:7601", "tls/127.0.0.1:7602"]\n'
+    mission = dwell_mission(tmp_path, mission_id="fleet", extra=extra)
+    secure_init(tmp_path / "sec", mission)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    for role in (["control"], ["robot", "--id", "r1"], ["host", "--ids", "r1,r2"]):
+        args = [role[0], "--mission", str(mission), *role[1:], "--secure", str(tmp_path / "sec")]
+        done_ = subprocess.run([*CAMS, *args], capture_output=True, text=True, env=env)
+        assert done_.returncode == 2, done_.stderr
+        assert done_.stderr.count("\n") == 1 and "--secure with [bus] routers" in done_.stderr

@@ -269,6 +269,12 @@ def bus_config(
             f"{role}: no zenoh endpoint: give --listen/--connect, set [bus] routers or control in "
             f"{mission.path} or endpoints in the --zenoh-config file"
         )
+    if security is not None and bus.routers and not args.listen and not args.connect:
+        raise ValueError(
+            f"--secure with [bus] routers in {mission.path}: the access-control list is "
+            "enforced by mission control as the router, and separate routers do not carry it "
+            "yet; let control --listen and the others --connect to it"
+        )
     if security is not None:
         check_security(security, mission.id, config.identity or role, endpoints)
     return config
