@@ -280,10 +280,18 @@ def test_terrain_file_checks(tmp_path):
     assert load_mission(write(tmp_path, text)).extent == (0.0, 0.0, 29.5, 19.5)
 
 
-def test_a_terrain_file_name_too_long_for_the_file_system_is_one_problem(tmp_path):
-    name = "x" * 300 + ".npy"  # more than a file name may be (255 bytes): OSError, not "missing"
+@pytest.mark.parametrize("suffix", [".npy", ".tif"])
+def test_a_terrain_file_name_too_long_for_the_file_system_is_one_problem(tmp_path, suffix):
+    name = "x" * 300 + suffix  # more than a file name may be (255 bytes): OSError, not "missing"
     text = BASE.replace('generator = "flat"\nsize = [40, 60]', f'file = "{name}"')
     assert_problem(problems_of(tmp_path, text), "terrain.file", "cannot open", "too long")
+
+
+@pytest.mark.parametrize("suffix", [".npy", ".npz", ".tif"])
+def test_a_terrain_file_that_is_a_directory_is_one_problem(tmp_path, suffix):
+    (tmp_path / f"ground{suffix}").mkdir()
+    text = BASE.replace('generator = "flat"\nsize = [40, 60]', f'file = "ground{suffix}"')
+    assert_problem(problems_of(tmp_path, text), "terrain.file", "not a file")
 
 
 def test_npz_resolution_comes_from_file(tmp_path):

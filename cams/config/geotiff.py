@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from cams.config import limits
-from cams.config.terrain_file import TerrainFileError
+from cams.config.terrain_file import TerrainFileError, check_file
 
 SUFFIXES = (".tif", ".tiff")
 INSTALL = "pip install 'cams[geo]'"
@@ -93,8 +93,7 @@ def read_header(path: Path, band: int = 1) -> DemHeader:
             cells, or not in a projected CRS in metres (each with how to fix it).
     """
     path = Path(path)
-    if not path.is_file():
-        raise TerrainFileError(f"file not found: {path}")
+    check_file(path)
     stat = path.stat()
     return _header(str(path.resolve()), stat.st_mtime_ns, stat.st_size, band)
 

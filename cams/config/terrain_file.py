@@ -36,6 +36,22 @@ class TerrainFile:
     origin: tuple[float, float] | None
 
 
+def check_file(path: Path) -> None:
+    """Raise :class:`TerrainFileError`, in one line, unless ``path`` is a file there is.
+
+    Raises:
+        TerrainFileError: missing, a directory (or other non-file), or a name the
+            operating system refuses (longer than the file system allows, say).
+    """
+    try:
+        if path.is_file():
+            return
+        there = path.exists()
+    except OSError as exc:
+        raise TerrainFileError(f"cannot open {path.name[:60]!r}: {exc.strerror}") from None
+    raise TerrainFileError(f"not a file: {path}" if there else f"file not found: {path}")
+
+
 def read_terrain_file(path: Path) -> TerrainFile:
     """The elevation (and, for ``.npz``, resolution and origin) of a terrain file.
 
@@ -46,14 +62,12 @@ def read_terrain_file(path: Path) -> TerrainFile:
     path = Path(path)
     if path.suffix not in (".npy", ".npz"):
         raise TerrainFileError(f"expected a .npy or .npz file, found {path.name!r}")
+    check_file(path)
     try:
-        exists = path.is_file()
-    except OSError as exc:  # a name longer than the file system allows, say
-        raise TerrainFileError(f"cannot open {path.name[:60]!r}: {exc.strerror}") from None
-    if not exists:
-        raise TerrainFileError(f"file not found: {path}")
-    with open(path, "rb") as fh:
-        magic = fh.read(len(NPY_MAGIC))
+        with open(path, "rb") as fh:
+            magic = fh.read(len(NPY_MAGIC))
+    except OSError as exc:  # no permission, say
+        raise TerrainFileError(f"cannot read {path}: {exc.strerror or exc}") from None
     if path.suffix == ".npy":
         if magic != NPY_MAGIC:
             found = "a zip archive (a .npz named .npy?)" if magic[:4] == ZIP_MAGIC else "no"
