@@ -29,7 +29,7 @@ function button(td, text, verb, fields) {
   td.appendChild(b); return b;
 }
 function put(node, text) {  // only what changed: fewer layouts on a slow machine
-  if (node._said !== text) { node.textContent = text; node._said = text; }
+  if (node._said !== text) { node.textContent = text; node.title = text; node._said = text; }
 }
 function bar(td) { td.innerHTML = '<span class="bar"><i></i></span> <span></span>'; }
 function setBar(td, f, low) {
@@ -83,7 +83,7 @@ function setup(site) {
     const text = label($("labels"), 0, 0, r.id, font, "#111");
     text.setAttribute("visibility", "hidden");
     const tr = tbody.insertRow(); tr.id = "row-" + r.id;
-    cell(tr).textContent = r.id;
+    put(cell(tr), r.id);
     const chip = document.createElement("span"); chip.className = "chip"; cell(tr).appendChild(chip);
     const task = cell(tr), charge = cell(tr), v = cell(tr, "num"), cmds = cell(tr, "commands");
     if (r.battery) bar(charge);
@@ -172,7 +172,7 @@ function drawTasks(tasks) {
     let d = state.tasks[t.id];
     if (!d) {
       const tr = tbody.insertRow(); tr.id = "task-" + t.id;
-      cell(tr).textContent = t.id;
+      put(cell(tr), t.id);
       tr.title = t.behavior;
       d = state.tasks[t.id] = { tr, state: cell(tr), holder: cell(tr), progress: cell(tr),
                                 priority: cell(tr, "num"), waiting: cell(tr, "num") };
