@@ -156,7 +156,7 @@ def test_secure_init_issues_a_ca_and_one_identity_per_process(tmp_path, plugin_p
         for c in sorted(
             ("abort", "cancel", "fault", "pause", "release", "resume", "stop")
             + ("add", "forfeit", "priority", "finish", "decommission", "recommission")
-            + ("close", "open")
+            + ("close", "open", "limit")
         )
     ]
     conf = json.loads((sec_dir / "zenoh" / "r1.json5").read_text())
@@ -274,6 +274,7 @@ def test_with_a_robots_credentials_only_its_own_keys_get_through(
         (keys.control("recommission"), Control(sender="operator", t=0, reason="", robot="r2")),
         (keys.control("close"), Control(sender="operator", t=0, reason="", zone="z", polygon=[])),
         (keys.control("open"), Control(sender="operator", t=0.0, reason="", zone="z")),
+        (keys.control("limit"), Control(sender="operator", t=0, reason="", zone="z", speed=0.1)),
         (keys.control("tasks"), Control(sender="control", t=0.0, reason="add", tasks=ADD)),
         (keys.admit("r2"), Admit(robot="r2", tick=5, t=0.5, state=None, progress={})),
     ]

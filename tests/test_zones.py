@@ -104,10 +104,12 @@ def test_a_zone_closed_across_the_path_is_driven_round(tmp_path, ops, launch, ca
             operator(*args, endpoint=ep, code=EXIT_INVALID)
             assert capsys.readouterr().err == f"cams zone close: refused: {refusal}\n"
         operator("zone", "open", "nowhere", *mission, endpoint=ep, code=EXIT_INVALID)
-        assert "expected a zone closed (wall), found 'nowhere'" in capsys.readouterr().err
+        assert (
+            "expected a zone closed or limited (wall), found 'nowhere'" in capsys.readouterr().err
+        )
         again = ["zone", "close", "wall", "--polygon", *WALL, *mission]
         operator(*again, endpoint=ep, code=EXIT_INVALID)
-        assert "zone 'wall' is closed already" in capsys.readouterr().err
+        assert "zone 'wall' is closed or limited already" in capsys.readouterr().err
         w.until(lambda: w.event("r1", "zone_closed"), "the robot hears the wall")
         closed = w.event("r1", "zone_closed")
         assert closed.detail == {"zone": "wall", "inside": False}
@@ -134,3 +136,59 @@ def test_a_zone_closed_across_the_path_is_driven_round(tmp_path, ops, launch, ca
     tasks = {t["id"]: t for t in summary(out)["tasks"]}
     assert tasks["go"]["state"] == "completed"
     assert summary(out)["messages"]["dropped_unauthorized"] >= 5  # 3 bad, 1 unknown, 1 twice
+
+
+SLOW, V = WALL, 0.25  # the wall's place, limited; the reference cruises at 0.8 m/s
+# A state's v is the body's odometry, not the reference: wheel speed noise (5 %) and the
+# wheel radius error (2 %) of robots/atrv-mini.toml's [body], and the tracking law's
+# catch-up, put it up to about 7 % over the reference (0.838 m/s seen at the 0.8 cruise,
+# 0.268 under the cap); 10 % of V is allowed. Ignoring the limit would show 0.8.
+TOLERANCE = 0.1 * V
+BAD_LIMITS = {  # arguments after the id and mission control's refusal
+    ("--speed", "0"): "control/limit: speed: expected a speed in (0, 1] m/s, found 0.0",
+    ("--speed", "1.5"): "control/limit: speed: expected a speed in (0, 1] m/s, found 1.5",
+    ("--speed", "0.2", "--polygon", "1,1", "2,2"): (
+        "control/limit: zone.points: a polygon needs at least 3 distinct points, found 2"
+    ),
+}
+
+
+@pytest.mark.slow
+def test_a_speed_limit_caps_the_speed_inside_it(tmp_path, ops, launch, capsys):
+    """The robot sets off at its cruise speed; ``cams zone limit`` over the band ahead of it
+    (bad speeds, a bad polygon and a duplicate id refused, each naming why): no state of
+    it inside the polygon after it heard the limit is faster than V, and it reaches its
+    goal; ``cams zone open`` lifts the limit."""
+    out = tmp_path / "run"
+    run = launch(ops, out, "--quiet")
+    ep = run.endpoint
+    w = Watch(ep)
+    mission = ["--mission", str(ops)]
+    limit = ["zone", "limit", "slow", "--polygon", *SLOW, "--speed", str(V), *mission]
+    try:
+        w.until(lambda: w.states["r1"] and w.states["r1"][-1].pose[0] > 3.0, "under way")
+        operator(*limit, endpoint=ep)
+        capsys.readouterr()
+        for args, refusal in BAD_LIMITS.items():
+            bad = ["zone", "limit", "x", "--polygon", *SLOW, *args, *mission]
+            operator(*bad, endpoint=ep, code=EXIT_INVALID)
+            assert capsys.readouterr().err == f"cams zone limit: refused: {refusal}\n"
+        operator(*limit, endpoint=ep, code=EXIT_INVALID)
+        assert "zone 'slow' is closed or limited already" in capsys.readouterr().err
+        w.until(lambda: w.event("r1", "finished"), "the goal reached", limit=300.0)
+        operator("zone", "open", "slow", *mission, endpoint=ep)
+        w.until(lambda: w.event("r1", "zone_opened"), "the limit lifted")
+        operator("mission", "end", *mission, endpoint=ep)
+        assert run.wait() == 0, run.output
+    finally:
+        w.bus.close()
+    heard = w.event("r1", "zone_limited")
+    assert heard.detail == {"zone": "slow", "speed": V}
+    assert w.states["r1"][-1].pose[0] > 16.0 and heard.t < min(
+        s.t for s in w.states["r1"] if inside_wall(s)
+    )  # it heard the limit before it entered the band, and drove through it
+    inside = [s.v for s in w.after("r1", heard.t) if inside_wall(s)]
+    assert inside and max(inside) <= V + TOLERANCE
+    assert max(s.v for s in w.states["r1"]) > 2.0 * V  # faster where no limit is
+    tasks = {t["id"]: t for t in summary(out)["tasks"]}
+    assert tasks["go"]["state"] == "completed"

@@ -8,7 +8,7 @@ call, so every one takes the same options and ends the same way:
 
 * said (pause, resume, stop, release): 0 sent, 1 nobody to hear it within ``--join-timeout``;
 * answered by mission control (``cams task cancel|add|forfeit|priority``, ``cams fleet
-  decommission|recommission``, ``cams zone close|open``, ``cams mission end``): 0
+  decommission|recommission``, ``cams zone close|limit|open``, ``cams mission end``): 0
   accepted, 2 refused (its reason on stderr), 1 no answer;
 * ``cams task list``: mission control's view of every task; 1 when none came;
 
@@ -105,22 +105,31 @@ def add_operator_verbs(sub: argparse._SubParsersAction) -> None:
                 const=FINISH,
                 help="it finishes the task it holds, then takes no more",
             )
-    zones = command(sub, "zone", help="close and open areas of a running mission").add_subparsers(
-        dest="action", required=True, metavar="ACTION"
-    )
-    p = verb(
-        zones, "close", "close an area: every robot's map forbids it, robots replan", ends=ORDER
-    )
-    p.add_argument("zone", metavar="ID", help="the zone's id (new)")
+    zones = command(
+        sub, "zone", help="close, speed-limit and open areas of a running mission"
+    ).add_subparsers(dest="action", required=True, metavar="ACTION")
+    for name, what in (
+        ("close", "close an area: every robot's map forbids it, robots replan"),
+        ("limit", "limit the speed in an area: every robot's reference capped there"),
+    ):
+        p = verb(zones, name, what, ends=ORDER)
+        p.add_argument("zone", metavar="ID", help="the zone's id (new)")
+        p.add_argument(
+            "--polygon",
+            required=True,
+            nargs="+",
+            type=_corner,
+            metavar="X,Y",
+            help="its corners, world metres (at least 3, no two edges crossing, on the terrain)",
+        )
     p.add_argument(
-        "--polygon",
+        "--speed",
         required=True,
-        nargs="+",
-        type=_corner,
-        metavar="X,Y",
-        help="its corners, world metres (at least 3, no two edges crossing, on the terrain)",
+        type=_speed,
+        metavar="V",
+        help="the cap, m/s: in (0, v_max] of the mission's fastest robot model",
     )
-    p = verb(zones, "open", "open an area closed before", ends=ORDER)
+    p = verb(zones, "open", "open an area closed or speed-limited before", ends=ORDER)
     p.add_argument("zone", metavar="ID", help="the zone's id")
     missions = command(sub, "mission", help="end a running open mission").add_subparsers(
         dest="action", required=True, metavar="ACTION"
@@ -137,6 +146,17 @@ def _corner(text: str) -> list[float]:
     if not all(math.isfinite(v) for v in (x, y)):
         raise argparse.ArgumentTypeError(f"expected finite X,Y, found {text!r}")
     return [x, y]
+
+
+def _speed(text: str) -> float:
+    """``--speed``'s ``V``: a finite number of m/s (mission control judges its range)."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a speed in m/s, found {text!r}")
+    return v
 
 
 def _robots(args: argparse.Namespace, mission: Mission) -> list[str]:
@@ -235,6 +255,7 @@ def tell(args: argparse.Namespace, whom: Whom, key: str, prog: str, ends: str) -
             mode=getattr(args, "service", None),
             zone=getattr(args, "zone", None),
             polygon=getattr(args, "polygon", None),
+            speed=getattr(args, "speed", None),
             reason=args.reason,
             timeout=args.join_timeout,
         )

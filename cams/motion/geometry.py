@@ -31,14 +31,14 @@ def grid_lookup(
     resolution: float,
     origin: tuple[float, float] = (0.0, 0.0),
     *,
-    outside: bool = False,
+    outside: bool | float = False,
 ) -> PointTest:
     """Region test from a bool grid: a point takes the value of its nearest sample.
 
     ``outside`` is the answer off the grid (True for a forbidden mask: leaving the
-    map is not allowed).
+    map is not allowed). A float grid (speed caps) gives its values, not bools.
     """
-    mask = np.asarray(mask, dtype=bool)
+    mask = np.asarray(mask, dtype=float if np.asarray(mask).dtype.kind == "f" else bool)
     h, w = mask.shape
     x0, y0 = origin
 
@@ -46,7 +46,7 @@ def grid_lookup(
         col = np.floor((xy[:, 0] - x0) / resolution + 0.5)  # as Terrain.world_to_cell
         row = np.floor((xy[:, 1] - y0) / resolution + 0.5)
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        out = np.full(len(xy), outside)
+        out = np.full(len(xy), outside, dtype=mask.dtype)
         out[inside] = mask[row[inside].astype(np.intp), col[inside].astype(np.intp)]
         return out
 

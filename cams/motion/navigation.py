@@ -87,6 +87,8 @@ class Navigator:
         self.arrival: Arrival | None = None  # the goal checker's outcome (cams.motion.arrival)
         self._attempts = 0
         self._unreachable: str | None = None  # why the last replan found no way to the goal
+        self.caps: np.ndarray | None = None  # the operator's speed limits, m/s a cell (inf: none)
+        self._limit: Callable[[np.ndarray], np.ndarray] | None = None
         self.set_site(site)
 
     def set_site(self, site: SiteMaps) -> None:
@@ -172,12 +174,18 @@ class Navigator:
             goal_theta=self.goal[2] if len(self.goal) == 3 else None,
             slow_zone_fn=self._slow,
             rough_fn=self._rough,
+            speed_fn=self._limit,
             forbidden_fn=self._forbidden,
             tolerance=0.5 * self.site.terrain.resolution,
         )
 
-    def update_map(self, site: SiteMaps, t: float) -> ReplanResult:
+    def update_map(self, site: SiteMaps, t: float, caps: np.ndarray | None = None) -> ReplanResult:
         """Take new maps at time t; replan if the path still to be driven is now blocked.
+
+        ``caps`` (m/s a cell, inf where none) replaces the speed limits: a trajectory
+        still to be driven through a cell whose cap fell is re-timed as a blocked one
+        is replanned (the same path, its profile under the new caps); a cap lifted
+        counts from the next plan on.
 
         The one D* Lite of the current goal gets the changed cells' out-edges
         (when the maps only gained forbidden cells the edge costs are blocked in
@@ -195,10 +203,12 @@ class Navigator:
         self.governor.settle(self)  # the reference in mission time before it is cut
         old = self.site
         newly = site.forbidden & ~old.forbidden
+        slower = self._slower(caps)
         traj = self.trajectory
         hit = None
         if traj is not None and self.goal is not None and t < traj.t_end:
-            hit = first_hit(traj, t, traj.t_end, newly, site)
+            hits = [first_hit(traj, t, traj.t_end, m, site) for m in (newly, slower)]
+            hit = min((h for h in hits if h is not None), default=None)
         if hit is None:
             self._apply(site, old, newly, traj, t)
             return ReplanResult(cells=int(newly.sum()))
@@ -258,6 +268,15 @@ class Navigator:
             path, rest, stop.t_end, stop, via_first=rest_cell != self._cell(rest)
         )
         return ReplanResult(**result, cost_after=path.cost, seconds=seconds, expanded=path.expanded)
+
+    def _slower(self, caps: np.ndarray | None) -> np.ndarray:
+        """Take the speed limits ``caps`` (if given); the cells whose cap fell."""
+        if caps is None:
+            return np.zeros(self.site.forbidden.shape, bool)
+        before = self.caps if self.caps is not None else np.full(caps.shape, np.inf)
+        res, origin = self.site.terrain.resolution, self.site.terrain.origin
+        self.caps, self._limit = caps, grid_lookup(caps, res, origin, outside=np.inf)
+        return caps < before
 
     def _cost_from(self, cell: tuple[int, int]) -> float | None:
         """Optimal cost from ``cell`` to the goal on the current map (inf if none reaches)."""

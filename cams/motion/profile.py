@@ -1,9 +1,9 @@
 """The velocity profile (DESIGN §4): time-optimal under every limit of (3) and the safe speeds.
 
 Along arc length the speed cap is piecewise constant (v_max, v_I in the slow
-zone, ω_max/|κ|, ω_I/|κ| on rough patches, √(γ_max / 2|σ|) on clothoids); a
-forward and a backward pass give the trapezoidal profile from rest to rest, and
-point turns get their own trapezoid in ω.
+zone, the operator's limit in a zone it limits, ω_max/|κ|, ω_I/|κ| on rough
+patches, √(γ_max / 2|σ|) on clothoids); a forward and a backward pass give the
+trapezoidal profile from rest to rest, and point turns get their own trapezoid in ω.
 """
 
 from __future__ import annotations
@@ -63,11 +63,13 @@ def _intervals(
     step: float,
     slow_zone_fn: PointTest | None,
     rough_fn: PointTest | None,
+    speed_fn: PointTest | None = None,
 ) -> tuple[list[_Interval], list[tuple]]:
     """Cut the pieces into stretches of constant cap (region flags sampled every step).
 
     A gap between two samples takes the slow or rough cap if either end is in the
-    region. A point turn is one interval whose cap is ω_max or ω_I and whose
+    region, and the lower of its ends' speed caps (``speed_fn``: m/s, inf where none).
+    A point turn is one interval whose cap is ω_max or ω_I and whose
     acceleration is γ_max. Also returns the start pose of every piece.
     """
     lim, safe = model.limits, model.safety
@@ -90,6 +92,9 @@ def _intervals(
     gap_slow, gap_rough = (slow[:-1] | slow[1:])[same], (rough[:-1] | rough[1:])[same]
     cap = np.where(gap_rough, caps[piece, 1], caps[piece, 0])
     cap = np.where(gap_slow, np.minimum(cap, safe.v_safe), cap)
+    if speed_fn is not None:
+        limit = speed_fn(xy)
+        cap = np.minimum(cap, np.minimum(limit[:-1], limit[1:])[same])
     s0, s1 = s[:-1][same], s[1:][same]
     new = np.ones(len(piece), bool)
     new[1:] = (piece[1:] != piece[:-1]) | (cap[1:] != cap[:-1])
@@ -161,6 +166,7 @@ def timed_rows(
     step: float,
     slow_zone_fn: PointTest | None,
     rough_fn: PointTest | None,
+    speed_fn: PointTest | None = None,
     v0: float = 0.0,
 ) -> None:
     """Append one row per constant-acceleration phase of ``pieces`` to ``rows``.
@@ -168,7 +174,7 @@ def timed_rows(
     The first run of move pieces starts at speed ``v0`` (rows[-1]'s, when joining a
     moving reference); :class:`TooFast` if it cannot.
     """
-    intervals, starts = _intervals(pose, pieces, model, step, slow_zone_fn, rough_fn)
+    intervals, starts = _intervals(pose, pieces, model, step, slow_zone_fn, rough_fn, speed_fn)
     run: list[_Interval] = []
     speed = [v0]  # the speed the next run starts at
 

@@ -433,6 +433,7 @@ def trajectory_from_path(
     t0: float = 0.0,
     slow_zone_fn: PointTest | None = None,
     rough_fn: PointTest | None = None,
+    speed_fn: PointTest | None = None,
     forbidden_fn: PointTest | None = None,
     tolerance: float | None = None,
     headroom: float = 0.8,
@@ -448,6 +449,7 @@ def trajectory_from_path(
         t0: time of the start row.
         slow_zone_fn: where |v| ≤ v_I (within δ of grown prohibited space).
         rough_fn: rough patches, where |ω| ≤ ω_I.
+        speed_fn: the operator's speed limits, m/s at each point (inf where none).
         forbidden_fn: where the smoothed curve may not go, a grid of cells no smaller
             than tolerance/4 (the curve is checked at that step, see :func:`touching`).
         tolerance: how far a dropped path point may lie from the chord; default half
@@ -494,5 +496,5 @@ def trajectory_from_path(
     ]
     if pieces:
         v0 = rows[-1].v
-        timed_rows(rows, pose, pieces, model, step, slow_zone_fn, rough_fn, v0=v0)
+        timed_rows(rows, pose, pieces, model, step, slow_zone_fn, rough_fn, speed_fn, v0=v0)
     return Trajectory(rows)

@@ -6,7 +6,7 @@ publish only under ``robot/X/`` and hold only the ``alive/X`` token, mission
 control only ``clock``, ``view``, ``control/start|end|contact|beat|reply|tasks``,
 every robot's ``admit`` and ``event`` (``robot_failed``, ``collision``) and ``alive/control``,
 the ``operator`` only ``control/pause|resume|abort|fault|release|stop|cancel`` and
-``control/add|forfeit|priority|finish|decommission|recommission|close|open``; everyone
+``control/add|forfeit|priority|finish|decommission|recommission|close|open|limit``; everyone
 may subscribe.
 Everything else is denied. Progress travels under the holder's own key space
 (``robot/<id>/progress/<task>``, schema version 2) so that this list can say it.
@@ -24,7 +24,8 @@ from cams.net.credentials import CONTROL_ID, OPERATOR_ID, SecurityDir
 COMMANDS = {
     CONTROL_ID: ("start", "end", "contact", "beat", "reply", "tasks"),
     OPERATOR_ID: ("pause", "resume", "abort", "fault", "release", "stop", "cancel")
-    + ("add", "forfeit", "priority", "finish", "decommission", "recommission", "close", "open"),
+    + ("add", "forfeit", "priority", "finish", "decommission", "recommission", "close", "open")
+    + ("limit",),
 }
 _READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 

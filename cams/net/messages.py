@@ -1,11 +1,10 @@
 """Typed bus payloads and their msgpack codec (schema version :data:`SCHEMA_VERSION`).
 
-Every payload is a msgpack map with ``"schema"`` (the schema version) plus the fields
-of one message type below; the key expression says which type (see
-:meth:`cams.net.keys.Keys.kind_of`). Decoding checks the version, that every field is
-present with the right type, that numbers are finite and that there are no
-unknown fields, so a plain zenoh client in any language can rely on the shapes
-documented in the README. Anything else raises :class:`MalformedMessage`.
+Every payload is a msgpack map with ``"schema"`` (the schema version) plus the fields of one
+message type below; the key expression says which (:meth:`cams.net.keys.Keys.kind_of`).
+Decoding checks the version, that every field is present with the right type, that numbers
+are finite and that there are no unknown fields, so a plain zenoh client in any language can
+rely on the shapes documented in the README. Anything else raises :class:`MalformedMessage`.
 
 Every field is bounded (the README's payload table lists the bounds): ids match
 :data:`ID_PATTERN`, strings, lists and maps have a maximum length, fixed-size
@@ -269,8 +268,9 @@ class Control(Message):
     priority: Priority | None = None  # a task's new priority (cams task priority)
     ref: Id | None = None  # the operator's name for a command; its reply names it again
     mode: Id | None = None  # decommission: reassign (its task taken over) or finish (it)
-    zone: Id | None = None  # the zone a command is for (cams zone close|open)
+    zone: Id | None = None  # the zone a command is for (cams zone close|limit|open)
     polygon: Annotated[list[XY], _at_most(MAX_ITEMS)] | None = None  # a zone's corners (x, y)
+    speed: Finite | None = None  # a zone's speed limit, m/s (cams zone limit)
 
 
 class Admit(Message):

@@ -25,12 +25,13 @@ from cams.net.messages import Control, Message
 CONTROL_ONLY = ("start", "end", "contact", "beat", "reply", "tasks")
 #: What only the operator tells (cams run --fault, cams release, cams stop, cams task
 #: cancel|add|forfeit|priority, cams mission end, cams fleet decommission|recommission,
-#: cams zone close|open).
+#: cams zone close|open|limit).
 OPERATOR_ONLY = ("fault", "release", "stop", "cancel", "add", "forfeit", "priority", "finish") + (
     "decommission",
     "recommission",
     "close",
     "open",
+    "limit",
 )
 
 

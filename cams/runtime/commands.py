@@ -7,7 +7,8 @@ bus no one else polls meanwhile. A command is put once whoever is to act on it h
 its liveliness token (so that the router routes it there).
 
 * :func:`order`: a command mission control answers (:data:`cams.runtime.orders.ANSWERED`:
-  cancel, add, forfeit, priority, finish, decommission, recommission, close, open): a
+  cancel, add, forfeit, priority, finish, decommission, recommission, close, open,
+  limit): a
   :class:`Reply`,
   accepted or refused with the reason, or no answer within the timeout. Each carries a
   fresh ``ref``, which the reply names again, so that no other command's answer is
@@ -53,6 +54,7 @@ def order(
     mode: str | None = None,
     zone: str | None = None,
     polygon: list[list[float]] | None = None,
+    speed: float | None = None,
     reason: str = "",
     timeout: float = TIMEOUT,
 ) -> Reply:
@@ -71,6 +73,7 @@ def order(
         mode=mode,
         zone=zone,
         polygon=polygon,
+        speed=speed,
     )
     deadline = time.monotonic() + timeout
     if not _present(bus, {CONTROL_ID}, deadline):

@@ -25,8 +25,10 @@ was answered already (a replay) is refused. Commands replayed from a recording
   A task only robots out of service may do is not stranded: the mission waits for
   the operator (a recommission, an end, an abort) or its time limit.
 * ``control/close`` (``zone``, ``polygon``: checked as a mission file's zone, every
-  corner on the terrain) and ``control/open`` (a zone closed before): told on
-  ``control/tasks``; each robot forbids it on its map (:mod:`cams.runtime.zones`).
+  corner on the terrain), ``control/limit`` (the same, and ``speed`` in (0, v_max] of
+  the fastest model) and ``control/open`` (a zone closed or limited before): told on
+  ``control/tasks``; each robot forbids it on its map or caps its speed in it
+  (:mod:`cams.runtime.zones`).
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ ACCEPTED = "accepted"  # a reply's reason when the command was taken
 ANSWERED = ("cancel", "add", "forfeit", "priority", "finish", "decommission", "recommission") + (
     "close",
     "open",
+    "limit",
 )
 TOLD = "tasks"  # the key control tells the robots an accepted add, forfeit or priority on
 OPEN = "open"  # [mission] end: the mission runs until the operator's control/finish
@@ -135,8 +138,8 @@ class Orders:
             return None
         if command in ("decommission", "recommission"):
             return self._service(command, msg.robot, msg.mode)
-        if command in ("close", "open"):
-            return self._zone(command, msg.zone, msg.polygon)
+        if command in ("close", "open", "limit"):
+            return self._zone(command, msg.zone, msg.polygon, msg.speed)
         why, holder = self._task_order(command, msg)
         if why is None:
             self._tell(command, task=msg.task, priority=msg.priority, robot=holder)
@@ -170,25 +173,31 @@ class Orders:
         self._tell(command, robot=robot.id, mode=mode)
         return None
 
-    def _zone(self, command: str, zone: str | None, polygon: Any) -> str | None:
-        """Close a zone (a polygon, validated) or open one closed before; why not, or None."""
+    def _zone(
+        self, command: str, zone: str | None, polygon: Any, speed: float | None
+    ) -> str | None:
+        """Close or limit a zone (a polygon, validated) or open one; why not, or None."""
         if zone is None:
             return f"control/{command}: zone: expected a zone id, found None"
         if command == "open":
             if zone not in self.zones:
                 known = ", ".join(self.zones) or "none"
-                return f"control/open: zone: expected a zone closed ({known}), found {zone!r}"
+                expected = f"expected a zone closed or limited ({known})"
+                return f"control/open: zone: {expected}, found {zone!r}"
             del self.zones[zone]
             self._tell("open", zone=zone)
             return None
         if zone in self.zones:
-            return f"control/close: zone {zone!r} is closed already"
+            return f"control/{command}: zone {zone!r} is closed or limited already"
+        top = max(m.limits.v_max for m in self.mission.models.values())
+        if command == "limit" and (speed is None or not 0.0 < speed <= top):
+            return f"control/limit: speed: expected a speed in (0, {top:g}] m/s, found {speed}"
         try:
-            closed_zone(self.mission, zone, polygon or [], "control/close")
+            closed_zone(self.mission, zone, polygon or [], f"control/{command}")
         except ValidationError as exc:
             return said(exc.problems)
         self.zones[zone] = polygon
-        self._tell("close", zone=zone, polygon=polygon)
+        self._tell(command, zone=zone, polygon=polygon, speed=speed)
         return None
 
     def _task_order(self, command: str, msg: Control) -> tuple[str | None, str | None]:

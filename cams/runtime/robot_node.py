@@ -482,9 +482,9 @@ class RobotNode(Reports, RobotIdentity):
         self.known[new[:, 0], new[:, 1]] = True
         self.remap()
 
-    def remap(self) -> None:
-        """Tell PP the map changed (``known``): a replan where the path is now blocked."""
-        result = self._navigator.update_map(self._belief(), self._time)
+    def remap(self, caps: np.ndarray | None = None) -> None:
+        """Tell PP the map (``known``) or the speed ``caps`` changed: replan or re-time."""
+        result = self._navigator.update_map(self._belief(), self._time, caps)
         x, y, _ = self.driver.where()
         if result.unreachable is not None:
             self._blocked = self.active  # fails once the stop segment has come to rest

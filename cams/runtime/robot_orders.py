@@ -11,7 +11,8 @@
   has claimed it (so the holder does not take it straight back), and the teammate
   resumes from the progress the team knows; ``decommission`` (``mode`` reassign or
   finish) and ``recommission`` take the robot named out of service and back
-  (:meth:`RobotOrders.service`); ``close`` and ``open`` a zone (:mod:`cams.runtime.zones`).
+  (:meth:`RobotOrders.service`); ``close``, ``limit`` and ``open`` a zone
+  (:mod:`cams.runtime.zones`).
 
 An admission (``Admit.told``) carries everything control told so far: a restarted robot
 (or one that heard nothing for a while) follows what it missed, in order.
@@ -61,6 +62,7 @@ class RobotOrders:
     emit: Callable[..., None]  # the node's: an event for robot/<id>/event
     close_zone: Callable[[str, Any], None]  # cams.runtime.zones
     open_zone: Callable[[str], None]
+    limit_zone: Callable[[str, Any, float], None]
 
     def obey(self, inbound: Inbound) -> None:
         """Act on a command about tasks, and note a teammate's claim of a forfeited task."""
@@ -94,6 +96,8 @@ class RobotOrders:
             self.service(msg.mode if msg.reason == "decommission" else None)
         elif msg.reason == "close" and msg.zone and msg.polygon:
             self.close_zone(msg.zone, msg.polygon)  # cams.runtime.zones
+        elif msg.reason == "limit" and msg.zone and msg.polygon and msg.speed:
+            self.limit_zone(msg.zone, msg.polygon, msg.speed)
         elif msg.reason == "open" and msg.zone:
             self.open_zone(msg.zone)
 

@@ -96,6 +96,7 @@ class RobotProcess(RobotNode, RobotOrders, RobotZones):
         self.forfeited: set[str] = set()  # let go by the operator's order, until taken over
         self.retired: str | None = None  # decommissioned: REASSIGN or FINISH (robot_orders)
         self.closed: dict[str, Closed] = {}  # zones closed at run time (cams.runtime.zones)
+        self.limits: dict[str, Any] = {}  # speed limits set at run time (cams.runtime.zones)
         self.held_by: str | None = None  # the closed zone it stood in (held until released)
         self._closed = False
 

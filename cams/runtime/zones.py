@@ -10,6 +10,12 @@ A robot that stands inside the zone as it closes stops and holds (event
 the zone opens. An opened zone's cells are what they were before it closed (other
 zones closed still count). A task whose goal lies in a closed zone fails for the robot
 that finds it unreachable, as any unreachable goal does.
+
+A speed limit (``limit``: a polygon and V m/s) caps the reference speed at V inside
+the polygon grown by ``epsilon`` (the lowest of overlapping limits counts): PP
+re-times the trajectory still to be driven on the move where it enters a cell whose
+cap fell (:meth:`cams.motion.navigation.Navigator.update_map`). ``open`` lifts it;
+a lifted limit counts from the robot's next plan on.
 """
 
 from __future__ import annotations
@@ -43,9 +49,10 @@ class RobotZones:
     known: np.ndarray
     link: Any  # cams.runtime.link.Link
     closed: dict[str, Closed]
+    limits: dict[str, tuple[np.ndarray, float]]  # zone id -> its cells, its cap (m/s)
     held_by: str | None  # the zone this robot stood in when it closed (None: none)
     emit: Callable[..., None]
-    remap: Callable[[], None]
+    remap: Callable[..., None]
     pose: Any
 
     def close_zone(self, zone: str, polygon: Sequence[Sequence[float]]) -> None:
@@ -64,8 +71,29 @@ class RobotZones:
         self.known |= mask
         self.remap()
 
+    def limit_zone(self, zone: str, polygon: Sequence[Sequence[float]], speed: float) -> None:
+        """Cap the reference speed at ``speed`` inside the zone; re-time the way ahead."""
+        if zone in self.limits:
+            return
+        shaped = Zone(id=zone, shape="polygon", points=[tuple(p) for p in polygon])
+        mask = zone_mask(self.prior.terrain, [shaped], self._mission.file.planner.epsilon)
+        self.limits[zone] = (mask, speed)
+        self.emit("zone_limited", task=None, zone=zone, speed=speed)
+        self.remap(self._caps())
+
+    def _caps(self) -> np.ndarray:
+        """Every limit's cap on its cells, the lowest where they overlap (inf: none)."""
+        caps = np.full(self.known.shape, np.inf)
+        for mask, speed in self.limits.values():
+            caps[mask] = np.minimum(caps[mask], speed)
+        return caps
+
     def open_zone(self, zone: str) -> None:
         """Give the zone's cells back (as they were before it closed) and replan."""
+        if self.limits.pop(zone, None) is not None:
+            self.emit("zone_opened", task=None, zone=zone)
+            self.remap(self._caps())
+            return
         closed = self.closed.pop(zone, None)
         if closed is None:
             return
