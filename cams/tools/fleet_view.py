@@ -24,6 +24,7 @@ from matplotlib.patches import Patch  # noqa: E402
 
 from cams.net.messages import Activity  # noqa: E402
 from cams.tools.figures import BUDGET, DPI, _save, thresholds  # noqa: E402
+from cams.tools.motivation import motivation_matrix  # noqa: E402
 from cams.tools.run import Run  # noqa: E402
 
 #: Inches: the view's width, a robot's row at most, and the margins' height.
@@ -53,36 +54,40 @@ def activity_cells(run: Run, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     behaviours = list(dict.fromkeys(t.behavior for t in mission.tasks))
     theta = thresholds(mission)
     alive = {r["id"]: r.get("alive", True) for r in run.summary.get("robots", [])}
-    per_robot: dict[str, list[Activity]] = {r.id: [] for r in mission.robots}
-    for a in run.activities:
-        per_robot.setdefault(a.robot, []).append(a)
+    per_robot = activities_of(run)
     codes = np.full((len(per_robot), len(times)), UNKNOWN, dtype=int)
     urge = np.zeros(codes.shape)
     for i, (robot, msgs) in enumerate(per_robot.items()):
         if not msgs:
             continue
-        msgs.sort(key=lambda a: a.t)
-        sets = theta.get(robot, {})
-        code, level = [], []
+        sets = [j for j, th in theta.get(robot, {}).items() if th > 0]
+        level = motivation_matrix([a.motivation for a in msgs], sets)
+        level = (level / np.array([theta[robot][j] for j in sets])).max(axis=1, initial=0.0)
+        code = []
         for a in msgs:
-            if a.task is None:
-                code.append(IDLE)
-                level.append(
-                    max((m / sets[j] for j, m in a.motivation.items() if sets.get(j)), default=0.0)
-                )
-                continue
-            name = behaviour_of.get(a.task) or a.behavior or a.task
-            if name not in behaviours:
+            name = None if a.task is None else behaviour_of.get(a.task) or a.behavior or a.task
+            if name is not None and name not in behaviours:
                 behaviours.append(name)
-            code.append(behaviours.index(name))
-            level.append(0.0)
+            code.append(IDLE if name is None else behaviours.index(name))
+        code_of = np.asarray(code)
+        level[code_of != IDLE] = 0.0
         k = np.searchsorted([a.t for a in msgs], times, side="right") - 1
         seen = k >= 0
-        codes[i, seen] = np.asarray(code)[k[seen]]
-        urge[i, seen] = np.clip(np.asarray(level)[k[seen]], 0.0, 1.0)
+        codes[i, seen] = code_of[k[seen]]
+        urge[i, seen] = np.clip(level[k[seen]], 0.0, 1.0)
         if not alive.get(robot, True):
             codes[i, times > msgs[-1].t] = SILENT
     return codes, urge, behaviours
+
+
+def activities_of(run: Run) -> dict[str, list[Activity]]:
+    """Robot → its activity messages in time order, every robot of the mission first."""
+    out: dict[str, list[Activity]] = {r.id: [] for r in run.mission.robots}
+    for a in run.activities:
+        out.setdefault(a.robot, []).append(a)
+    for msgs in out.values():
+        msgs.sort(key=lambda a: a.t)
+    return out
 
 
 def _colour_of(behaviours: list[str]) -> dict[int, tuple[float, ...]]:
@@ -113,7 +118,7 @@ def plot_fleet_view(run: Run, path: Path) -> Path:
     )
     row_inches = (height - VIEW_MARGINS) / max(len(robots), 1)
     size = max(4.0, min(8.0, 50 * row_inches))
-    _task_labels(ax, run, end, size)
+    _task_labels(ax, activities_of(run), end, size)
     ax.set_yticks(range(len(robots)), robots, fontsize=size)
     ax.set_xlim(0.0, end)
     ax.set_xlabel("simulated time (s)")
@@ -144,23 +149,20 @@ def plot_fleet_view(run: Run, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _task_labels(ax: plt.Axes, run: Run, end: float, size: float) -> None:
+def _task_labels(
+    ax: plt.Axes, per_robot: dict[str, list[Activity]], end: float, size: float
+) -> None:
     """The active task's id over each span of one task long enough to hold it."""
-    tasks_of: dict[str, list[Activity]] = {r.id: [] for r in run.mission.robots}
-    for a in run.activities:
-        tasks_of.setdefault(a.robot, []).append(a)
     px_per_s = 0.88 * VIEW_WIDTH * DPI / end
-    for row, robot in enumerate(tasks_of):
-        msgs = sorted(tasks_of[robot], key=lambda a: a.t)
+    for row, msgs in enumerate(per_robot.values()):
         start = None
         for a, nxt in zip(msgs, [*msgs[1:], None], strict=False):
             if a.task is not None and start is None:
                 start = a.t
             if start is not None and (nxt is None or nxt.task != a.task):
                 stop = nxt.t if nxt is not None else min(end, a.t)
-                if a.task and (stop - start) * px_per_s >= 0.6 * size * DPI / 72 * (
-                    len(a.task) + 1
-                ):
+                wide = (stop - start) * px_per_s >= 0.6 * size * DPI / 72 * (len(a.task or "") + 1)
+                if a.task and wide:
                     ax.text(
                         start,
                         row,

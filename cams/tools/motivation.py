@@ -9,6 +9,7 @@ set is active. The input is a stream of :class:`cams.team.alliance.TeammateActiv
 
 from __future__ import annotations
 
+import operator
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -18,6 +19,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only, never a window
 import matplotlib.pyplot as plt  # noqa: E402 (after the backend choice)
+import numpy as np  # noqa: E402
 from matplotlib.artist import Artist  # noqa: E402
 
 from cams.config.mission import load_mission  # noqa: E402
@@ -107,31 +109,54 @@ def motivation_panel(
         The artists drawn, so a caller may redraw them alone.
     """
     times = [a.time for a in msgs]
+    values = np.minimum(motivation_matrix([a.motivations for a in msgs], list(sets)), top)
     out: list[Artist] = []
-    for j in sets:
-        values = [min(a.motivations.get(j, 0.0), top) for a in msgs]
-        out += ax.plot(times, values, color=colour[j], lw=1.4, label=j)
-        out += _active_bar(ax, msgs, j, colour[j])
+    for k, j in enumerate(sets):
+        out += ax.plot(times, values[:, k], color=colour[j], lw=1.4, label=j)
+        if bar := _active_bar(ax, msgs, j, colour[j]):
+            out.append(bar)
     across = ax.get_yaxis_transform()  # x in axes coordinates: the whole width
     thetas = ax.hlines(list(sets.values()), 0.0, 1.0, transform=across, lw=0.8, linestyles="--")
     thetas.set_color([colour[j] for j in sets])
     return [*out, thetas]
 
 
+def motivation_matrix(
+    motivations: Sequence[Mapping[str, float]], sets: Sequence[str]
+) -> np.ndarray:
+    """(messages × sets) of each message's motivation per set, 0 where it has none."""
+    if not sets:
+        return np.zeros((len(motivations), 0))
+    pick = operator.itemgetter(*sets)  # one C call a message while every set is there
+    rows = []
+    for m in motivations:
+        try:
+            row = pick(m)
+        except KeyError:  # a message that carries only some sets
+            row = tuple(m.get(j, 0.0) for j in sets)
+        rows.append(row if len(sets) > 1 else (row,))
+    return np.array(rows, dtype=float).reshape(len(motivations), len(sets))
+
+
 def _active_bar(
     ax: plt.Axes, msgs: Sequence[TeammateActivity], task: str, colour: object
-) -> list[Artist]:
+) -> Artist | None:
     """A band below zero over every interval in which ``task`` was the active set."""
-    out: list[Artist] = []
+    spans = []
     start = None
     for a, nxt in zip(msgs, [*msgs[1:], None], strict=False):  # no messages: no band
         if a.task == task and start is None:
             start = a.time
         if start is not None and (nxt is None or nxt.task != task):
             end = nxt.time if nxt is not None else a.time
-            out.append(ax.axvspan(start, end, ymin=0.0, ymax=0.08, color=colour, lw=0))
+            spans.append((start, end - start))
             start = None
-    return out
+    if not spans:
+        return None
+    # x in data, y in axes coordinates: the bottom 8 % of the panel, as axvspan would
+    return ax.broken_barh(
+        spans, (0.0, 0.08), color=colour, lw=0, transform=ax.get_xaxis_transform()
+    )
 
 
 def motivation_of_mission(

@@ -33,7 +33,7 @@ from cams.motion.trajectory import Trajectory  # noqa: E402
 from cams.net.messages import State  # noqa: E402
 from cams.team.alliance import TeammateActivity  # noqa: E402
 from cams.tools.figures import DPI, thresholds  # noqa: E402
-from cams.tools.motivation import HEADROOM, motivation_panel  # noqa: E402
+from cams.tools.motivation import HEADROOM, motivation_matrix, motivation_panel  # noqa: E402
 from cams.tools.run import Run, plan_trajectories  # noqa: E402
 from cams.world.site import site_maps  # noqa: E402
 
@@ -77,11 +77,9 @@ def sets_shown(
     msgs: Sequence[TeammateActivity], sets: dict[str, float], most: int = MOST_SETS
 ) -> dict[str, float]:
     """The sets worth a line: those made active, then the highest peaks against θ."""
-    peak = {
-        j: max((a.motivations.get(j, 0.0) / th for a in msgs), default=0.0)
-        for j, th in sets.items()
-        if th > 0
-    }
+    names = [j for j, th in sets.items() if th > 0]
+    peaks = motivation_matrix([a.motivations for a in msgs], names).max(axis=0, initial=0.0)
+    peak = {j: p / sets[j] for j, p in zip(names, peaks, strict=True)}
     active = {a.task for a in msgs}
     ranked = sorted(sets, key=lambda j: (j not in active, -peak.get(j, 0.0)))
     chosen = [j for j in ranked if j in active or peak.get(j, 0.0) > 0.0][:most]
@@ -136,9 +134,10 @@ class RobotFigures:
         self.v_max = self.ax_v.axhline(0.0, color="red", lw=1.0, label="v_max")
         self.v_safe = self.ax_v.axhline(0.0, color="orange", lw=1.0, ls="-.", label="v_I")
         slow = Patch(color="orange", alpha=0.2, lw=0, label="in slow zone (v ≤ v_I)")
-        self.ax_e.set_ylabel("m")
-        self.ax_th.set_ylabel("rad")
-        self.ax_v.set_ylabel("m/s")
+        # the units as text of the figure: part of the background, not of a y axis redrawn
+        for ax, unit in ((self.ax_e, "m"), (self.ax_th, "rad"), (self.ax_v, "m/s")):
+            box = ax.get_position()
+            self.fig.text(0.015, (box.y0 + box.y1) / 2, unit, rotation=90, va="center")
         legends = {self.ax_e: None, self.ax_th: None, self.ax_v: [*self.ax_v.lines, slow]}
         for ax, handles in legends.items():
             ax.legend(
@@ -152,10 +151,10 @@ class RobotFigures:
         )
         if self.ax_m is not None:
             self.ax_m.set_ylim(-0.12 * self.top, self.top)
-            self.ax_m.set_ylabel("motivation")
+            box = self.ax_m.get_position()
+            self.fig.text(0.015, (box.y0 + box.y1) / 2, "motivation", rotation=90, va="center")
         for ax in axes:
             ax.grid(alpha=0.3)
-            ax.yaxis.set_label_coords(-0.065, 0.5)  # where the robot's tick labels leave room
         self.errors = [self.ax_e, self.ax_th]  # the only axes whose limits are the robot's
         for ax in self.errors:
             ax.yaxis.set_animated(True)
@@ -196,9 +195,9 @@ class RobotFigures:
         for a in extra:
             a.remove()
         width, height = canvas.get_width_height()
-        pixels = Image.frombuffer(
+        pixels = Image.frombuffer(  # opaque: RGB, a quarter fewer bytes to deflate
             "RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1
-        )
+        ).convert("RGB")
         pixels.save(path, compress_level=1)  # a fast deflate: the pages are many
         return path
 

@@ -7,9 +7,11 @@ rebuilt by mission control's own ledger (:class:`cams.runtime.ledger.TaskLedger`
 
 from __future__ import annotations
 
+import gc
 import json
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,11 +32,16 @@ from cams.net.messages import (
     Progress,
     State,
 )
-from cams.net.record import SUMMARY, read_meta, read_recording
+from cams.net.record import SUMMARY, Record, read_meta, read_recording
 from cams.net.senders import SenderCheck
 from cams.runtime.contact import Contacts
 from cams.runtime.ledger import RobotEntry, TaskLedger
 from cams.runtime.sanity import Sense
+
+#: A complete run's states decoded per robot at most: every k-th, and the last. The
+#: figures draw no more points than this, and decoding states is most of the load;
+#: a run without its summary keeps every state, to rebuild the summary from them.
+MOST_STATES = 1000
 
 
 class ReportError(ValueError):
@@ -80,6 +87,46 @@ def load_run(run_dir: str | Path) -> Run:
     mission = mission_of_run(run_dir, meta)
     keys = Keys(mission.id)
     run = Run(run_dir, meta, mission, {}, complete=False)
+    summary = run_dir / SUMMARY
+    with _collector_paused():
+        try:
+            records = list(read_recording(run_dir))
+        except FileNotFoundError as exc:
+            raise ReportError(str(exc)) from None
+        kinds = [_kind_of(keys, rec.key) for rec in records]
+        keep = _kept_states(kinds) if summary.is_file() else None
+        _decode(run, records, kinds, keep)
+    if summary.is_file():
+        run.summary, run.complete = json.loads(summary.read_text()), True
+    else:
+        run.summary = rebuilt_summary(run)
+    return run
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cyclic collector off while the recording is decoded.
+
+    It would walk every decoded message again and again as hundreds of thousands
+    pile up (a 64-robot run: a quarter of the load), yet they hold no cycles.
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def _decode(
+    run: Run,
+    records: Sequence[Record],
+    kinds: Sequence[tuple[str, str | None] | None],
+    keep: set[int] | None,
+) -> None:
+    """Sort the records into ``run``: decoded, checked as mission control checks them."""
+    mission = run.mission
     senders = SenderCheck(r.id for r in mission.robots)
     per_kind: dict[str, list[Any]] = {
         "activity": run.activities,
@@ -87,20 +134,17 @@ def load_run(run_dir: str | Path) -> Run:
         "progress": run.progress,
         "obstacles": run.obstacles,
     }
-    try:
-        records = list(read_recording(run_dir))
-    except FileNotFoundError as exc:
-        raise ReportError(str(exc)) from None
     sense = Sense(mission)
     ended = False  # after control/end robots leave: their tokens going is no death
     now = 0.0  # the newest state's simulated time (a command's own t is the sender's)
-    for rec in records:
+    for n, (rec, found) in enumerate(zip(records, kinds, strict=True)):
         run.records += 1
-        try:
-            kind, ident = keys.kind_of(rec.key)
-        except ValueError:
+        if found is None:
             run.malformed += 1
             continue
+        kind, ident = found
+        if kind == "state" and keep is not None and n not in keep:
+            continue  # decimated: the figures draw no more points than are kept
         if rec.payload is None:
             if kind == "alive" and ident is not None:
                 run.tokens.append((now, ident, bool(rec.alive)))
@@ -131,12 +175,28 @@ def load_run(run_dir: str | Path) -> Run:
             run.plans[msg.robot].append(msg)
         else:
             per_kind[kind].append(msg)
-    path = run_dir / SUMMARY
-    if path.is_file():
-        run.summary, run.complete = json.loads(path.read_text()), True
-    else:
-        run.summary = rebuilt_summary(run)
-    return run
+
+
+def _kind_of(keys: Keys, key: str) -> tuple[str, str | None] | None:
+    """(kind, id) of a recorded key, None if it is none of the mission's."""
+    try:
+        return keys.kind_of(key)
+    except ValueError:
+        return None
+
+
+def _kept_states(kinds: Sequence[tuple[str, str | None] | None]) -> set[int]:
+    """Which state records to decode: of a robot's n, every ceil(n / MOST_STATES)-th, the last."""
+    where: dict[str | None, list[int]] = defaultdict(list)
+    for n, found in enumerate(kinds):
+        if found is not None and found[0] == "state":
+            where[found[1]].append(n)
+    keep: set[int] = set()
+    for records in where.values():
+        step = -(-len(records) // MOST_STATES)
+        keep.update(records[::step])
+        keep.add(records[-1])
+    return keep
 
 
 def mission_of_run(run_dir: Path, meta: dict[str, Any]) -> Mission:
