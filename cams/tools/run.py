@@ -38,9 +38,9 @@ from cams.runtime.contact import Contacts
 from cams.runtime.ledger import RobotEntry, TaskLedger
 from cams.runtime.sanity import Sense
 
-#: A complete run's states decoded per robot at most: every k-th, and the last. The
-#: figures draw no more points than this, and decoding states is most of the load;
-#: a run without its summary keeps every state, to rebuild the summary from them.
+#: A complete run's states kept per robot at most: every k-th, and the last (each one
+#: is still decoded and checked, so a malformed one is counted). The figures draw no
+#: more points than this; a run without its summary keeps every state, to rebuild it.
 MOST_STATES = 1000
 
 
@@ -143,8 +143,6 @@ def _decode(
             run.malformed += 1
             continue
         kind, ident = found
-        if kind == "state" and keep is not None and n not in keep:
-            continue  # decimated: the figures draw no more points than are kept
         if rec.payload is None:
             if kind == "alive" and ident is not None:
                 run.tokens.append((now, ident, bool(rec.alive)))
@@ -164,6 +162,8 @@ def _decode(
             continue
         if senders.refusal(rec.key, kind, ident, msg):
             continue  # mission control dropped it too
+        if kind == "state" and keep is not None and n not in keep:
+            continue  # decimated (checked all the same: a malformed one is counted)
         if isinstance(msg, Activity | Progress):
             run.team.append(msg)
         if isinstance(msg, Control):
@@ -186,7 +186,7 @@ def _kind_of(keys: Keys, key: str) -> tuple[str, str | None] | None:
 
 
 def _kept_states(kinds: Sequence[tuple[str, str | None] | None]) -> set[int]:
-    """Which state records to decode: of a robot's n, every ceil(n / MOST_STATES)-th, the last."""
+    """Which state records to keep: of a robot's n, every ceil(n / MOST_STATES)-th, the last."""
     where: dict[str | None, list[int]] = defaultdict(list)
     for n, found in enumerate(kinds):
         if found is not None and found[0] == "state":
