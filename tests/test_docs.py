@@ -128,7 +128,8 @@ def test_what_ci_is_said_to_run_it_runs():
 
 
 def test_the_command_reference_is_the_parsers():
-    assert reference.written() == reference.reference(), (
+    # the page of this checkout: in CI cams is installed, not run from the checkout
+    assert reference.written(ROOT / reference.PAGE) == reference.reference(), (
         "docs/cli.md is out of date: run python -m cams.cli.reference"
     )
 
