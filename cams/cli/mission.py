@@ -21,6 +21,7 @@ from cams.cli.common import (
     load,
     lockstep_options,
     per_process,
+    seconds,
     security_dir,
     speed,
     speed_options,
@@ -130,7 +131,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     run_dir = args.resume or args.out or launch.default_run_dir(mission)
     passed = [
         f"--{name.replace('_', '-')}={value:g}"
-        for name in ("ack_timeout", "rejoin_grace")
+        for name in ("ack_timeout", "rejoin_grace", "join_timeout")
         if (value := getattr(args, name)) is not None
     ]
     throwaway = args.secure == ""  # --secure without a directory
@@ -244,6 +245,13 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no live progress view while it runs")
     lockstep_options(p, defaults=False)
+    p.add_argument(
+        "--join-timeout",
+        type=seconds,
+        metavar="S",
+        help="wall seconds mission control waits for every robot to join before the mission "
+        "fails (60; a big fleet starting on a loaded machine may need more)",
+    )
     p.add_argument(
         "--secure",
         nargs="?",
