@@ -26,7 +26,7 @@ from cams.cli.common import (
     zenoh_config_option,
 )
 from cams.cli.foxglove import address
-from cams.cli.operate import _mission
+from cams.cli.operate import _mission, mission_options
 from cams.net.bus import OPERATOR_ID, BusRefused
 from cams.net.credentials import SecurityError, open_dir
 
@@ -120,15 +120,7 @@ def add_console(sub: argparse._SubParsersAction) -> None:
         "printed at start (or with --secure the operator's password). Ends when mission "
         "control ends the mission.",
     )
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--mission", metavar="FILE", help="mission file (TOML)")
-    where.add_argument(
-        "--run",
-        type=Path,
-        metavar="RUN_DIR",
-        help="a run directory: its meta.json names the mission file and the endpoints "
-        "mission control was on (used unless --connect is given)",
-    )
+    mission_options(p, "--connect")
     p.add_argument(
         "--connect",
         action="append",

@@ -186,15 +186,7 @@ def verb(
         description=f"{what[0].upper()}{what[1:]}. Joins the mission's bus as the operator, "
         f"waits until whoever acts on it is there, {does} and leaves.",
     )
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--mission", metavar="FILE", help="mission file (TOML)")
-    where.add_argument(
-        "--run",
-        type=Path,
-        metavar="RUN_DIR",
-        help="a run directory: its meta.json names the mission file and the endpoints "
-        "mission control was on (used unless --listen or --connect is given)",
-    )
+    mission_options(p, "--listen or --connect")
     if ends != LIST:
         p.add_argument("--reason", default="", metavar="TEXT", help="why (recorded with it)")
     join_timeout_option(p, JOIN_TIMEOUT, "reach the bus and see whom the command is for")
@@ -294,6 +286,19 @@ def _show(seen: View | None, prog: str, timeout: float) -> int:
     for tid, t in seen.tasks.items():
         print(f"{tid:<20} {t.state:<10} {t.priority:>8} {t.progress:>8.3f}  {t.holder or '-'}")
     return EXIT_OK
+
+
+def mission_options(p: argparse.ArgumentParser, unless: str) -> None:
+    """``--mission FILE`` or ``--run RUN_DIR``: which mission (read by :func:`_mission`)."""
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--mission", metavar="FILE", help="mission file (TOML)")
+    where.add_argument(
+        "--run",
+        type=Path,
+        metavar="RUN_DIR",
+        help="a run directory: its meta.json names the mission file and the endpoints "
+        f"mission control was on (used unless {unless} is given)",
+    )
 
 
 def _mission(args: argparse.Namespace, prog: str) -> Mission | None:
