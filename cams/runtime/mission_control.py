@@ -184,9 +184,11 @@ class MissionControl(FieldControl, Orders, Waits):
                 if robot.alive and robot.joined and (self.tick > 0 or self.wall and self.going):
                     self._admit.add(robot.id)  # restarted, or its link healed
                 robot.joined = robot.joined or robot.alive
-                if not robot.alive:  # at the end, robots leave as told: that is not a loss
-                    said = (log.info, "left") if self.over else (log.warning, "lost")
-                    said[0]("robot %s %s at t=%.2f s", robot.id, said[1], self.t)
+                if not robot.alive:
+                    if self.over:  # at the end robots leave as told: that is no loss
+                        log.info("robot %s left at t=%.2f s", robot.id, self.t)
+                    else:
+                        log.warning("robot %s lost at t=%.2f s", robot.id, self.t)
                     self._leave(robot)
         elif inbound.kind == "state" and msg.robot in self.robots:
             self.robots[msg.robot].update(msg)
