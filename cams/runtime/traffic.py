@@ -184,7 +184,7 @@ class Traffic:
             self._hold(now, "brake", asker)  # at rest, it steps aside
             return
         if self._navigating(now):
-            if (kept := self._keeper(nav.trajectory, now, entering=True)) is not None:
+            if (kept := self._keeper(nav.trajectory, now, nav.site, entering=True)) is not None:
                 self._stretch = kept[0]
                 self._hold(now, "passage", kept[1].id)
                 return
@@ -238,14 +238,15 @@ class Traffic:
         return None if first is None else (first[1], first[2])
 
     def _keeper(
-        self, traj: Trajectory, now: float, entering: bool = False
+        self, traj: Trajectory, now: float, site: SiteMaps, entering: bool = False
     ) -> tuple[Stretch, Mate] | None:
         """The one-lane stretch ``traj`` is about to enter and who keeps it, if one does.
 
+        ``site``: the robot's own map, without its teammates' bodies (they are no walls).
         ``entering``: only a stretch whose mouth is still ahead (a robot already in
         it drives on; the local rules see to what it meets there).
         """
-        stretch = self.passage.ahead(traj, self.node.navigator.site, now)
+        stretch = self.passage.ahead(traj, site, now)
         if stretch is None or stretch.t_mouth > now + self.look:
             return None
         if entering and stretch.t_mouth <= now:
@@ -259,9 +260,9 @@ class Traffic:
         x, y = self.node.pose[:2]
         return float(x), float(y)
 
-    def _clear(self, traj: Trajectory, now: float) -> bool:
-        """Whether ``traj`` meets no teammate and enters no passage kept against it."""
-        return self._scan(traj, now) is None and self._keeper(traj, now) is None
+    def _clear(self, traj: Trajectory, now: float, site: SiteMaps) -> bool:
+        """Whether ``traj`` meets no teammate and enters no passage of ``site`` kept against it."""
+        return self._scan(traj, now) is None and self._keeper(traj, now, site) is None
 
     def _check(self, now: float, found: tuple[str, Mate] | None) -> None:
         nav = self.node.navigator
@@ -405,7 +406,7 @@ class Traffic:
                 return  # still kept: wait on at its mouth
         base = nav.site
         nav.update_map(self._team_site(now), now)
-        ok = nav.resume(node.pose, now, lambda traj: self._clear(traj, now))
+        ok = nav.resume(node.pose, now, lambda traj: self._clear(traj, now, base))
         nav.update_map(base, now)
         if ok:
             self._go_on("way clear")
